@@ -1,0 +1,185 @@
+"""The one place that owns frames, quaternion order and the Euler sequence.
+
+Everything else in ``filters`` and ``testbench`` calls these functions; nothing else converts
+between quaternions, direction-cosine matrices and Euler angles.
+
+Conventions (design.md section 3, pinned by ``tests/test_conventions.py``)
+-------------------------------------------------------------------------
+- Navigation frame n: ENU (x East, y North, z Up). MuJoCo world axes are ENU.
+- Body frame b: x right, y forward, z up. On the turntable at its zero position the main axis
+  (roll) is body y and the pitch axis is body x.
+- Quaternion: scalar first ``[w, x, y, z]``, rotating body vectors into n, i.e. ``q_b^n`` with
+  ``v^n = C_b^n v^b``. This is MuJoCo's ``framequat`` / ``xquat`` and the paper's convention.
+  scipy's ``Rotation`` is scalar last; :func:`to_rotation` and :func:`from_rotation` are the only
+  places that reorder.
+- Euler angles (paper eq. (6), erratum 4.1 of design.md): heading psi about z, pitch theta about x,
+  roll gamma about y, ``C_b^n = Rz(psi) Rx(theta) Ry(gamma)`` (scipy intrinsic ``"ZXY"``).
+  Extraction (paper eq. (7), erratum 4.2 -- the print's ``arctan(-T32/T33)`` and ``arctan(T12/T22)``
+  are wrong): ``theta = asin(T32)``, ``gamma = atan2(-T31, T33)``, ``psi = atan2(-T12, T22)``.
+  Heading is positive counter-clockwise seen from above.
+- Euler arrays are ordered ``[roll, pitch, heading]`` (the order of the paper's tables), radians.
+- Accelerometer reads specific force ``f = C_n^b (a - g_vec)``: ``+g`` on body z when level.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.spatial.transform import Rotation
+
+#: Default local gravity magnitude (m/s^2); configs may override it.
+STANDARD_GRAVITY = 9.80665
+
+#: Euler sequence for scipy: intrinsic z (heading), x (pitch), y (roll).
+EULER_SEQUENCE = "ZXY"
+
+#: Column order of every Euler array in the project.
+EULER_NAMES = ("roll", "pitch", "heading")
+
+FloatArray = NDArray[np.float64]
+
+
+def to_rotation(q: ArrayLike) -> Rotation:
+    """scipy ``Rotation`` from scalar-first quaternion(s) ``q_b^n`` of shape (4,) or (N, 4)."""
+    q = np.asarray(q, dtype=np.float64)
+    return Rotation.from_quat(q[..., [1, 2, 3, 0]])
+
+
+def from_rotation(r: Rotation) -> FloatArray:
+    """Scalar-first quaternion(s) ``[w, x, y, z]`` from a scipy ``Rotation``, with ``w >= 0``."""
+    q = r.as_quat()[..., [3, 0, 1, 2]]
+    return canonical(q)
+
+
+def canonical(q: ArrayLike) -> FloatArray:
+    """Return the quaternion(s) with a non-negative scalar part (``q`` and ``-q`` are one rotation)."""
+    q = np.array(q, dtype=np.float64)
+    sign = np.where(q[..., :1] < 0.0, -1.0, 1.0)
+    return q * sign
+
+
+def quat_to_dcm(q: ArrayLike) -> FloatArray:
+    """Direction-cosine matrix ``C_b^n`` (paper eq. (2)-(3), erratum 4.1: the standard form).
+
+    Parameters
+    ----------
+    q : array_like, shape (4,) or (N, 4)
+        Scalar-first unit quaternion(s) ``q_b^n``.
+
+    Returns
+    -------
+    ndarray, shape (3, 3) or (N, 3, 3)
+        ``C_b^n`` such that ``v^n = C_b^n @ v^b``; entry ``[i-1, j-1]`` is the paper's ``T_ij``.
+    """
+    return to_rotation(q).as_matrix()
+
+
+def dcm_to_quat(c: ArrayLike) -> FloatArray:
+    """Scalar-first quaternion(s) ``q_b^n`` from ``C_b^n`` of shape (3, 3) or (N, 3, 3)."""
+    return from_rotation(Rotation.from_matrix(np.asarray(c, dtype=np.float64)))
+
+
+def dcm_to_euler(c: ArrayLike) -> FloatArray:
+    """Euler angles ``[roll, pitch, heading]`` (rad) from ``C_b^n`` (paper eq. (7), erratum 4.2).
+
+    ``pitch = asin(T32)``, ``roll = atan2(-T31, T33)``, ``heading = atan2(-T12, T22)``; ``T32`` is
+    clipped to [-1, 1] so rounding never gives NaN. At gimbal lock (|pitch| = 90 deg) roll and
+    heading are not separable; the atan2 forms then return a consistent but arbitrary split.
+    """
+    c = np.asarray(c, dtype=np.float64)
+    pitch = np.arcsin(np.clip(c[..., 2, 1], -1.0, 1.0))
+    roll = np.arctan2(-c[..., 2, 0], c[..., 2, 2])
+    heading = np.arctan2(-c[..., 0, 1], c[..., 1, 1])
+    return np.stack([roll, pitch, heading], axis=-1)
+
+
+def quat_to_euler(q: ArrayLike) -> FloatArray:
+    """Euler angles ``[roll, pitch, heading]`` (rad) from scalar-first ``q_b^n`` (eq. (2), (7))."""
+    return dcm_to_euler(quat_to_dcm(q))
+
+
+def euler_to_dcm(euler: ArrayLike) -> FloatArray:
+    """``C_b^n = Rz(heading) Rx(pitch) Ry(roll)`` (paper eq. (6), erratum 4.1) from ``[roll, pitch, heading]``."""
+    return euler_to_rotation(euler).as_matrix()
+
+
+def euler_to_rotation(euler: ArrayLike) -> Rotation:
+    """scipy ``Rotation`` for ``[roll, pitch, heading]`` (rad), shape (3,) or (N, 3)."""
+    e = np.asarray(euler, dtype=np.float64)
+    return Rotation.from_euler(EULER_SEQUENCE, e[..., [2, 1, 0]])
+
+
+def euler_to_quat(euler: ArrayLike) -> FloatArray:
+    """Scalar-first ``q_b^n`` from ``[roll, pitch, heading]`` (rad)."""
+    return from_rotation(euler_to_rotation(euler))
+
+
+def quat_multiply(p: ArrayLike, q: ArrayLike) -> FloatArray:
+    """Hamilton product ``p ⊗ q`` of scalar-first quaternions (broadcast over leading axes)."""
+    p = np.asarray(p, dtype=np.float64)
+    q = np.asarray(q, dtype=np.float64)
+    pw, px, py, pz = np.moveaxis(p, -1, 0)
+    qw, qx, qy, qz = np.moveaxis(q, -1, 0)
+    return np.stack(
+        [
+            pw * qw - px * qx - py * qy - pz * qz,
+            pw * qx + px * qw + py * qz - pz * qy,
+            pw * qy - px * qz + py * qw + pz * qx,
+            pw * qz + px * qy - py * qx + pz * qw,
+        ],
+        axis=-1,
+    )
+
+
+def quat_conjugate(q: ArrayLike) -> FloatArray:
+    """Conjugate (inverse for unit quaternions) of scalar-first quaternion(s)."""
+    q = np.array(q, dtype=np.float64)
+    q[..., 1:] *= -1.0
+    return q
+
+
+def nav_to_body(q: ArrayLike, v_n: ArrayLike) -> FloatArray:
+    """Rotate navigation-frame vector(s) into the body frame: ``v^b = C_n^b v^n = (C_b^n)^T v^n``."""
+    return to_rotation(q).inv().apply(np.asarray(v_n, dtype=np.float64))
+
+
+def body_to_nav(q: ArrayLike, v_b: ArrayLike) -> FloatArray:
+    """Rotate body-frame vector(s) into the navigation frame: ``v^n = C_b^n v^b``."""
+    return to_rotation(q).apply(np.asarray(v_b, dtype=np.float64))
+
+
+def gravity_specific_force(q: ArrayLike, gravity: float = STANDARD_GRAVITY) -> FloatArray:
+    """Specific force of a body at rest: ``C_n^b (0, 0, g)`` (reads ``+g`` on body z when level)."""
+    q = np.asarray(q, dtype=np.float64)
+    up = np.zeros(q.shape[:-1] + (3,))
+    up[..., 2] = gravity
+    return nav_to_body(q, up)
+
+
+def wrap_angle(a: ArrayLike) -> FloatArray:
+    """Wrap angle(s) in radians to ``[-pi, pi)``."""
+    a = np.asarray(a, dtype=np.float64)
+    return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def euler_error(estimate: ArrayLike, truth: ArrayLike) -> FloatArray:
+    """Euler error ``estimate - truth`` (rad), each angle wrapped to ``[-pi, pi)`` (heading wrap)."""
+    return wrap_angle(np.asarray(estimate, dtype=np.float64) - np.asarray(truth, dtype=np.float64))
+
+
+def tilt_from_accel(accel: ArrayLike) -> FloatArray:
+    """Roll and pitch (rad) of a body at rest from its specific force, heading undefined.
+
+    From ``f^b = C_n^b (0, 0, g)`` and eq. (6): ``f^b / |f| = (T31, T32, T33)`` gives
+    ``pitch = asin(f_y/|f|)``, ``roll = atan2(-f_x, f_z)``.
+
+    Returns
+    -------
+    ndarray, shape (..., 2)
+        ``[roll, pitch]``.
+    """
+    f = np.asarray(accel, dtype=np.float64)
+    norm = np.linalg.norm(f, axis=-1)
+    pitch = np.arcsin(np.clip(f[..., 1] / norm, -1.0, 1.0))
+    roll = np.arctan2(-f[..., 0], f[..., 2])
+    return np.stack([roll, pitch], axis=-1)

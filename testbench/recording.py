@@ -1,0 +1,101 @@
+"""The in-memory result of a simulation: truth and IMU samples at the output rate.
+
+A :class:`Recording` is what the simulation writes to MCAP and what the MCAP reader gives back,
+array for array and bit for bit. Every array is indexed by output sample; units are SI.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from filters.conventions import quat_to_euler
+
+#: Joint names, in column order of every joint array.
+JOINTS = ("main", "pitch")
+
+
+@dataclass
+class Recording:
+    """Truth and measured IMU data of one run, at the IMU output rate.
+
+    Attributes
+    ----------
+    time_ns : (N,) int64
+        Sample times in integer nanoseconds of simulated time (the MCAP log time).
+    quaternion : (N, 4) float64
+        True attitude ``q_b^n`` of the IMU site, scalar first.
+    body_rate : (N, 3) float64
+        True angular velocity of the IMU in the body frame (rad/s), what an ideal gyro reads.
+    specific_force : (N, 3) float64
+        True specific force at the IMU in the body frame (m/s^2), what an ideal accelerometer reads.
+    joint_angle, joint_rate, joint_reference : (N, 2) float64
+        Columns ``JOINTS``: what the table did (rad, rad/s) and the commanded reference angle (rad).
+    gyro, accel : (N, 3) float64
+        The IMU's measured output (rad/s, m/s^2) after the error model.
+    metadata : dict of str to str
+        Run description (config TOML text, seed, versions, ...). Written as MCAP metadata.
+    attachments : dict of str to bytes
+        Files that re-create the run (MJCF, config). Written as MCAP attachments.
+    """
+
+    time_ns: NDArray[np.int64]
+    quaternion: NDArray[np.float64]
+    body_rate: NDArray[np.float64]
+    specific_force: NDArray[np.float64]
+    joint_angle: NDArray[np.float64]
+    joint_rate: NDArray[np.float64]
+    joint_reference: NDArray[np.float64]
+    gyro: NDArray[np.float64]
+    accel: NDArray[np.float64]
+    metadata: dict[str, str] = field(default_factory=dict)
+    attachments: dict[str, bytes] = field(default_factory=dict)
+
+    ARRAY_FIELDS = (
+        "time_ns",
+        "quaternion",
+        "body_rate",
+        "specific_force",
+        "joint_angle",
+        "joint_rate",
+        "joint_reference",
+        "gyro",
+        "accel",
+    )
+
+    def __post_init__(self) -> None:
+        n = len(self.time_ns)
+        shapes = {
+            "quaternion": 4,
+            "body_rate": 3,
+            "specific_force": 3,
+            "joint_angle": 2,
+            "joint_rate": 2,
+            "joint_reference": 2,
+            "gyro": 3,
+            "accel": 3,
+        }
+        for name, width in shapes.items():
+            arr = getattr(self, name)
+            if arr.shape != (n, width):
+                raise ValueError(f"Recording.{name} has shape {arr.shape}, expected ({n}, {width})")
+
+    def __len__(self) -> int:
+        return len(self.time_ns)
+
+    @property
+    def time(self) -> NDArray[np.float64]:
+        """Sample times in seconds (derived from ``time_ns``, so it round-trips exactly)."""
+        return self.time_ns.astype(np.float64) * 1e-9
+
+    @property
+    def euler(self) -> NDArray[np.float64]:
+        """True ``[roll, pitch, heading]`` (rad) from :attr:`quaternion` (paper eq. (7))."""
+        return quat_to_euler(self.quaternion)
+
+    @property
+    def dt(self) -> float:
+        """Nominal sample interval (s)."""
+        return float(np.median(np.diff(self.time_ns))) * 1e-9 if len(self) > 1 else 0.0
