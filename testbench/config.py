@@ -1,0 +1,193 @@
+"""Experiment configuration: a TOML file (``experiments/*.toml``) parsed strictly into dataclasses.
+
+Every key is documented in ``experiments/README.md``. Unknown keys at any depth, wrong types and
+out-of-range values raise :class:`~testbench.errors.ConfigError` naming the dotted key path.
+Command-line overrides (``--duration``, ``--seed``, ``--imu``) are applied to the parsed table before
+validation, so they are checked the same way, and the effective table is what a run records.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from filters.conventions import STANDARD_GRAVITY
+from testbench.errors import ConfigError
+from testbench.imu import ImuModel, imu_model_from_config
+from testbench.motion import Profile, profile_from_config
+from testbench.paths import models_dir
+from testbench.recording import JOINTS
+from testbench.validate import REQUIRED, integer, number, string, take_keys
+
+TOP_LEVEL = ("experiment", "simulation", "imu", "motion")
+
+
+@dataclass(frozen=True)
+class ExperimentConfig:
+    """One experiment, validated.
+
+    Attributes
+    ----------
+    name, description : str
+        ``[experiment]`` name (defaults to the file's stem) and free text.
+    duration_s : float
+        Recording length (s); the run has ``round(duration_s * output_rate_hz)`` output samples.
+    seed : int
+        Seed of every random draw of the run (IMU errors, random-weighted RLS).
+    physics_rate_hz : float
+        MuJoCo step rate; the IMU output rate must divide it.
+    gravity : float
+        Gravity magnitude (m/s^2), applied to the MuJoCo model.
+    model_path : Path
+        The turntable MJCF.
+    imu : ImuModel
+        IMU error model (preset plus overrides).
+    motion : dict of str to Profile
+        One reference profile per joint (``main``, ``pitch``).
+    table : dict
+        The effective config table (after overrides), as recorded in the MCAP metadata.
+    """
+
+    name: str
+    description: str
+    duration_s: float
+    seed: int
+    physics_rate_hz: float
+    gravity: float
+    model_path: Path
+    imu: ImuModel
+    motion: dict[str, Profile]
+    table: dict[str, Any] = field(repr=False)
+
+    @property
+    def output_rate_hz(self) -> float:
+        """IMU output rate (Hz)."""
+        return float(self.imu.output_rate_hz)
+
+    @property
+    def n_output(self) -> int:
+        """Number of output samples."""
+        return int(round(self.duration_s * self.output_rate_hz))
+
+    @property
+    def decimation(self) -> int:
+        """Physics steps per output sample."""
+        return int(round(self.physics_rate_hz / self.output_rate_hz))
+
+    def to_json(self) -> str:
+        """The effective config table as JSON (what ``rerun`` reads back)."""
+        return json.dumps(self.table, sort_keys=True)
+
+
+def read_toml(path: str | Path) -> dict[str, Any]:
+    """Parse a TOML file; unreadable or malformed files raise :class:`ConfigError`."""
+    p = Path(path)
+    try:
+        data = p.read_bytes()
+    except OSError as exc:
+        raise ConfigError("", f"cannot read config {str(p)!r}: {exc.strerror or exc}") from None
+    try:
+        return tomllib.loads(data.decode("utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ConfigError("", f"{p.name}: not valid TOML: {exc}") from None
+
+
+def apply_overrides(
+    table: Mapping[str, Any],
+    *,
+    duration_s: float | None = None,
+    seed: int | None = None,
+    imu_preset: str | None = None,
+) -> dict[str, Any]:
+    """Return a copy of ``table`` with the command-line overrides written into it."""
+    out = copy.deepcopy(dict(table))
+    if duration_s is not None:
+        out.setdefault("experiment", {})["duration_s"] = duration_s
+    if seed is not None:
+        out.setdefault("experiment", {})["seed"] = seed
+    if imu_preset is not None:
+        out.setdefault("imu", {})["preset"] = imu_preset
+    return out
+
+
+def _resolve_model(value: str, base_dir: Path | None) -> Path:
+    p = Path(value)
+    candidates = [p] if p.is_absolute() else [*(([base_dir / p]) if base_dir else []), models_dir() / p]
+    for c in candidates:
+        if c.is_file():
+            return c
+    raise ConfigError("simulation.model", f"model file {value!r} not found")
+
+
+def config_from_table(
+    table: Mapping[str, Any], *, base_dir: Path | None = None, default_name: str = "experiment"
+) -> ExperimentConfig:
+    """Validate a parsed config table and build the :class:`ExperimentConfig`.
+
+    Parameters
+    ----------
+    table : mapping
+        Parsed TOML (or the JSON a run recorded).
+    base_dir : Path, optional
+        Directory relative paths (model, CSV profiles) are resolved against.
+    default_name : str
+        Experiment name when ``[experiment].name`` is absent.
+    """
+    top = take_keys(table, {k: {} for k in TOP_LEVEL}, "")
+    exp = take_keys(
+        top["experiment"],
+        {"name": default_name, "description": "", "duration_s": REQUIRED, "seed": 0},
+        "experiment",
+    )
+    sim = take_keys(
+        top["simulation"],
+        {"physics_rate_hz": 1000.0, "gravity_m_s2": STANDARD_GRAVITY, "model": "turntable.xml"},
+        "simulation",
+    )
+    physics_rate = number(sim["physics_rate_hz"], "simulation.physics_rate_hz", positive=True)
+    imu = imu_model_from_config(top["imu"], key="imu")
+    out_rate = float(imu.output_rate_hz)
+    if out_rate > physics_rate:
+        raise ConfigError(
+            "imu.output_rate_hz", f"{out_rate:g} Hz is above the physics rate {physics_rate:g} Hz"
+        )
+    ratio = physics_rate / out_rate
+    if abs(ratio - round(ratio)) > 1e-9 * ratio:
+        raise ConfigError(
+            "imu.output_rate_hz", f"{out_rate:g} Hz does not divide the physics rate {physics_rate:g} Hz"
+        )
+    duration = number(exp["duration_s"], "experiment.duration_s", positive=True)
+    if round(duration * out_rate) < 2:
+        raise ConfigError("experiment.duration_s", f"{duration:g} s gives fewer than 2 IMU samples")
+    motion_table = take_keys(top["motion"], {j: {} for j in JOINTS}, "motion")
+    motion = {j: profile_from_config(motion_table[j], f"motion.{j}", base_dir) for j in JOINTS}
+    return ExperimentConfig(
+        name=string(exp["name"], "experiment.name"),
+        description=string(exp["description"], "experiment.description"),
+        duration_s=duration,
+        seed=integer(exp["seed"], "experiment.seed", nonnegative=True),
+        physics_rate_hz=physics_rate,
+        gravity=number(sim["gravity_m_s2"], "simulation.gravity_m_s2", positive=True),
+        model_path=_resolve_model(string(sim["model"], "simulation.model"), base_dir),
+        imu=imu,
+        motion=motion,
+        table=copy.deepcopy(dict(table)),
+    )
+
+
+def load_config(
+    path: str | Path,
+    *,
+    duration_s: float | None = None,
+    seed: int | None = None,
+    imu_preset: str | None = None,
+) -> ExperimentConfig:
+    """Read, override and validate an experiment TOML file."""
+    p = Path(path)
+    table = apply_overrides(read_toml(p), duration_s=duration_s, seed=seed, imu_preset=imu_preset)
+    return config_from_table(table, base_dir=p.parent, default_name=p.stem)
