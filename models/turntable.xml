@@ -73,7 +73,7 @@
       </default>
       <default class="marker">
         <!-- IMU axis markers: x red, y green, z blue (RViz/Foxglove convention). -->
-        <geom type="cylinder" size="0.0025" contype="0" conaffinity="0" group="2" density="0"/>
+        <geom type="cylinder" size="0.003" contype="0" conaffinity="0" group="2" density="0"/>
       </default>
       <site group="4" rgba="1 1 0 1"/>
     </default>
@@ -105,10 +105,10 @@
         <inertial pos="0 0 0" mass="4.5" diaginertia="0.14 0.13 0.27"/>
         <!-- armature: rotor of the main torque motor + encoder disc + slip ring (assumed 2e-3 kg m^2). -->
         <joint name="main" axis="0 1 0" armature="0.002" damping="0.02" limited="false"/>
-        <geom name="ring_right" class="visual" material="gimbal_blue" pos="0.17 0 0" size="0.015 0.215 0.015"/>
-        <geom name="ring_left" class="visual" material="gimbal_blue" pos="-0.17 0 0" size="0.015 0.215 0.015"/>
-        <geom name="ring_front" class="visual" material="gimbal_blue" pos="0 0.215 0" size="0.185 0.015 0.015"/>
-        <geom name="ring_back" class="visual" material="gimbal_blue" pos="0 -0.215 0" size="0.185 0.015 0.015"/>
+        <geom name="ring_right" class="visual" material="gimbal_blue" pos="0.17 0 0" size="0.015 0.23 0.015"/>
+        <geom name="ring_left" class="visual" material="gimbal_blue" pos="-0.17 0 0" size="0.015 0.23 0.015"/>
+        <geom name="ring_front" class="visual" material="gimbal_blue" pos="0 0.215 0" size="0.155 0.015 0.015"/>
+        <geom name="ring_back" class="visual" material="gimbal_blue" pos="0 -0.215 0" size="0.155 0.015 0.015"/>
         <geom name="main_shaft_front" class="visual" type="cylinder" material="steel"
               fromto="0 0.23 0 0 0.27 0" size="0.02"/>
         <geom name="main_shaft_back" class="visual" type="cylinder" material="steel"
