@@ -354,8 +354,9 @@ def gauss_markov_terms(
 
         s^2 = B^2 ln r / pi,    s = B sqrt(ln 10 / pi) = 0.856 B   for one term per decade.
 
-    The floor is flat (within a few %) for ``2 tau_min <~ tau <~ tau_max``; the sum falls off
-    as ``tau^{+1/2}`` below and ``tau^{-1/2}`` above that range (finite number of terms).
+    With a finite number of terms the floor is flat to within 8 % for
+    ``3 tau_min <= tau <= tau_max`` (2.5 % one decade inside the ends) and falls off as
+    ``tau^{+1/2}`` below and ``tau^{-1/2}`` above that range.
 
     Parameters
     ----------
