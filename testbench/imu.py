@@ -45,8 +45,9 @@ Decisions
   :func:`gauss_markov_terms`. Each process starts in its stationary distribution (the sensor has
   been running), discretised exactly: ``s_k = phi s_{k-1} + sigma sqrt(1 - phi^2) w_k``,
   ``phi = exp(-dt / T)``.
-- **Random walk** ``K`` (rate random walk for the gyro, in rad/s/sqrt(s); velocity... i.e. bias
-  random walk for the accelerometer, in m/s^2/sqrt(s); Kalibr ``*_random_walk``):
+- **Random walk** ``K`` of the bias (Kalibr ``*_random_walk``, MATLAB ``RandomWalk``): rate random
+  walk for the gyro (rad/s/sqrt(s)), acceleration (bias) random walk for the accelerometer
+  (m/s^2/sqrt(s); IEEE's "velocity random walk" is the accelerometer's *white* noise, i.e. ``N``):
   ``r_k = r_{k-1} + K sqrt(dt) w_k`` with ``r_{-1} = 0`` (the turn-on bias carries the offset).
   Its Allan deviation is ``K sqrt(tau / 3)`` (IEEE 952 slope +1/2), i.e. ``K`` at tau = 3 s.
 - **Turn-on bias** is drawn once per run: ``b_turn_on = turn_on_bias_sigma * z``, ``z ~ N(0, I)``.
@@ -850,8 +851,22 @@ def imu_model_from_config(table: Mapping[str, Any], key: str = "imu") -> ImuMode
         raise ConfigError(f"{key}.{e.key}", e.problem) from None
 
 
-# Presets are defined in their own module (which imports the classes above).
-from testbench.imu_presets import PRESETS, get_preset  # noqa: E402
+# Presets live in testbench.imu_presets, which imports the classes above; the names are resolved
+# lazily here so that either module can be imported first.
+def get_preset(name: str, key: str = "imu.preset") -> ImuModel:
+    """The named preset (see :mod:`testbench.imu_presets`); :class:`ConfigError` at ``key`` if unknown."""
+    from testbench.imu_presets import get_preset as _get
+
+    return _get(name, key=key)
+
+
+def __getattr__(name: str) -> Any:
+    if name == "PRESETS":  # tuple of preset names, defined with the presets
+        from testbench.imu_presets import PRESETS
+
+        return PRESETS
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 __all__ = [
     "BIAS_INSTABILITY_FLOOR",
@@ -860,7 +875,7 @@ __all__ = [
     "ImuModel",
     "ImuOutput",
     "ImuSimulator",
-    "PRESETS",
+    "PRESETS",  # noqa: F822 (resolved by the module __getattr__)
     "SensorModel",
     "decimation_factor",
     "gauss_markov_terms",

@@ -356,6 +356,17 @@ def test_white_noise_sigma_and_adev_at_1s() -> None:
     np.testing.assert_allclose(out20.gyro.std(axis=0), n_d * math.sqrt(20.0), rtol=0.02)
 
 
+def test_white_noise_added_after_the_anti_alias_filter() -> None:
+    """A 2 Hz sensor bandwidth does not reduce the per-sample white noise: it is added at f_out."""
+    n_d = np.array([1e-3, 2e-3, 3e-3])
+    sensor = SensorModel(noise_density=n_d, bandwidth_hz=2.0)
+    gyro, accel = _static(1000 * 600)
+    out = simulate_imu(ImuModel(gyro=sensor, accel=sensor), gyro, accel, 1000.0, _rng(13))
+    np.testing.assert_allclose(out.gyro.std(axis=0), n_d * math.sqrt(20.0), rtol=0.03)
+    lag1 = [np.corrcoef(out.gyro[:-1, i], out.gyro[1:, i])[0, 1] for i in range(3)]
+    assert np.all(np.abs(lag1) < 0.05)  # white at the output rate
+
+
 def test_random_walk_adev_at_3s_equals_k() -> None:
     k = np.array([1e-4, 5e-4, 2e-3])
     sensor = SensorModel(random_walk=k)
@@ -427,6 +438,14 @@ def test_presets_and_unknown_name() -> None:
         get_preset("x")
     assert e.value.key == "imu.preset"
     assert e.value.problem == "unknown preset 'x' (known: ideal, paper-3dm-e10a, mpu-6050)"
+
+
+def test_presets_module_imports_first() -> None:
+    import subprocess
+    import sys
+
+    code = "import testbench.imu_presets as p; import testbench.imu as i; assert i.PRESETS == p.PRESETS"
+    subprocess.run([sys.executable, "-c", code], check=True)
 
 
 def test_mpu6050_datasheet_conversions() -> None:
