@@ -755,15 +755,19 @@ def _decode_all(scan: _Scan, topic: str) -> tuple[NDArray[np.int64], list[dict[s
             scan.path, f"channel {topic} has message encoding {channel.message_encoding!r}, expected json"
         )
     times = np.asarray(scan.times[cid], dtype=np.int64)
-    try:
-        decoded = json.loads(b"[" + b",".join(scan.datas[cid]) + b"]")
+    datas = scan.datas[cid]
+    decoded: list[Any] | None = None
+    try:  # one parse of the whole channel is ~2x faster than one per message
+        decoded = json.loads(b"[" + b",".join(datas) + b"]")
     except (ValueError, UnicodeDecodeError):
-        for k, raw in enumerate(scan.datas[cid]):
+        pass
+    if decoded is None or len(decoded) != len(datas):
+        decoded = []
+        for k, raw in enumerate(datas):
             try:
-                json.loads(raw)
+                decoded.append(json.loads(raw))
             except (ValueError, UnicodeDecodeError) as exc:
                 raise _fail(scan.path, f"channel {topic}: message {k} is not valid JSON ({exc})") from exc
-        raise
     if not all(isinstance(m, dict) for m in decoded):
         raise _fail(scan.path, f"channel {topic}: a message is not a JSON object")
     if len(times) > 1 and np.any(np.diff(times) < 0):

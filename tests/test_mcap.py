@@ -603,3 +603,12 @@ def test_vendored_schemas_equal_the_npm_package() -> None:
         assert json.loads(proc.stdout) == ms.foxglove_schema(name), f"{name}: vendored copy differs from npm"
     lock = json.loads((JS_DIR / "package-lock.json").read_text())
     assert lock["packages"]["node_modules/@foxglove/schemas"]["version"] == ms.FOXGLOVE_SCHEMAS_VERSION
+
+
+def test_message_that_is_not_json(tmp_path: Path) -> None:
+    path = tmp_path / "garbage.mcap"
+    with mi.McapRunWriter(path) as w:
+        w.register("/imu/raw", ms.IMU)
+        w.write_encoded("/imu/raw", 0, b'{"timestamp":')
+    with pytest.raises(McapFormatError, match=r"/imu/raw: message 0 is not valid JSON"):
+        mi.read_channel(path, "/imu/raw")
