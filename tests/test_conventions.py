@@ -1,0 +1,133 @@
+"""Pin filters.conventions (design.md section 3) against scipy and hand-written matrices."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.spatial.transform import Rotation
+
+from filters import conventions as cv
+
+G = cv.STANDARD_GRAVITY
+
+
+def rx(a: float) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+
+
+def ry(a: float) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+
+
+def rz(a: float) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+
+
+def paper_eq6(roll: float, pitch: float, heading: float) -> np.ndarray:
+    """Eq. (6) written out from Rz(psi) Rx(theta) Ry(gamma) (the print is garbled, erratum 4.1)."""
+    g, t, p = roll, pitch, heading
+    cg, sg, ct, st_, cp, sp = np.cos(g), np.sin(g), np.cos(t), np.sin(t), np.cos(p), np.sin(p)
+    return np.array(
+        [
+            [cp * cg - sp * st_ * sg, -sp * ct, cp * sg + sp * st_ * cg],
+            [sp * cg + cp * st_ * sg, cp * ct, sp * sg - cp * st_ * cg],
+            [-ct * sg, st_, ct * cg],
+        ]
+    )
+
+
+angles = st.tuples(
+    st.floats(-3.1, 3.1), st.floats(-1.5, 1.5), st.floats(-3.1, 3.1)
+)  # roll, pitch (away from gimbal lock), heading
+
+
+@settings(max_examples=60, deadline=None)
+@given(angles)
+def test_euler_to_dcm_is_rz_rx_ry_and_eq6(e: tuple[float, float, float]) -> None:
+    roll, pitch, heading = e
+    c = cv.euler_to_dcm([roll, pitch, heading])
+    np.testing.assert_allclose(c, rz(heading) @ rx(pitch) @ ry(roll), atol=1e-12)
+    np.testing.assert_allclose(c, paper_eq6(roll, pitch, heading), atol=1e-12)
+    np.testing.assert_allclose(
+        c, Rotation.from_euler("ZXY", [heading, pitch, roll]).as_matrix(), atol=1e-12
+    )
+
+
+@settings(max_examples=60, deadline=None)
+@given(angles)
+def test_round_trips(e: tuple[float, float, float]) -> None:
+    eul = np.array(e)
+    q = cv.euler_to_quat(eul)
+    assert q[0] >= 0.0 and abs(np.linalg.norm(q) - 1.0) < 1e-12
+    np.testing.assert_allclose(cv.quat_to_euler(q), eul, atol=1e-9)
+    np.testing.assert_allclose(cv.dcm_to_euler(cv.euler_to_dcm(eul)), eul, atol=1e-9)
+    np.testing.assert_allclose(cv.dcm_to_quat(cv.quat_to_dcm(q)), q, atol=1e-12)
+
+
+def test_quat_to_dcm_standard_form_and_scipy_boundary() -> None:
+    rng = np.random.default_rng(3)
+    q = rng.normal(size=(50, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    w, x, y, z = q.T
+    c = np.stack(
+        [
+            np.stack([w * w + x * x - y * y - z * z, 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+            np.stack([2 * (x * y + w * z), w * w - x * x + y * y - z * z, 2 * (y * z - w * x)], -1),
+            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), w * w - x * x - y * y + z * z], -1),
+        ],
+        axis=-2,
+    )
+    np.testing.assert_allclose(cv.quat_to_dcm(q), c, atol=1e-12)
+    # scalar first here, scalar last in scipy
+    np.testing.assert_allclose(cv.to_rotation(q).as_quat(), q[:, [1, 2, 3, 0]], atol=1e-15)
+    np.testing.assert_allclose(cv.from_rotation(cv.to_rotation(q)), cv.canonical(q), atol=1e-15)
+
+
+def test_eq7_extraction_erratum() -> None:
+    """gamma = atan2(-T31, T33), psi = atan2(-T12, T22), theta = asin(T32) (erratum 4.2)."""
+    roll, pitch, heading = 2.5, -0.4, -2.9  # quadrants where the printed arctan forms fail
+    c = paper_eq6(roll, pitch, heading)
+    np.testing.assert_allclose(cv.dcm_to_euler(c), [roll, pitch, heading], atol=1e-12)
+    assert not np.isclose(np.arctan(-c[2, 1] / c[2, 2]), roll)  # printed eq. (7) roll is wrong
+
+
+def test_quat_multiply_matches_scipy_composition() -> None:
+    rng = np.random.default_rng(4)
+    p, q = rng.normal(size=(2, 20, 4))
+    p /= np.linalg.norm(p, axis=1, keepdims=True)
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    pq = cv.quat_multiply(p, q)
+    np.testing.assert_allclose(cv.quat_to_dcm(pq), cv.quat_to_dcm(p) @ cv.quat_to_dcm(q), atol=1e-12)
+    identity = np.tile([1.0, 0, 0, 0], (20, 1))
+    np.testing.assert_allclose(cv.quat_multiply(q, cv.quat_conjugate(q)), identity, atol=1e-12)
+
+
+def test_frame_and_sign_level_and_roll_about_body_y() -> None:
+    """Level: f = (0, 0, g). Roll about body y tilts f to (-g sin(roll), 0, g cos(roll))."""
+    np.testing.assert_allclose(cv.gravity_specific_force([1, 0, 0, 0]), [0, 0, G], atol=1e-12)
+    roll = np.deg2rad(20.0)
+    q = cv.euler_to_quat([roll, 0.0, 0.0])
+    f = cv.gravity_specific_force(q)
+    np.testing.assert_allclose(f, [-G * np.sin(roll), 0.0, G * np.cos(roll)], atol=1e-12)
+    # roll is a rotation about body y: the body y axis stays horizontal in n
+    np.testing.assert_allclose(cv.body_to_nav(q, [0, 1, 0]), [0, 1, 0], atol=1e-12)
+    np.testing.assert_allclose(cv.tilt_from_accel(f), [roll, 0.0], atol=1e-12)
+    pitch = np.deg2rad(-15.0)
+    f = cv.gravity_specific_force(cv.euler_to_quat([0.0, pitch, 0.0]))
+    np.testing.assert_allclose(f, [0.0, G * np.sin(pitch), G * np.cos(pitch)], atol=1e-12)
+    np.testing.assert_allclose(cv.tilt_from_accel(f), [0.0, pitch], atol=1e-12)
+    # heading positive counter-clockwise from above: body y (forward) turns from North towards West
+    fwd = cv.body_to_nav(cv.euler_to_quat([0.0, 0.0, np.deg2rad(90.0)]), [0, 1, 0])
+    np.testing.assert_allclose(fwd, [-1, 0, 0], atol=1e-12)
+
+
+@pytest.mark.parametrize("a", [np.pi, -np.pi, 3 * np.pi, 0.1, -7.0])
+def test_wrap_angle(a: float) -> None:
+    w = cv.wrap_angle(a)
+    assert -np.pi <= w < np.pi
+    assert np.isclose(np.cos(w), np.cos(a)) and np.isclose(np.sin(w), np.sin(a))
