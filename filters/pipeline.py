@@ -1,0 +1,71 @@
+"""Denoiser -> attitude filter chain (the paper's full method: RW-RLS gyro, then the ACF)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from numpy.typing import ArrayLike
+
+from filters._checks import as_samples
+from filters.complementary import AttitudeResult, _PIComplementaryFilter
+from filters.conventions import FloatArray
+from filters.rls import RLSDenoiser
+
+__all__ = ["Pipeline", "PipelineResult"]
+
+
+@dataclass(frozen=True)
+class PipelineResult:
+    """Output of :meth:`Pipeline.run`: the gyro the estimator saw and its attitude result."""
+
+    gyro: FloatArray  #: (N, 3) denoised gyro (rad/s), or the input when there is no denoiser
+    attitude: AttitudeResult
+
+
+class Pipeline:
+    """Gyro denoiser (optional) followed by a complementary filter; only the gyro is denoised.
+
+    Parameters
+    ----------
+    estimator : ComplementaryFilter or AdaptiveComplementaryFilter
+    denoiser : RLSDenoiser or RandomWeightedRLSDenoiser, optional
+
+    Examples
+    --------
+    >>> p = Pipeline(AdaptiveComplementaryFilter(0.02), RandomWeightedRLSDenoiser(seed=1))  # doctest: +SKIP
+    >>> res = p.run(gyro, accel, dt=0.05)                                                    # doctest: +SKIP
+    >>> res.attitude.quaternion, res.gyro                                                    # doctest: +SKIP
+    """
+
+    def __init__(self, estimator: _PIComplementaryFilter, denoiser: RLSDenoiser | None = None) -> None:
+        if not isinstance(estimator, _PIComplementaryFilter):
+            raise TypeError(
+                f"estimator must be a ComplementaryFilter or AdaptiveComplementaryFilter, got {estimator!r}"
+            )
+        if denoiser is not None and not isinstance(denoiser, RLSDenoiser):
+            raise TypeError(f"denoiser must be an RLSDenoiser (or subclass) or None, got {denoiser!r}")
+        if denoiser is not None and denoiser._n_axes != 3:
+            raise ValueError("the denoiser must have n_axes=3 to feed an attitude filter")
+        self.estimator = estimator
+        self.denoiser = denoiser
+
+    def reset(self) -> None:
+        """Reset both stages."""
+        self.estimator.reset()
+        if self.denoiser is not None:
+            self.denoiser.reset()
+
+    def update(self, gyro: ArrayLike, accel: ArrayLike, dt: float) -> FloatArray:
+        """One sample through both stages; returns the posterior ``q_b^n`` (4,)."""
+        g = gyro if self.denoiser is None else self.denoiser.update(gyro)
+        return self.estimator.update(g, accel, dt)
+
+    def run(self, gyro: ArrayLike, accel: ArrayLike, dt: float | ArrayLike) -> PipelineResult:
+        """Batch version of :meth:`update` (identical results)."""
+        g = as_samples(gyro, "gyro")
+        if self.denoiser is not None:
+            g = self.denoiser.run(g)
+        return PipelineResult(gyro=g, attitude=self.estimator.run(g, accel, dt))
+
+    def __repr__(self) -> str:
+        return f"Pipeline(estimator={self.estimator!r}, denoiser={self.denoiser!r})"
