@@ -717,7 +717,17 @@ class ImuSimulator:
         return y[local]
 
     @staticmethod
-    def _det(ch, x, f, q, dtemp, sel, w_ie_n, earth) -> FloatArray:  # noqa: ANN001
+    def _det(
+        ch: _SensorChain,
+        x: FloatArray,
+        f: FloatArray | None,
+        q: FloatArray | None,
+        dtemp: FloatArray | None,
+        sel: slice | NDArray[np.int64],
+        w_ie_n: FloatArray,
+        earth: bool,
+    ) -> FloatArray:
+        """Earth rate and the deterministic terms at the selected physics samples."""
         xs = x[sel]
         if earth:
             xs = xs + nav_to_body(q[sel], w_ie_n)

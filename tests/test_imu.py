@@ -11,6 +11,8 @@ import math
 import allantools
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy import signal
 from scipy.integrate import quad
 
@@ -140,6 +142,23 @@ def test_chunked_equals_one_shot_bit_for_bit() -> None:
     for name in ("gyro", "accel", "sample_index", "time", "gyro_bias", "accel_bias"):
         assert getattr(joined, name).tobytes() == getattr(one, name).tobytes(), name
     assert len(one) == len(imu_sample_index(m, 1000.0, 20.0))
+
+
+@settings(max_examples=25, deadline=None)
+@given(cuts=st.lists(st.integers(min_value=0, max_value=3000), max_size=6), seed=st.integers(0, 2**32 - 1))
+def test_chunking_property(cuts: list[int], seed: int) -> None:
+    """Any split of the physics samples (empty chunks included) gives the one-shot output."""
+    model = _busy_model()
+    m = 3000
+    gyro, accel, q = _moving(m, 1000.0)
+    one = simulate_imu(model, gyro, accel, 1000.0, _rng(seed), quaternion=q)
+    sim = ImuSimulator(model, 1000.0, _rng(seed))
+    edges = [0, *sorted(cuts), m]
+    parts = [sim.process(gyro[a:b], accel[a:b], q[a:b]) for a, b in zip(edges[:-1], edges[1:], strict=True)]
+    joined = ImuOutput.concatenate(parts)
+    assert joined.gyro.tobytes() == one.gyro.tobytes()
+    assert joined.accel.tobytes() == one.accel.tobytes()
+    np.testing.assert_array_equal(joined.sample_index, one.sample_index)
 
 
 def test_terms_have_independent_streams() -> None:
