@@ -154,7 +154,7 @@ class Turntable:
         Keys ``"main"`` and ``"pitch"``.
     imu_lever_arm : (3,) float
         Position of site ``imu`` relative to the point where the two hinge axes meet, in the platform
-        frame (m). Read-only.
+        frame (m). A plain (writeable) array; do not modify it.
     sensor_slices : dict of str to slice
         Sensor name -> slice into ``MjData.sensordata`` for the names in :data:`SENSOR_NAMES`.
     """
@@ -211,8 +211,8 @@ def load_turntable(path: str | os.PathLike[str] | None = None, timestep: float |
     _check_names(model)
     inertia = _level_inertia(model)
     joints = {name: _joint_spec(model, name, inertia[name]) for name in JOINT_NAMES}
+    # Left writeable on purpose: scipy's Rotation.apply rejects read-only arrays.
     lever = _lever_arm(model)
-    lever.setflags(write=False)
     return Turntable(
         model=model,
         xml=xml,

@@ -176,7 +176,8 @@ def test_frames_compose_to_mujoco_site_pose(table: Turntable) -> None:
 
 def test_lever_arm(table: Turntable) -> None:
     np.testing.assert_allclose(table.imu_lever_arm, [0.03, 0.02, 0.04], atol=1e-15)
-    assert not table.imu_lever_arm.flags.writeable
+    # Usable directly with scipy (Rotation.apply refuses read-only buffers).
+    Rotation.from_rotvec([0.0, 0.3, 0.0]).apply(table.imu_lever_arm)
     # Equals the site position relative to the axes intersection, in the platform frame, at any pose.
     m = table.model
     d = _data_at(table, 0.9, -0.6)
