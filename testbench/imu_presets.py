@@ -19,16 +19,17 @@ Assumptions (gyro):
    removed the offset. ``turn_on_bias_sigma = bias_mean = 0``.
 2. *Bias instability B = 0.003 deg/s* (10.8 deg/h) with correlation times 1 .. 100 s (3 Gauss-Markov
    terms). Table 1's 0.03 deg/s is read as a conservative data-sheet limit (Chinese GJB practice
-   quotes bias stability as the 1-sigma of 10 s averages); B = 0.03 deg/s would by itself be
-   ~ 0.9 x the x-axis RMSE with a seed-to-seed spread of tens of percent over 430 s, contradicting
-   Table 2's tight per-axis figures. One tenth of it keeps the bias processes at <= 9 % of the RMSE
-   in amplitude (<= 1 % in RMSE^2).
+   quotes bias stability as the 1-sigma of 10 s averages; our white noise alone gives 0.004 to
+   0.006 deg/s for 10 s averages, inside that limit). B = 0.03 deg/s would make the bias processes
+   alone 7.8e-4 rad/s RMS, 0.5 to 0.73 x the Table 2 figures, and -- being nearly constant over
+   430 s -- a seed-to-seed RMSE spread of tens of percent. One tenth of it keeps them at
+   7.8e-5 rad/s, 5 to 7.3 % of the RMSE in amplitude (<= 0.54 % of RMSE^2).
 3. *White noise takes the rest*, per axis: with stationary processes the expected mean square of
    the static output against truth is ``E[RMSE^2] = N^2 f_out + sum_i s_i^2`` (white variance plus
    the Gauss-Markov variances ``s_i = B sqrt(ln 10 / pi)``, see
    :func:`testbench.imu.gauss_markov_terms`), so ``N = sqrt(RMSE_T2^2 - sum_i s_i^2) / sqrt(f_out)``
-   with f_out = 20 Hz. This gives N = 2.34e-4, 3.41e-4, 2.94e-4 rad/s/sqrt(Hz)
-   (0.0134, 0.0195, 0.0169 deg/s/sqrt(Hz) -- consumer-MEMS grade, cf. BMI088 0.014).
+   with f_out = 20 Hz. This gives N = 2.364e-4, 3.417e-4, 2.946e-4 rad/s/sqrt(Hz)
+   (0.0135, 0.0196, 0.0169 deg/s/sqrt(Hz) -- consumer-MEMS grade).
    Calibrated at 20 Hz: at another output rate the per-sample RMSE scales with sqrt(f_out).
 4. No random walk, scale/cross-axis errors, g-sensitivity, range or quantisation: none is given and
    none affects a static level test (a 16-bit quantiser at +-300 deg/s would add only 4.6e-5 rad/s
