@@ -36,7 +36,7 @@ Assumptions (gyro):
    LSB/sqrt(12)). Anti-alias 2nd-order Butterworth at 8 Hz (below the 10 Hz Nyquist of 20 Hz).
 
 Assumptions (accelerometer, nothing usable in the paper): consumer grade.
-noise density 150 ug/sqrt(Hz) (between BMI088 and MPU-6050 class parts); turn-on bias 3 mg 1-sigma
+noise density 150 ug/sqrt(Hz) (cf. 400 ug/sqrt(Hz) of the MPU-6050 below); turn-on bias 3 mg 1-sigma
 per axis (a 3 mg horizontal bias tilts the accelerometer level by 0.17 deg, the size of the
 complementary filter's static mean errors in Table 3); bias instability 0.03 mg over 1 .. 100 s
 (reading the printed "0.03 g" as a misprint of 0.03 mg -- an assumption, not a source); 8 Hz
