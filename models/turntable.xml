@@ -13,7 +13,7 @@
   give its table's specification. Each number says what it assumes. Units: SI, angles in radians
   (compiler angle="radian"); degrees appear only in comments and in the `*_deg*` custom numerics.
 
-  This file loads and simulates on its own; scene.xml adds a floor, lights and a camera.
+  This file loads and simulates on its own; scene.xml adds a floor, lights and a sky for pictures.
 -->
 <mujoco model="turntable">
   <compiler angle="radian" autolimits="true"/>
@@ -55,8 +55,9 @@
     <default class="turntable">
       <!-- Bearing/seal/slip-ring drag of a precision rate table is small and modelled as viscous
            damping (assumed: 0.02 N m s/rad main, 0.002 pitch, set on each joint; no Coulomb friction,
-           which a real table's current loop largely hides). The runner's feedforward does not cancel
-           it: the axis lags by damping * rate / kp, 5e-5 deg (main) and 8e-5 deg (pitch) at 5 deg/s. -->
+           which a real table's current loop largely hides). The plain feed-forward q + (kv/kp) qdot + (I/kp) qddot does
+           not cancel it: the axis lags by damping * rate / kp, 5e-5 deg (main) and 8e-5 deg (pitch) at
+           5 deg/s; testbench.model.JointSpec.control() does. -->
       <joint type="hinge" frictionloss="0"/>
       <!-- Position servo with velocity feedback: force = kp (ctrl - q) - kv qdot, clamped to
            forcerange. ctrl is not limited: the runner sends q_ref + (kv/kp) qdot_ref

@@ -189,6 +189,17 @@ def test_lever_arm(table: Turntable) -> None:
     assert np.hypot(table.imu_lever_arm[1], table.imu_lever_arm[2]) > 0.01  # distance from x (pitch)
 
 
+def test_no_contacts_anywhere_in_range() -> None:
+    for name in ("turntable.xml", "scene.xml"):
+        m = mujoco.MjModel.from_xml_path(str(models_dir() / name))
+        d = mujoco.MjData(m)
+        rng = np.random.default_rng(3)
+        for _ in range(300):
+            d.qpos[:] = [rng.uniform(-np.pi, np.pi), rng.uniform(-np.pi / 2, np.pi / 2)]
+            mujoco.mj_forward(m, d)
+            assert d.ncon == 0, (name, d.qpos)
+
+
 # ------------------------------------------------------------------------------------- JointSpec
 
 
