@@ -164,12 +164,18 @@ def ref_rls(
     trace_max: float,
     *,
     expo: np.ndarray | None = None,
+    w0: np.ndarray | None = None,
+    fault: str | None = None,
 ) -> np.ndarray:
-    """Plain numpy RLS predictor per column (eq. (13)-(17)); RW-RLS (eq. (21)) when ``expo`` is given."""
+    """Plain numpy RLS predictor per column (eq. (13)-(17)); RW-RLS (eq. (21)) when ``expo`` is given.
+
+    ``fault``: ``"flip_sign"`` (w -= k e), ``"no_update"`` (weights frozen), ``"swap_axes"`` (outputs
+    of axes 0 and 1 exchanged), ``"delay"`` (output one sample late).
+    """
     n, na = data.shape
     out = np.empty_like(data)
     for a in range(na):
-        w = np.full(order, 1.0 / order)
+        w = np.full(order, 1.0 / order) if w0 is None else np.array(w0, dtype=float)
         p = p0 * np.eye(order)
         x = np.full(order, data[0, a])
         errs: list[float] = []
@@ -184,13 +190,18 @@ def ref_rls(
                 e = float(v @ np.array(errs) / v.sum())
             px = p @ x
             kgain = px / (lam + x @ px)
-            w = w + kgain * e
+            if fault != "no_update":
+                w = w + (-kgain if fault == "flip_sign" else kgain) * e
             p = (p - np.outer(kgain, x @ p)) / lam
             p = 0.5 * (p + p.T)
             if np.trace(p) > trace_max:
                 p *= trace_max / np.trace(p)
             out[k, a] = y
             x = np.concatenate([[d], x[:-1]])
+    if fault == "swap_axes":
+        out = out[:, [1, 0, *range(2, na)]]
+    if fault == "delay":
+        out = np.r_[out[:1], out[:-1]]
     return out
 
 
