@@ -261,6 +261,10 @@ class SensorModel:
             return None
         return np.eye(3) + np.diag(np.asarray(self.scale_factor_ppm) * 1e-6) + np.asarray(self.cross_axis)
 
+    def white_sigma(self, output_rate_hz: float) -> FloatArray:
+        """Per-sample white-noise standard deviation ``N sqrt(f_out)`` (u), e.g. for eq. (11)'s beta."""
+        return np.asarray(self.noise_density) * math.sqrt(output_rate_hz)
+
     @property
     def is_ideal(self) -> bool:
         """True when the sensor adds no error at all (output = truth at the output instants)."""

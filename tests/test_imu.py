@@ -365,6 +365,7 @@ def test_white_noise_sigma_and_adev_at_1s() -> None:
     model = ImuModel(gyro=sensor, accel=sensor, output_rate_hz=rate)
     out = simulate_imu(model, gyro, accel, rate, _rng(11))
     np.testing.assert_allclose(out.gyro.std(axis=0), n_d * math.sqrt(rate), rtol=0.01)
+    np.testing.assert_allclose(sensor.white_sigma(rate), n_d * math.sqrt(rate), rtol=1e-15)
     for i in range(3):
         assert _oadev(out.gyro[:, i], rate, [1.0])[0] == pytest.approx(n_d[i], rel=0.03)
         assert _oadev(out.accel[:, i] - G0 * (i == 2), rate, [1.0])[0] == pytest.approx(n_d[i], rel=0.03)
