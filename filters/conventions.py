@@ -99,7 +99,7 @@ def quat_to_euler(q: ArrayLike) -> FloatArray:
 
 
 def euler_to_dcm(euler: ArrayLike) -> FloatArray:
-    """``C_b^n = Rz(heading) Rx(pitch) Ry(roll)`` (paper eq. (6), erratum 4.1) from ``[roll, pitch, heading]``."""
+    """``C_b^n = Rz(heading) Rx(pitch) Ry(roll)`` (eq. (6), erratum 4.1) from ``[roll, pitch, heading]``."""
     return euler_to_rotation(euler).as_matrix()
 
 

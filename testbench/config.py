@@ -9,6 +9,7 @@ validation, so they are checked the same way, and the effective table is what a 
 from __future__ import annotations
 
 import copy
+import dataclasses
 import json
 import tomllib
 from collections.abc import Mapping
@@ -51,6 +52,8 @@ class ExperimentConfig:
         One reference profile per joint (``main``, ``pitch``).
     table : dict
         The effective config table (after overrides), as recorded in the MCAP metadata.
+    source_text : str
+        The TOML file as written (empty when built from a table), attached to the MCAP.
     """
 
     name: str
@@ -63,6 +66,7 @@ class ExperimentConfig:
     imu: ImuModel
     motion: dict[str, Profile]
     table: dict[str, Any] = field(repr=False)
+    source_text: str = field(default="", repr=False)
 
     @property
     def output_rate_hz(self) -> float:
@@ -190,4 +194,5 @@ def load_config(
     """Read, override and validate an experiment TOML file."""
     p = Path(path)
     table = apply_overrides(read_toml(p), duration_s=duration_s, seed=seed, imu_preset=imu_preset)
-    return config_from_table(table, base_dir=p.parent, default_name=p.stem)
+    config = config_from_table(table, base_dir=p.parent, default_name=p.stem)
+    return dataclasses.replace(config, source_text=p.read_text(encoding="utf-8"))

@@ -15,7 +15,9 @@ def _shipped(dirname: str, marker: str) -> Path:
     installed = Path(str(resources.files(f"testbench.{dirname}")))
     if (installed / marker).is_file():
         return installed
-    raise FileNotFoundError(f"cannot find the shipped {dirname}/ directory (looked in {local} and {installed})")
+    raise FileNotFoundError(
+        f"cannot find the shipped {dirname}/ directory (looked in {local} and {installed})"
+    )
 
 
 def models_dir() -> Path:
@@ -34,7 +36,7 @@ def default_model_path() -> Path:
 
 
 def resolve_experiment(path: str | Path) -> Path:
-    """Return ``path`` if it exists, else the shipped experiment of that name (``swing`` or ``swing.toml``)."""
+    """Return ``path`` if it exists, else the shipped experiment of that name (``swing``, ``swing.toml``)."""
     p = Path(path)
     if p.is_file():
         return p

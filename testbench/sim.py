@@ -13,9 +13,10 @@ rate (``gyro``), specific force (``accelerometer``), joint angles and rates -- f
 Servo commands
 --------------
 The actuators are position servos with velocity feedback, ``tau = kp (u - q) - kv qdot``. Sending
-``u = q_ref + (kv/kp) qdot_ref + (I/kp) qddot_ref`` turns that into PD tracking with velocity and
-inertia feed-forward, so a moving reference is followed without the ``kv qdot / kp`` lag. Whatever the
-servo then does is the truth: the recording keeps both what the table did and the reference.
+``u = q_ref + ((kv + c)/kp) qdot_ref + ((I + dt (kv + c)/2)/kp) qddot_ref`` (``JointSpec.control``:
+velocity, damping and inertia feed-forward) turns that into PD tracking, so a moving reference is
+followed without the ``kv qdot / kp`` lag. Whatever the servo then does is the truth: the recording
+keeps both what the table did and the reference.
 """
 
 from __future__ import annotations
@@ -93,12 +94,10 @@ def reference_trajectory(
 
 
 def servo_controls(table: Turntable, angle: FloatArray, rate: FloatArray, accel: FloatArray) -> FloatArray:
-    """Actuator controls ``u = q_ref + (kv/kp) qdot_ref + (I/kp) qddot_ref`` per joint (see module doc)."""
-    ctrl = np.empty_like(angle)
-    for k, j in enumerate(JOINTS):
-        spec = table.joints[j]
-        ctrl[:, k] = angle[:, k] + (spec.kv / spec.kp) * rate[:, k] + (spec.inertia / spec.kp) * accel[:, k]
-    return ctrl
+    """Actuator controls per joint: the feed-forward servo command of :meth:`JointSpec.control`."""
+    return np.stack(
+        [table.joints[j].control(angle[:, k], rate[:, k], accel[:, k]) for k, j in enumerate(JOINTS)], axis=1
+    )
 
 
 def run_physics(
@@ -186,8 +185,18 @@ def run_metadata(config: ExperimentConfig) -> dict[str, str]:
             },
             sort_keys=True,
         ),
-        "complete": "true",
     }
+
+
+def run_attachments(config: ExperimentConfig, table: Turntable) -> dict[str, bytes]:
+    """Files a recording carries: the MJCF, the effective config (JSON) and the TOML as written."""
+    files = {
+        table.path.name: table.xml.encode("utf-8"),
+        "config.json": config.to_json().encode("utf-8"),
+    }
+    if config.source_text:
+        files[f"{config.name}.toml"] = config.source_text.encode("utf-8")
+    return files
 
 
 def simulate(
@@ -235,8 +244,5 @@ def simulate(
         gyro=imu.gyro,
         accel=imu.accel,
         metadata=run_metadata(config),
-        attachments={
-            table.path.name: table.xml.encode("utf-8"),
-            "config.json": config.to_json().encode("utf-8"),
-        },
+        attachments=run_attachments(config, table),
     )

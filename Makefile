@@ -1,0 +1,44 @@
+# Set-up and the two main jobs. Each target creates .venv and installs what it needs itself.
+PYTHON ?= python3
+VENV   ?= .venv
+BIN    := $(VENV)/bin
+OUT    ?= runs/paper
+
+.PHONY: reproduce test test-slow test-all lint js clean
+
+$(BIN)/testbench: pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	@touch $@
+
+# Independent MCAP reader (@mcap/core, the one Foxglove uses) and the official Foxglove schemas.
+tests/js/node_modules/.package-lock.json: tests/js/package-lock.json
+	npm ci --prefix tests/js --no-audit --no-fund --loglevel=error
+
+js: tests/js/node_modules/.package-lock.json
+
+## The main job: simulate the paper's static and swing experiments into $(OUT)/.
+reproduce: $(BIN)/testbench
+	@mkdir -p $(OUT)
+	$(BIN)/testbench simulate experiments/static.toml --out $(OUT)/static.mcap --force
+	$(BIN)/testbench simulate experiments/swing.toml --out $(OUT)/swing.mcap --force
+	$(BIN)/testbench info $(OUT)/static.mcap
+	$(BIN)/testbench info $(OUT)/swing.mcap
+
+## The test suite (quick tier; a few minutes on 2 cores).
+test: $(BIN)/testbench js
+	$(BIN)/python -m pytest -q -m "not slow"
+
+## The long tier (CI runs it too).
+test-slow: $(BIN)/testbench js
+	$(BIN)/python -m pytest -q -m slow; rc=$$?; [ $$rc -eq 0 ] || [ $$rc -eq 5 ]
+
+test-all: test test-slow
+
+lint: $(BIN)/testbench
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+
+clean:
+	rm -rf $(VENV) tests/js/node_modules runs

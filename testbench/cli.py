@@ -1,0 +1,159 @@
+"""The ``testbench`` command line (design.md section 6b).
+
+Exit codes: 0 ok, 2 bad input (config, arguments, unreadable or foreign files), 1 failure.
+Every error is one line on stderr, ``testbench: error: <what>``; no traceback unless
+``TESTBENCH_DEBUG=1`` is set.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from testbench.errors import TestbenchError
+
+
+class _Progress:
+    """A one-line progress bar with ETA on stderr, drawn only when stderr is a terminal."""
+
+    def __init__(self, label: str) -> None:
+        self.label = label
+        self.start = time.monotonic()
+        self.enabled = sys.stderr.isatty()
+        self.last = 0.0
+
+    def __call__(self, done: int, total: int) -> None:
+        if not self.enabled:
+            return
+        now = time.monotonic()
+        if done < total and now - self.last < 0.1:
+            return
+        self.last = now
+        frac = done / total if total else 1.0
+        elapsed = now - self.start
+        eta = elapsed * (1.0 - frac) / frac if frac > 0 else 0.0
+        bar = "#" * int(30 * frac)
+        sys.stderr.write(f"\r{self.label} [{bar:<30}] {100 * frac:5.1f}%  ETA {eta:5.1f} s")
+        if done >= total:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+
+def _progress(label: str) -> Callable[[int, int], None]:
+    return _Progress(label)
+
+
+def _check_output(path: Path, force: bool) -> None:
+    if path.exists() and not force:
+        raise TestbenchError(f"{path}: already exists (use --force to replace it)")
+    if not path.parent.is_dir():
+        raise TestbenchError(f"{path.parent}: output directory does not exist")
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    """``testbench simulate CONFIG --out FILE.mcap``: truth and IMU data of one experiment."""
+    from testbench.config import load_config
+    from testbench.mcap_io import write_recording_file
+    from testbench.paths import resolve_experiment
+    from testbench.sim import load_model_for, simulate
+
+    out = Path(args.out)
+    config = load_config(
+        resolve_experiment(args.config), duration_s=args.duration, seed=args.seed, imu_preset=args.imu
+    )
+    _check_output(out, args.force)
+    table = load_model_for(config)
+    rec = simulate(config, table=table, progress=_progress(f"simulate {config.name}"))
+    write_recording_file(out, rec, table.frames(), force=args.force)
+    print(
+        f"{out}: {config.name}, {len(rec)} samples at {config.output_rate_hz:g} Hz "
+        f"({config.duration_s:g} s), imu={config.imu.name}, seed={config.seed}"
+    )
+    return 0
+
+
+def cmd_info(args: argparse.Namespace) -> int:
+    """``testbench info FILE.mcap``: channels, counts, duration, metadata."""
+    if args.presets:
+        from testbench.imu import PRESETS, get_preset
+
+        for name in PRESETS:
+            model = get_preset(name)
+            print(f"{name}: output {model.output_rate_hz:g} Hz")
+        return 0
+    if args.file is None:
+        raise TestbenchError("info: give an MCAP file (or --presets)")
+    from testbench.mcap_io import file_summary
+
+    path = Path(args.file)
+    summary = file_summary(path)
+    print(f"file: {path} ({summary['size_bytes']} bytes, CRCs checked)")
+    complete = {True: "yes", False: "NO (interrupted or failed run)", None: "unknown"}[summary["complete"]]
+    print(f"complete: {complete}")
+    print(f"messages: {summary['message_count']}")
+    if summary["start_ns"] is not None:
+        print(f"time: {summary['start_ns'] * 1e-9:.3f} .. {summary['end_ns'] * 1e-9:.3f} s")
+    print("channels:")
+    for ch in summary["channels"]:
+        print(f"  {ch['topic']:<24} {ch['schema']:<26} {ch['count']:>8} messages")
+    for name, record in summary["metadata"].items():
+        print(f"metadata {name}:")
+        for k, v in record.items():
+            text = v if len(v) <= 160 else v[:157] + "..."
+            print(f"  {k}: {text}")
+    for att in summary["attachments"]:
+        print(f"attachment: {att['name']} ({att['media_type']}, {att['size_bytes']} bytes)")
+    return 0
+
+
+def _add_run_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("config", help="experiment TOML (a path, or the name of a shipped experiment)")
+    p.add_argument("--out", required=True, help="output file")
+    p.add_argument("--duration", type=float, help="override experiment.duration_s (s)")
+    p.add_argument("--seed", type=int, help="override experiment.seed")
+    p.add_argument("--imu", help="override imu.preset (e.g. ideal, paper-3dm-e10a)")
+    p.add_argument("--force", action="store_true", help="replace an existing output")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of every subcommand."""
+    parser = argparse.ArgumentParser(
+        prog="testbench",
+        description="MuJoCo two-axis turntable testbench for MEMS attitude estimation (Chen et al. 2019).",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    p = sub.add_parser("simulate", help="simulate one experiment: truth + IMU data to one MCAP file")
+    _add_run_options(p)
+    p.set_defaults(func=cmd_simulate)
+    p = sub.add_parser("info", help="channels, counts, duration and metadata of an MCAP file")
+    p.add_argument("file", nargs="?", help="MCAP file written by testbench")
+    p.add_argument("--presets", action="store_true", help="list the IMU presets instead")
+    p.set_defaults(func=cmd_info)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``testbench`` console script."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args))
+    except TestbenchError as exc:
+        print(f"testbench: error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print("testbench: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # a bug or an environment failure: one line, exit 1
+        if os.environ.get("TESTBENCH_DEBUG"):
+            raise
+        print(f"testbench: failure: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
