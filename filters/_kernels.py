@@ -185,14 +185,14 @@ def pi_loop(
 
 # --------------------------------------------------------------------------- RLS / RW-RLS
 @njit(cache=True, inline="always")
-def _rls_axis(d, w, p, x, ewin, count, head, v, lam, trace_max, random_weighted, px):
+def _rls_axis(d, w, p, x, ewin, count, head, v, lam, inv_lam, trace_max, random_weighted, px):
     """One sample of eq. (13)-(17) (eq. (21) if ``random_weighted``) for one axis, in place.
 
-    ``x`` is the regressor (the last M measured samples, newest first), ``w`` the weights, ``p``
-    the M x M covariance (exactly symmetric), ``ewin`` the circular window of a-priori errors
-    (``head``: slot of this sample's error, ``count``: filled slots including it), ``v`` this
-    sample's raw exponential draws (Dirichlet(1,...,1) after normalisation), ``px`` scratch (M,).
-    Returns ``y(n)``.
+    ``x`` is the regressor (the last M measured samples, newest first; shifted here after the
+    update), ``w`` the weights, ``p`` the M x M covariance (exactly symmetric), ``ewin`` the circular
+    window of a-priori errors (``head``: slot of this sample's error, ``count``: filled slots
+    including it), ``v`` this sample's raw exponential draws (Dirichlet(1,...,1) after
+    normalisation), ``px`` scratch (M,). Returns ``y(n)``.
     """
     m = w.shape[0]
     # eq. (13): output y(n) = w^T(n-1) x(n); eq. (15): a-priori error e(n) = d(n) - y(n).
@@ -227,15 +227,16 @@ def _rls_axis(d, w, p, x, ewin, count, head, v, lam, trace_max, random_weighted,
         quad += x[i] * acc
     inv_den = 1.0 / (lam + quad)
     # eq. (16): w(n) = w(n-1) + k(n) e(n)   (e* of eq. (21) for RW-RLS).
+    ke = inv_den * e_used
     for i in range(m):
-        w[i] += px[i] * inv_den * e_used
+        w[i] += px[i] * ke
     # eq. (17), corrected (erratum 4.5): P(n) = (P - k x^T P) / lambda = (P - Px (Px)^T / den) / lambda,
     # written from the upper triangle and mirrored, so P stays exactly symmetric.
-    inv_lam = 1.0 / lam
     tr = 0.0
     for i in range(m):
+        pxi = px[i] * inv_den
         for j in range(i, m):
-            val = (p[i, j] - px[i] * px[j] * inv_den) * inv_lam
+            val = (p[i, j] - pxi * px[j]) * inv_lam
             p[i, j] = val
             p[j, i] = val
         tr += p[i, i]
@@ -246,46 +247,50 @@ def _rls_axis(d, w, p, x, ewin, count, head, v, lam, trace_max, random_weighted,
         for i in range(m):
             for j in range(m):
                 p[i, j] *= scale
+    # The current measurement becomes the newest past sample of the regressor.
+    for i in range(m - 1, 0, -1):
+        x[i] = x[i - 1]
+    x[0] = d
     return y
 
 
-@njit(cache=True)
-def rls_step(d, w, p, x, ewin, counters, v, lam, trace_max, random_weighted, px, out, k):
-    """One multi-axis sample ``d`` (n_axes,); writes ``y`` into ``out[k]``; state arrays in place.
-
-    ``counters = [n_seen, head]``. On the very first sample the regressor is pre-filled with that
-    sample (the paper's initial ``x(0)``), so the output starts at the first measurement.
-    """
-    n_axes = w.shape[0]
-    m = w.shape[1]
-    nwin = ewin.shape[1]
-    if counters[0] == 0:
-        for a in range(n_axes):
-            for i in range(m):
-                x[a, i] = d[a]
-    head = counters[1] + 1
-    if head >= nwin:
-        head = 0
-    count = counters[0] + 1
+@njit(cache=True, inline="always")
+def _window_slot(n_seen, nwin):
+    """(head, count) of the error window for the sample that follows ``n_seen`` samples."""
+    head = n_seen % nwin
+    count = n_seen + 1
     if count > nwin:
         count = nwin
-    for a in range(n_axes):
-        out[k, a] = _rls_axis(
-            d[a], w[a], p[a], x[a], ewin[a], count, head, v, lam, trace_max, random_weighted, px
-        )
-        # Shift the regressor: the current measurement becomes the newest past sample.
-        for i in range(m - 1, 0, -1):
-            x[a, i] = x[a, i - 1]
-        x[a, 0] = d[a]
-    counters[0] += 1
-    counters[1] = head
+    return head, count
 
 
 @njit(cache=True)
 def rls_loop(data, w, p, x, ewin, counters, expo, lam, trace_max, random_weighted, out):
-    """Run :func:`rls_step` over ``data`` (n, n_axes). ``expo`` (n, N) holds each sample's
-    standard-exponential draws for eq. (21) (shape (n, 0) and unused for plain RLS)."""
+    """Run eq. (13)-(17)/(21) over ``data`` (n, n_axes) -> ``out``; state arrays updated in place.
+
+    Axis-outer loop (the axes are independent; they share only the per-sample draws ``expo``
+    (n, N), shape (n, 0) and unused for plain RLS). ``counters[0]`` counts samples seen. On the
+    very first sample the regressor is pre-filled with that sample (the paper's initial ``x(0)``),
+    so the output starts at the first measurement. :meth:`update` runs this loop with n = 1.
+    """
     n = data.shape[0]
-    px = np.empty(w.shape[1])
-    for k in range(n):
-        rls_step(data[k], w, p, x, ewin, counters, expo[k], lam, trace_max, random_weighted, px, out, k)
+    n_axes = w.shape[0]
+    m = w.shape[1]
+    nwin = ewin.shape[1]
+    n0 = counters[0]
+    inv_lam = 1.0 / lam
+    px = np.empty(m)
+    for a in range(n_axes):
+        wa = w[a]
+        pa = p[a]
+        xa = x[a]
+        ea = ewin[a]
+        for k in range(n):
+            if n0 + k == 0:
+                for i in range(m):
+                    xa[i] = data[0, a]
+            head, count = _window_slot(n0 + k, nwin)
+            out[k, a] = _rls_axis(
+                data[k, a], wa, pa, xa, ea, count, head, expo[k], lam, inv_lam, trace_max, random_weighted, px
+            )
+    counters[0] = n0 + n

@@ -112,8 +112,7 @@ class RLSDenoiser:
         self._p = np.empty((na, m, m))
         self._x = np.empty((na, m))
         self._ewin = np.empty((na, self._window))
-        self._counters = np.empty(2, dtype=np.int64)
-        self._px = np.empty(m)
+        self._counters = np.zeros(1, dtype=np.int64)
         self._out1 = np.empty((1, na))
         self._no_draws = np.empty((1, 0))
 
@@ -124,7 +123,6 @@ class RLSDenoiser:
         self._x[:] = 0.0
         self._ewin[:] = 0.0
         self._counters[0] = 0
-        self._counters[1] = self._window - 1
 
     # ------------------------------------------------------------------ state
     @property
@@ -167,14 +165,14 @@ class RLSDenoiser:
         d = np.asarray(sample, dtype=np.float64)
         if d.shape != (self._n_axes,):
             raise ValueError(f"sample must have shape ({self._n_axes},), got {d.shape}")
-        _kernels.rls_step(
-            d, self._w, self._p, self._x, self._ewin, self._counters, self._draw_one(), self._lam,
-            self._trace_max, self._random_weighted, self._px, self._out1, 0,
+        _kernels.rls_loop(
+            d.reshape(1, -1), self._w, self._p, self._x, self._ewin, self._counters, self._draw_one(),
+            self._lam, self._trace_max, self._random_weighted, self._out1,
         )  # fmt: skip
         return self._out1[0].copy()
 
     def _draw_one(self) -> np.ndarray:
-        return self._no_draws[0]
+        return self._no_draws
 
     def run(self, data: ArrayLike) -> FloatArray:
         """Denoise a batch (N, n_axes) -> (N, n_axes); continues from the current state.
@@ -267,12 +265,12 @@ class RandomWeightedRLSDenoiser(RLSDenoiser):
     @property
     def error_window(self) -> FloatArray:
         """The last ``N`` a-priori errors per axis, newest first (n_axes, N); zeros not yet filled."""
-        head = int(self._counters[1])
+        head = (int(self._counters[0]) - 1) % self._nwin
         idx = (head - np.arange(self._nwin)) % self._nwin
         return self._ewin[:, idx].copy()
 
     def _draw_one(self) -> np.ndarray:
-        return self._rng.standard_exponential(self._nwin)
+        return self._rng.standard_exponential((1, self._nwin))
 
     def _draw_block(self, n: int) -> np.ndarray:
         return self._rng.standard_exponential((n, self._nwin))
