@@ -53,9 +53,7 @@ def test_euler_to_dcm_is_rz_rx_ry_and_eq6(e: tuple[float, float, float]) -> None
     c = cv.euler_to_dcm([roll, pitch, heading])
     np.testing.assert_allclose(c, rz(heading) @ rx(pitch) @ ry(roll), atol=1e-12)
     np.testing.assert_allclose(c, paper_eq6(roll, pitch, heading), atol=1e-12)
-    np.testing.assert_allclose(
-        c, Rotation.from_euler("ZXY", [heading, pitch, roll]).as_matrix(), atol=1e-12
-    )
+    np.testing.assert_allclose(c, Rotation.from_euler("ZXY", [heading, pitch, roll]).as_matrix(), atol=1e-12)
 
 
 @settings(max_examples=60, deadline=None)

@@ -27,9 +27,7 @@ quat = st.tuples(*[st.floats(-1.0, 1.0)] * 4).filter(lambda q: np.linalg.norm(q)
 def test_omega_matrix_is_right_product(q: tuple, w: tuple) -> None:
     """eq. (5): M'(w) q = q ⊗ [0, w] (conventions.quat_multiply)."""
     q = np.asarray(q)
-    np.testing.assert_allclose(
-        filters.omega_matrix(w) @ q, cv.quat_multiply(q, np.r_[0.0, w]), atol=1e-12
-    )
+    np.testing.assert_allclose(filters.omega_matrix(w) @ q, cv.quat_multiply(q, np.r_[0.0, w]), atol=1e-12)
     np.testing.assert_allclose(
         filters.quat_derivative(q, w), 0.5 * cv.quat_multiply(q, np.r_[0.0, w]), atol=1e-12
     )
