@@ -3,18 +3,20 @@
 Both filters are the Mahony explicit complementary filter in quaternion form and share one compiled
 step (:func:`filters._kernels.pi_step`) and one batch loop; they differ only in how ``kp`` is set.
 
-Per sample ``k`` (``dt_k`` = step ending at sample ``k``):
+Per sample ``k`` (``dt_k`` = step ending at sample ``k``), predictor-corrector form:
 
-1. ``alpha = | |a|/g - 1 |`` (eq. (10), units of g);
-2. ``kp``: fixed (CF) or rules 1-3 of section 3.2 (ACF, see :func:`adaptive_gain`);
-3. error ``e = a/|a| x v``, ``v = C_n^b (0, 0, 1)`` the predicted gravity direction in b;
-4. PI correction: ``b <- b - ki e dt``; ``w = w_gyro - b + kp e``;
-5. ``q <- q ⊗ exp([0, w dt / 2])``, renormalised (eq. (4)-(5), :mod:`filters.kinematics`).
+1. prior: ``q- = q_{k-1} ⊗ exp([0, (w_gyro - b) dt / 2])`` (eq. (4)-(5), exact exponential map);
+2. ``alpha = | |a|/g - 1 |`` (eq. (10), units of g); ``kp`` fixed (CF) or from rules 1-3 of
+   section 3.2 (ACF, :func:`adaptive_gain`);
+3. error ``e = a/|a| x v(q-)``: measured x predicted gravity direction, ``v = C_n^b (0, 0, 1)``;
+4. PI correction: ``b <- b - ki e dt``; posterior ``q = q- ⊗ exp([0, (kp + ki dt) e dt / 2])``,
+   renormalised -- to first order the Mahony rate ``w_gyro - b + kp e`` applied over the step.
 
-Steps 3-5 are done predictor-corrector style: the gyro-only prior ``q-`` for ``t_k`` is computed
-first and the accelerometer at ``t_k`` is compared with it; the explicit form of most libraries
-(e.g. ahrs ``Mahony``) compares it with ``q_{k-1}`` and so lags by one sample (0.25 deg at 5 deg/s
-and 20 Hz). See :func:`filters._kernels.pi_step`.
+The accelerometer at ``t_k`` is thus compared with the attitude predicted *for* ``t_k``. The
+explicit form of most libraries (e.g. ahrs ``Mahony``) compares it with ``q_{k-1}`` and so lags by
+one sample: on the paper's swing (5 deg/s, 20 Hz) that alone costs 0.25 deg of roll
+(``tests/test_filters_complementary.py`` injects it as the ``lagged`` fault).
+See :func:`filters._kernels.pi_step`.
 
 Linearised per tilt axis, the loop is eq. (8)-(9): the accelerometer tilt passes through
 ``F1(s) = (kp s + ki) / (s^2 + kp s + ki)`` and the gyro-integrated tilt through
@@ -273,8 +275,11 @@ class _PIComplementaryFilter:
         dt : float
             Step ending at this sample (s); ignored for the initialising sample.
         """
-        gx, gy, gz = gyro
-        ax, ay, az = accel
+        try:
+            gx, gy, gz = gyro
+            ax, ay, az = accel
+        except (TypeError, ValueError):
+            raise ValueError("gyro and accel must each have 3 elements") from None
         h = float(dt)
         if not h > 0.0 or h == math.inf:
             raise ValueError(f"dt must be finite and > 0 (seconds), got {dt!r}")

@@ -393,6 +393,7 @@ def test_zero_norm_accel_sample_skips_correction() -> None:
         (lambda: filters.ComplementaryFilter().run(np.zeros((5, 3)), np.ones((5, 3)), [1] * 4), ValueError),
         (lambda: filters.ComplementaryFilter().run(np.zeros((5, 3)), np.zeros((5, 3)), 0.1), ValueError),
         (lambda: filters.ComplementaryFilter().update([0, 0, 0], [0, 0, 1], 0.0), ValueError),
+        (lambda: filters.ComplementaryFilter().update([0, 0], [0, 0, 1], 0.1), ValueError),
     ],
 )
 def test_parameter_validation(call, exc) -> None:  # noqa: ANN001

@@ -108,6 +108,15 @@ def test_rwrls_equals_numpy_reference() -> None:
     assert den.error_window.shape == (3, 10)
 
 
+def test_rwrls_lowers_noise_of_a_constant() -> None:
+    """eq. (21) in eq. (16): RW-RLS still averages the noise, though less than RLS in this reading."""
+    data = _constant()
+    rw = _ratio(filters.RandomWeightedRLSDenoiser(4, 0.999, window=20, seed=1).run(data), data)
+    rls = _ratio(filters.RLSDenoiser(4, 0.999).run(data), data)
+    assert np.all(rw < 0.8), rw
+    assert np.all(rls < rw)  # recorded finding: the stale windowed error adds weight jitter
+
+
 def test_rwrls_window_one_is_rls() -> None:
     data = _constant(2000)
     np.testing.assert_allclose(
