@@ -19,13 +19,14 @@ from typing import Any
 
 from filters.conventions import STANDARD_GRAVITY
 from testbench.errors import ConfigError
+from testbench.estimators import EstimationConfig, estimation_from_config
 from testbench.imu import ImuModel, imu_model_from_config
 from testbench.motion import Profile, profile_from_config
 from testbench.paths import models_dir
 from testbench.recording import JOINTS
 from testbench.validate import REQUIRED, integer, number, string, take_keys
 
-TOP_LEVEL = ("experiment", "simulation", "imu", "motion")
+TOP_LEVEL = ("experiment", "simulation", "imu", "motion", "denoisers", "estimators", "scoring")
 
 
 @dataclass(frozen=True)
@@ -50,6 +51,8 @@ class ExperimentConfig:
         IMU error model (preset plus overrides).
     motion : dict of str to Profile
         One reference profile per joint (``main``, ``pitch``).
+    estimation : EstimationConfig
+        Denoisers, attitude estimators and scoring settings (:mod:`testbench.estimators`).
     table : dict
         The effective config table (after overrides), as recorded in the MCAP metadata.
     source_text : str
@@ -65,6 +68,7 @@ class ExperimentConfig:
     model_path: Path
     imu: ImuModel
     motion: dict[str, Profile]
+    estimation: EstimationConfig
     table: dict[str, Any] = field(repr=False)
     source_text: str = field(default="", repr=False)
 
@@ -170,6 +174,9 @@ def config_from_table(
         raise ConfigError("experiment.duration_s", f"{duration:g} s gives fewer than 2 IMU samples")
     motion_table = take_keys(top["motion"], {j: {} for j in JOINTS}, "motion")
     motion = {j: profile_from_config(motion_table[j], f"motion.{j}", base_dir) for j in JOINTS}
+    estimation = estimation_from_config(
+        top, imu, denoisers_given="denoisers" in table, estimators_given="estimators" in table
+    )
     return ExperimentConfig(
         name=string(exp["name"], "experiment.name"),
         description=string(exp["description"], "experiment.description"),
@@ -180,6 +187,7 @@ def config_from_table(
         model_path=_resolve_model(string(sim["model"], "simulation.model"), base_dir),
         imu=imu,
         motion=motion,
+        estimation=estimation,
         table=copy.deepcopy(dict(table)),
     )
 
