@@ -17,6 +17,7 @@ realistic noise + bias          (t > 10 s)                          acceleromete
                                                                     correction / integral, gyro x<->y,
                                                                     gyro sign
 swing, noise-free               max error < 1e-6 deg                gyro one sample late, lagged accel
+agreement with ahrs 0.4.0       ahrs == lagged reference < 1e-4 deg (cross-check of frames and signs)
 high acceleration (ACF)         max tilt error < 0.15 deg           CF (no adaptation) errs > 5 deg
 ==============================  ==================================  ======================================
 """
@@ -210,6 +211,22 @@ def test_zero_gyro_trap_in_ahrs() -> None:
     d = static(duration=5.0, euler0=np.deg2rad([10.0, -5.0, 0.0]))
     m = ahrs.filters.Mahony(gyr=np.zeros_like(d.gyro), acc=d.accel, frequency=20.0, q0=[1.0, 0, 0, 0])
     np.testing.assert_allclose(m.Q[-1], [1, 0, 0, 0])  # never moves: the trap our test guards against
+
+
+def test_agrees_with_ahrs_mahony(swing_data) -> None:  # noqa: ANN001
+    """Independent check of frames, signs and gains: ahrs 0.4.0 Mahony equals our reference with the
+    explicit (lagged) error form; it lags by one sample and so fails the swing bound ours meets."""
+    ahrs = pytest.importorskip("ahrs")
+    d = swing_data
+    kp, ki = filters.KP_MAX, filters.KI_DEFAULT
+    m = ahrs.filters.Mahony(gyr=d.gyro, acc=d.accel, frequency=1.0 / d.dt, k_P=kp, k_I=ki, q0=d.q_true[0])
+    lagged, _, _ = ref_pi_filter(d.gyro, d.accel, d.dt, kp, ki, q0=d.q_true[0], fault="lagged")
+    e_ahrs = cv.quat_to_euler(m.Q)
+    assert tilt_err_deg(e_ahrs, cv.quat_to_euler(lagged)).max() < 1e-4
+    late = d.t > 10.0
+    assert rmse_deg(e_ahrs[late], d.euler_true[late])[0] > SWING_BOUND_DEG * 1.5
+    ours = run_cf(d.gyro, d.accel, d.dt, d.q_true[0])
+    assert rmse_deg(ours[late], d.euler_true[late])[0] < SWING_BOUND_DEG
 
 
 def _high_accel_data():  # noqa: ANN202
