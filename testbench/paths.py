@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from importlib import resources
 from pathlib import Path
 
 _CHECKOUT = Path(__file__).resolve().parent.parent
@@ -12,7 +11,7 @@ def _shipped(dirname: str, marker: str) -> Path:
     local = _CHECKOUT / dirname
     if (local / marker).is_file():
         return local
-    installed = Path(str(resources.files(f"testbench.{dirname}")))
+    installed = Path(__file__).resolve().parent / dirname  # testbench/models in an installed wheel
     if (installed / marker).is_file():
         return installed
     raise FileNotFoundError(
