@@ -204,3 +204,60 @@ def load_config(
     table = apply_overrides(read_toml(p), duration_s=duration_s, seed=seed, imu_preset=imu_preset)
     config = config_from_table(table, base_dir=p.parent, default_name=p.stem)
     return dataclasses.replace(config, source_text=p.read_text(encoding="utf-8"))
+
+
+@dataclass(frozen=True)
+class Suite:
+    """What ``testbench run`` runs: one or more experiments and the paper's reference values.
+
+    A suite file has only a ``[run]`` table (``experiments/paper.toml``)::
+
+        [run]
+        name = "paper"
+        experiments = ["static.toml", "swing.toml"]   # relative to this file
+        reference = "paper_reference.toml"            # optional: the paper's Tables 2-5
+
+    Any other experiment file is a suite of one.
+    """
+
+    name: str
+    experiments: tuple[ExperimentConfig, ...]
+    reference_path: Path | None = None
+
+
+def load_suite(
+    path: str | Path,
+    *,
+    duration_s: float | None = None,
+    seed: int | None = None,
+    imu_preset: str | None = None,
+) -> Suite:
+    """Read a suite (or a single experiment) file; overrides apply to every experiment."""
+    p = Path(path)
+    table = read_toml(p)
+    overrides = {"duration_s": duration_s, "seed": seed, "imu_preset": imu_preset}
+    if "run" not in table:
+        return Suite(p.stem, (load_config(p, **overrides),))
+    top = take_keys(table, {"run": REQUIRED}, "")
+    run = take_keys(top["run"], {"name": p.stem, "experiments": REQUIRED, "reference": ""}, "run")
+    files = run["experiments"]
+    if not isinstance(files, list) or not files:
+        raise ConfigError("run.experiments", "expected a non-empty list of experiment files")
+    experiments = []
+    for i, f in enumerate(files):
+        sub = p.parent / string(f, f"run.experiments[{i}]")
+        if not sub.is_file():
+            raise ConfigError(f"run.experiments[{i}]", f"experiment file {f!r} not found")
+        try:
+            experiments.append(load_config(sub, **overrides))
+        except ConfigError as exc:
+            raise ConfigError(f"{sub.name}: {exc.key}" if exc.key else sub.name, exc.problem) from None
+    names = [e.name for e in experiments]
+    if len(set(names)) != len(names):
+        raise ConfigError("run.experiments", f"experiment names must differ, got {names}")
+    reference = None
+    if run["reference"]:
+        reference = p.parent / string(run["reference"], "run.reference")
+        if not reference.is_file():
+            raise ConfigError("run.reference", f"reference file {run['reference']!r} not found")
+    return Suite(string(run["name"], "run.name"), tuple(experiments), reference)

@@ -1,0 +1,90 @@
+"""Estimator-chain configuration and running (testbench side of the filters)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from filters import KI_DEFAULT, KP_MAX
+from testbench.config import config_from_table, load_config
+from testbench.errors import ConfigError
+from testbench.estimators import DEFAULT_ESTIMATORS, run_estimators
+from testbench.sim import rng_for, simulate
+
+
+def cfg(**sections):
+    table = {"experiment": {"duration_s": 5.0, "seed": 2}, "motion": {"main": {"profile": "swing"}}}
+    table.update(sections)
+    return config_from_table(table)
+
+
+def test_defaults_are_the_papers_chains():
+    est = cfg().estimation
+    assert list(est.denoisers) == ["rls", "rwrls"]
+    assert list(est.estimators) == list(DEFAULT_ESTIMATORS)
+    assert est.estimators["rwrls_acf"].gyro == "rwrls" and est.estimators["rwrls_acf"].filter == "acf"
+    assert est.estimators["cf"].kp == KP_MAX and est.estimators["cf"].ki == KI_DEFAULT
+    # beta of the ACF comes from the IMU model's accelerometer white noise per sample
+    c = cfg()
+    sigma = c.imu.accel.white_sigma(c.imu.output_rate_hz)
+    np.testing.assert_array_equal(est.estimators["acf"].accel_noise_std, sigma)
+
+
+def test_shipped_experiments_spell_out_the_defaults():
+    for name in ("static", "swing"):
+        shipped = load_config(f"experiments/{name}.toml").estimation
+        default = cfg().estimation
+        assert shipped.estimators.keys() == default.estimators.keys()
+        for k in shipped.estimators:
+            a, b = shipped.estimators[k], default.estimators[k]
+            assert (a.filter, a.gyro, a.h) == (b.filter, b.gyro, b.h)
+            assert a.kp == pytest.approx(b.kp, rel=1e-5) and a.ki == pytest.approx(b.ki, rel=1e-5)
+        assert shipped.denoisers == default.denoisers
+
+
+@pytest.mark.parametrize(
+    "sections, key",
+    [
+        ({"estimators": {"cf": {"filter": "ekf"}}}, "estimators.cf.filter"),
+        ({"estimators": {"cf": {"filter": "cf", "gyro": "wavelet"}}}, "estimators.cf.gyro"),
+        ({"estimators": {"cf": {"filter": "cf", "kpp": 1}}}, "estimators.cf.kpp"),
+        ({"estimators": {"cf": {"filter": "cf", "h": 0.2}}}, "estimators.cf.h"),
+        ({"estimators": {"a": {"kp": -1}}}, "estimators.a.kp"),
+        ({"estimators": {"Bad-Name": {}}}, "estimators.Bad-Name"),
+        ({"estimators": {"raw": {}}}, "estimators.raw"),
+        ({"estimators": {}}, "estimators"),
+        ({"denoisers": {"d": {"kind": "kalman"}}}, "denoisers.d.kind"),
+        ({"denoisers": {"d": {"kind": "rls", "window": 5}}}, "denoisers.d.window"),
+        ({"denoisers": {"d": {"kind": "rls", "forgetting": 1.5}}}, "denoisers.d"),
+        ({"denoisers": {"d": {"order": 0}}}, "denoisers.d"),
+        ({"scoring": {"warmup_s": -1}}, "scoring.warmup_s"),
+        ({"scoring": {"warm": 1}}, "scoring.warm"),
+    ],
+)
+def test_bad_estimator_config_names_the_key(sections, key):
+    with pytest.raises(ConfigError) as info:
+        cfg(**sections)
+    assert info.value.key == key
+
+
+def test_run_estimators_is_deterministic_and_feeds_each_filter_its_stream():
+    c = cfg()
+    rec = simulate(c)
+    a = run_estimators(c.estimation, rec, gravity=c.gravity, rng=rng_for(c.seed, "rwrls"))
+    b = run_estimators(c.estimation, rec, gravity=c.gravity, rng=rng_for(c.seed, "rwrls"))
+    for name in a.denoised:
+        np.testing.assert_array_equal(a.denoised[name], b.denoised[name])
+    for name in a.estimates:
+        np.testing.assert_array_equal(a.estimates[name].quaternion, b.estimates[name].quaternion)
+    # raw-fed and denoised-fed ACFs differ, and the raw-fed ACF equals a direct filters call
+    assert not np.array_equal(a.estimates["acf"].quaternion, a.estimates["rwrls_acf"].quaternion)
+    from filters import AdaptiveComplementaryFilter
+
+    spec = c.estimation.estimators["acf"]
+    direct = AdaptiveComplementaryFilter(spec.accel_noise_std, gravity=c.gravity).run(
+        rec.gyro, rec.accel, 0.05
+    )
+    np.testing.assert_array_equal(a.estimates["acf"].quaternion, direct.quaternion)
+    assert a.estimates["cf"].motion_class[1:].max() == -1  # the CF does not classify
+    assert set(np.unique(a.estimates["acf"].motion_class[1:])) <= {0, 1, 2}
+    assert np.all(np.isfinite(a.estimates["acf"].kp))
