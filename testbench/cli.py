@@ -76,6 +76,46 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_run(args: argparse.Namespace) -> int:
+    """``testbench run CONFIG --out DIR``: simulate, estimate, score; MCAP + report + figures."""
+    from testbench.config import load_suite
+    from testbench.paths import resolve_experiment
+    from testbench.runner import run_suite
+
+    suite = load_suite(
+        resolve_experiment(args.config), duration_s=args.duration, seed=args.seed, imu_preset=args.imu
+    )
+    out = Path(args.out)
+    outputs, timings = run_suite(suite, out, force=args.force, progress=_progress)
+    for o in outputs:
+        print(f"{o.mcap_path}: {o.config.name}, {len(o.run.recording)} samples, seed={o.config.seed}")
+    print(f"{out / 'report.md'}, {out / 'metrics.json'}, {out / 'figures'}/")
+    stages = ", ".join(f"{k} {v:.2f} s" for k, v in timings.seconds.items())
+    print(f"wall time {timings.total:.2f} s: {stages}")
+    return 0
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    """``testbench report FILE.mcap --out DIR``: metrics, tables and figures from the file alone."""
+    from testbench.runner import report_from_file
+
+    out = Path(args.out)
+    report_from_file(Path(args.file), out, force=args.force)
+    print(f"{out / 'report.md'}, {out / 'metrics.json'}, {out / 'figures'}/")
+    return 0
+
+
+def cmd_rerun(args: argparse.Namespace) -> int:
+    """``testbench rerun FILE.mcap --out NEW.mcap``: re-simulate from the embedded config and seed."""
+    from testbench.runner import rerun_file
+
+    out = Path(args.out)
+    _check_output(out, args.force)
+    rerun_file(Path(args.file), out, force=args.force)
+    print(f"{out}: re-simulated from {args.file}")
+    return 0
+
+
 def cmd_info(args: argparse.Namespace) -> int:
     """``testbench info FILE.mcap``: channels, counts, duration, metadata."""
     if args.presets:
@@ -129,6 +169,21 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("simulate", help="simulate one experiment: truth + IMU data to one MCAP file")
     _add_run_options(p)
     p.set_defaults(func=cmd_simulate)
+    p = sub.add_parser(
+        "run", help="run experiments end to end: MCAP per experiment, report.md, metrics, figures"
+    )
+    _add_run_options(p)
+    p.set_defaults(func=cmd_run)
+    p = sub.add_parser("report", help="recompute metrics, tables and figures from one run's MCAP file")
+    p.add_argument("file", help="MCAP file written by testbench run")
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--force", action="store_true", help="replace an existing report")
+    p.set_defaults(func=cmd_report)
+    p = sub.add_parser("rerun", help="re-simulate a run from the config and seed its MCAP file carries")
+    p.add_argument("file", help="MCAP file written by testbench run")
+    p.add_argument("--out", required=True, help="new MCAP file")
+    p.add_argument("--force", action="store_true", help="replace an existing output")
+    p.set_defaults(func=cmd_rerun)
     p = sub.add_parser("info", help="channels, counts, duration and metadata of an MCAP file")
     p.add_argument("file", nargs="?", help="MCAP file written by testbench")
     p.add_argument("--presets", action="store_true", help="list the IMU presets instead")

@@ -85,6 +85,19 @@ class Recording:
     def __len__(self) -> int:
         return len(self.time_ns)
 
+    @classmethod
+    def concatenate(cls, parts: list[Recording]) -> Recording:
+        """Join consecutive chunks (arrays concatenated; metadata and attachments of the first)."""
+        if not parts:
+            raise ValueError("no chunks to concatenate")
+        arrays = {name: np.concatenate([getattr(p, name) for p in parts]) for name in cls.ARRAY_FIELDS}
+        return cls(**arrays, metadata=dict(parts[0].metadata), attachments=dict(parts[0].attachments))
+
+    def slice(self, start: int, stop: int) -> Recording:
+        """Samples ``start:stop`` (views), with the same metadata and attachments."""
+        arrays = {name: getattr(self, name)[start:stop] for name in self.ARRAY_FIELDS}
+        return Recording(**arrays, metadata=self.metadata, attachments=self.attachments)
+
     @property
     def time(self) -> NDArray[np.float64]:
         """Sample times in seconds (derived from ``time_ns``, so it round-trips exactly)."""

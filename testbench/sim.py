@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import json
 import platform
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import mujoco
@@ -32,7 +32,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from testbench.config import ExperimentConfig
-from testbench.imu import simulate_imu
+from testbench.imu import ImuSimulator
 from testbench.model import Turntable, load_turntable
 from testbench.motion import JointLimits, check_feasible
 from testbench.recording import JOINTS, Recording
@@ -73,6 +73,30 @@ def joint_limits(table: Turntable) -> dict[str, JointLimits]:
     }
 
 
+def _reference(
+    config: ExperimentConfig, start: int, stop: int
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    t = np.arange(start, stop, dtype=np.float64) / config.physics_rate_hz
+    cols = [config.motion[j].evaluate(t) for j in JOINTS]
+    angle, rate, accel = (np.stack([c[k] for c in cols], axis=1) for k in range(3))
+    return t, angle, rate, accel
+
+
+def check_motion(config: ExperimentConfig, table: Turntable, n_physics: int, block: int = 1_000_000) -> None:
+    """Refuse a motion the table cannot follow, before anything runs (checked on the physics grid)."""
+    limits = joint_limits(table)
+    lo = np.full((3, 2), np.inf)
+    hi = np.full((3, 2), -np.inf)
+    for start in range(0, n_physics, block):
+        _, *arrays = _reference(config, start, min(start + block, n_physics))
+        for k, a in enumerate(arrays):
+            lo[k] = np.minimum(lo[k], a.min(axis=0))
+            hi[k] = np.maximum(hi[k], a.max(axis=0))
+    for c, j in enumerate(JOINTS):  # the extremes stand for the whole sampled reference
+        angle, rate, accel = (np.array([lo[k, c], hi[k, c]]) for k in range(3))
+        check_feasible(limits[j], angle, rate, accel, f"motion.{j}")
+
+
 def reference_trajectory(
     config: ExperimentConfig, table: Turntable, n_physics: int
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
@@ -82,15 +106,8 @@ def reference_trajectory(
     -------
     t : (M,) times (s); angle, rate, accel : (M, 2) reference per joint (columns ``JOINTS``).
     """
-    t = np.arange(n_physics, dtype=np.float64) / config.physics_rate_hz
-    limits = joint_limits(table)
-    cols = []
-    for j in JOINTS:
-        q, qd, qdd = config.motion[j].evaluate(t)
-        check_feasible(limits[j], q, qd, qdd, f"motion.{j}")
-        cols.append((q, qd, qdd))
-    angle, rate, accel = (np.stack([c[k] for c in cols], axis=1) for k in range(3))
-    return t, angle, rate, accel
+    check_motion(config, table, n_physics)
+    return _reference(config, 0, n_physics)
 
 
 def servo_controls(table: Turntable, angle: FloatArray, rate: FloatArray, accel: FloatArray) -> FloatArray:
@@ -100,6 +117,63 @@ def servo_controls(table: Turntable, angle: FloatArray, rate: FloatArray, accel:
     )
 
 
+class PhysicsRunner:
+    """MuJoCo rollout of the turntable, advanced chunk by chunk with the full physics state carried.
+
+    The initial joint state is the reference's angle and rate at t = 0 (``start``). Each call to
+    :meth:`advance` rolls out ``len(angle)`` steps in sub-chunks of :data:`ROLLOUT_CHUNK`, each
+    starting from the full physics state the previous one ended in, so any chunking gives the same
+    bits as one long rollout.
+    """
+
+    def __init__(self, table: Turntable, angle0: FloatArray, rate0: FloatArray) -> None:
+        model = table.model
+        self.table = table
+        self.data = mujoco.MjData(model)
+        joint = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, j) for j in JOINTS]
+        self.data.qpos[[model.jnt_qposadr[i] for i in joint]] = angle0
+        self.data.qvel[[model.jnt_dofadr[i] for i in joint]] = rate0
+        mujoco.mj_forward(model, self.data)
+        spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+        self.state = np.empty(mujoco.mj_stateSize(model, spec))
+        mujoco.mj_getState(model, self.data, self.state, spec)
+        self.actuators = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, j) for j in JOINTS]
+        self.steps = 0
+
+    def advance(
+        self,
+        angle: FloatArray,
+        rate: FloatArray,
+        accel: FloatArray,
+        progress: Callable[[int], None] | None = None,
+    ) -> PhysicsTrace:
+        """Roll out one step per reference row; truth at each step's starting instant."""
+        model = self.table.model
+        n = angle.shape[0]
+        control = np.zeros((n, model.nu))
+        control[:, self.actuators] = servo_controls(self.table, angle, rate, accel)
+        sensordata = np.empty((n, model.nsensordata))
+        for start in range(0, n, ROLLOUT_CHUNK):
+            stop = min(start + ROLLOUT_CHUNK, n)
+            st, sd = mujoco.rollout.rollout(model, self.data, self.state, control[None, start:stop])
+            sensordata[start:stop] = sd[0]
+            self.state = st[0, -1]
+            if progress is not None:
+                progress(stop - start)
+        s = self.table.sensor_slices
+        first = self.steps
+        self.steps += n
+        return PhysicsTrace(
+            time=np.arange(first, first + n, dtype=np.float64) * model.opt.timestep,
+            quaternion=np.ascontiguousarray(sensordata[:, s["imu_quat"]]),
+            body_rate=np.ascontiguousarray(sensordata[:, s["imu_gyro"]]),
+            specific_force=np.ascontiguousarray(sensordata[:, s["imu_accel"]]),
+            joint_angle=np.stack([sensordata[:, s[f"{j}_pos"]][:, 0] for j in JOINTS], axis=1),
+            joint_rate=np.stack([sensordata[:, s[f"{j}_vel"]][:, 0] for j in JOINTS], axis=1),
+            reference=angle,
+        )
+
+
 def run_physics(
     table: Turntable,
     angle: FloatArray,
@@ -107,48 +181,16 @@ def run_physics(
     accel: FloatArray,
     progress: Callable[[int, int], None] | None = None,
 ) -> PhysicsTrace:
-    """Roll the turntable out under the reference and return truth at every physics instant.
+    """Roll the turntable out under a whole reference and return truth at every physics instant."""
+    runner = PhysicsRunner(table, angle[0], rate[0])
+    done = [0]
 
-    The initial joint state is the reference's angle and rate at t = 0. Rollout runs in chunks of
-    :data:`ROLLOUT_CHUNK` steps, each starting from the full physics state the previous one ended in.
-    """
-    model = table.model
-    data = mujoco.MjData(model)
-    n = angle.shape[0]
-    qadr = [model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, j)] for j in JOINTS]
-    vadr = [model.jnt_dofadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, j)] for j in JOINTS]
-    data.qpos[qadr] = angle[0]
-    data.qvel[vadr] = rate[0]
-    mujoco.mj_forward(model, data)
-    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
-    state = np.empty(mujoco.mj_stateSize(model, spec))
-    mujoco.mj_getState(model, data, state, spec)
-
-    ctrl_all = servo_controls(table, angle, rate, accel)
-    actuator_ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, j) for j in JOINTS]
-    control = np.zeros((n, model.nu))
-    control[:, actuator_ids] = ctrl_all
-    sensordata = np.empty((n, model.nsensordata))
-    for start in range(0, n, ROLLOUT_CHUNK):
-        stop = min(start + ROLLOUT_CHUNK, n)
-        st, sd = mujoco.rollout.rollout(model, data, state, control[None, start:stop])
-        sensordata[start:stop] = sd[0]
-        state = st[0, -1]
+    def step(k: int) -> None:
+        done[0] += k
         if progress is not None:
-            progress(stop, n)
+            progress(done[0], angle.shape[0])
 
-    s = table.sensor_slices
-    joint_angle = np.stack([sensordata[:, s[f"{j}_pos"]][:, 0] for j in JOINTS], axis=1)
-    joint_rate = np.stack([sensordata[:, s[f"{j}_vel"]][:, 0] for j in JOINTS], axis=1)
-    return PhysicsTrace(
-        time=np.arange(n, dtype=np.float64) * model.opt.timestep,
-        quaternion=np.ascontiguousarray(sensordata[:, s["imu_quat"]]),
-        body_rate=np.ascontiguousarray(sensordata[:, s["imu_gyro"]]),
-        specific_force=np.ascontiguousarray(sensordata[:, s["imu_accel"]]),
-        joint_angle=joint_angle,
-        joint_rate=joint_rate,
-        reference=angle,
-    )
+    return runner.advance(angle, rate, accel, step)
 
 
 def load_model_for(config: ExperimentConfig) -> Turntable:
@@ -199,6 +241,58 @@ def run_attachments(config: ExperimentConfig, table: Turntable) -> dict[str, byt
     return files
 
 
+def stream_simulation(
+    config: ExperimentConfig,
+    *,
+    table: Turntable | None = None,
+    chunk_samples: int = 2048,
+    progress: Callable[[int, int], None] | None = None,
+) -> Iterator[Recording]:
+    """Simulate one experiment in chunks of ``chunk_samples`` output samples (bounded memory).
+
+    The motion is checked over the whole run before the first chunk. Yields consecutive
+    :class:`Recording` chunks without metadata or attachments (see :func:`run_metadata`,
+    :func:`run_attachments`); their concatenation is what :func:`simulate` returns, bit for bit,
+    whatever the chunk size.
+    """
+    if table is None:
+        table = load_model_for(config)
+    if chunk_samples < 1:
+        raise ValueError("chunk_samples must be >= 1")
+    dec = config.decimation
+    n_physics = (config.n_output - 1) * dec + 1
+    check_motion(config, table, n_physics)
+    _, angle0, rate0, _ = _reference(config, 0, 1)
+    physics = PhysicsRunner(table, angle0[0], rate0[0])
+    imu = ImuSimulator(config.imu, config.physics_rate_hz, rng_for(config.seed, "imu"))
+    done = [0]
+
+    def step(k: int) -> None:
+        done[0] += k
+        if progress is not None:
+            progress(done[0], n_physics)
+
+    for start in range(0, n_physics, chunk_samples * dec):
+        stop = min(start + chunk_samples * dec, n_physics)
+        _, angle, rate, accel = _reference(config, start, stop)
+        trace = physics.advance(angle, rate, accel, step)
+        out = imu.process(trace.body_rate, trace.specific_force, quaternion=trace.quaternion)
+        local = out.sample_index - start
+        yield Recording(
+            time_ns=np.round(out.sample_index.astype(np.float64) * (1e9 / config.physics_rate_hz)).astype(
+                np.int64
+            ),
+            quaternion=trace.quaternion[local],
+            body_rate=trace.body_rate[local],
+            specific_force=trace.specific_force[local],
+            joint_angle=trace.joint_angle[local],
+            joint_rate=trace.joint_rate[local],
+            joint_reference=trace.reference[local],
+            gyro=out.gyro,
+            accel=out.accel,
+        )
+
+
 def simulate(
     config: ExperimentConfig,
     *,
@@ -214,35 +308,11 @@ def simulate(
     table : Turntable, optional
         A pre-loaded model (else loaded from ``config.model_path``).
     progress : callable, optional
-        Called as ``progress(done_steps, total_steps)`` after each rollout chunk.
+        Called as ``progress(done_steps, total_steps)`` as the rollout advances.
     """
     if table is None:
         table = load_model_for(config)
-    dec = config.decimation
-    n_out = config.n_output
-    n_physics = (n_out - 1) * dec + 1
-    _, angle, rate, accel = reference_trajectory(config, table, n_physics)
-    trace = run_physics(table, angle, rate, accel, progress)
-    imu = simulate_imu(
-        config.imu,
-        trace.body_rate,
-        trace.specific_force,
-        config.physics_rate_hz,
-        rng_for(config.seed, "imu"),
-        quaternion=trace.quaternion,
-    )
-    idx = imu.sample_index
-    time_ns = np.round(idx.astype(np.float64) * (1e9 / config.physics_rate_hz)).astype(np.int64)
-    return Recording(
-        time_ns=time_ns,
-        quaternion=trace.quaternion[idx],
-        body_rate=trace.body_rate[idx],
-        specific_force=trace.specific_force[idx],
-        joint_angle=trace.joint_angle[idx],
-        joint_rate=trace.joint_rate[idx],
-        joint_reference=trace.reference[idx],
-        gyro=imu.gyro,
-        accel=imu.accel,
-        metadata=run_metadata(config),
-        attachments=run_attachments(config, table),
-    )
+    rec = Recording.concatenate(list(stream_simulation(config, table=table, progress=progress)))
+    rec.metadata = run_metadata(config)
+    rec.attachments = run_attachments(config, table)
+    return rec

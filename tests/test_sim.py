@@ -204,3 +204,19 @@ def test_infeasible_swing_is_refused_before_running():
     with pytest.raises(ProfileError, match="range") as info:
         simulate(make_config({"pitch": {"profile": "swing", "amplitude_deg": 200, "peak_rate_deg_s": 100}}))
     assert info.value.key == "motion.pitch"
+
+
+@pytest.mark.parametrize("chunk", [1, 7, 333])
+def test_streamed_chunks_equal_the_one_shot_run(chunk):
+    """Any chunking of the stream gives the same bits (rollout state, IMU state carried)."""
+    from testbench.recording import Recording
+    from testbench.sim import stream_simulation
+
+    cfg = make_config({"main": {"profile": "swing"}, "pitch": {"angle_deg": 3.0}}, duration=4.0,
+                      preset="mpu-6050", seed=11)  # fmt: skip
+    whole = simulate(cfg)
+    parts = list(stream_simulation(cfg, chunk_samples=chunk))
+    assert max(len(p) for p in parts) <= chunk
+    joined = Recording.concatenate(parts)
+    for name in whole.ARRAY_FIELDS:
+        np.testing.assert_array_equal(getattr(joined, name), getattr(whole, name))

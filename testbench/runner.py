@@ -1,0 +1,165 @@
+"""``testbench run``: experiments from simulation to scored results, MCAP, report and figures.
+
+Stages, each timed (the report and ``testbench bench`` print them): ``simulation`` (MuJoCo rollout
+and IMU model), ``filters`` (denoisers and estimators), ``metrics``, ``mcap``, ``figures`` and
+``report``. Every output is written to a temporary file beside its target and renamed on success;
+existing outputs are refused unless ``force``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from testbench.config import ExperimentConfig, Suite, config_from_table
+from testbench.errors import TestbenchError
+from testbench.estimators import run_estimators
+from testbench.mcap_io import read_run, write_run_file
+from testbench.metrics import score_run
+from testbench.model import Turntable
+from testbench.paths import experiments_dir
+from testbench.results import RunResult
+from testbench.scene import scene_update
+from testbench.sim import load_model_for, rng_for, simulate
+
+Progress = Callable[[str], Callable[[int, int], None]]
+
+STAGES = ("simulation", "filters", "metrics", "mcap", "figures", "report")
+
+
+@dataclass
+class Timings:
+    """Wall time (s) per stage, summed over experiments."""
+
+    seconds: dict[str, float] = field(default_factory=lambda: dict.fromkeys(STAGES, 0.0))
+
+    @contextmanager
+    def stage(self, name: str) -> Iterator[None]:
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.seconds[name] += time.perf_counter() - t0
+
+    @property
+    def total(self) -> float:
+        return sum(self.seconds.values())
+
+
+@dataclass
+class ExperimentOutput:
+    """One experiment's results and where its MCAP went."""
+
+    config: ExperimentConfig
+    run: RunResult
+    scores: dict[str, Any]
+    mcap_path: Path
+
+
+def default_reference() -> Path | None:
+    """The shipped paper reference values (``experiments/paper_reference.toml``)."""
+    p = experiments_dir() / "paper_reference.toml"
+    return p if p.is_file() else None
+
+
+def compute_run(
+    config: ExperimentConfig, timings: Timings, progress: Callable[[int, int], None] | None = None
+) -> tuple[RunResult, Turntable]:
+    """Simulate one experiment and run its estimator chains."""
+    with timings.stage("simulation"):
+        table = load_model_for(config)
+        rec = simulate(config, table=table, progress=progress)
+    with timings.stage("filters"):
+        run = run_estimators(
+            config.estimation, rec, gravity=config.gravity, rng=rng_for(config.seed, "rwrls")
+        )
+    return run, table
+
+
+def _planned_outputs(suite: Suite, out_dir: Path) -> list[Path]:
+    return [out_dir / f"{e.name}.mcap" for e in suite.experiments] + [
+        out_dir / "report.md",
+        out_dir / "metrics.json",
+    ]
+
+
+def run_suite(
+    suite: Suite,
+    out_dir: Path,
+    *,
+    force: bool = False,
+    progress: Progress | None = None,
+    figures: bool = True,
+) -> tuple[list[ExperimentOutput], Timings]:
+    """Run every experiment of ``suite`` into ``out_dir`` and write the report and figures."""
+    from testbench.figures import write_figures
+    from testbench.report import write_report
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    if not force:
+        existing = [p for p in _planned_outputs(suite, out_dir) if p.exists()]
+        if existing:
+            raise TestbenchError(f"{existing[0]}: already exists (use --force to replace the run)")
+    timings = Timings()
+    outputs = []
+    for config in suite.experiments:
+        run, table = compute_run(config, timings, progress(f"simulate {config.name}") if progress else None)
+        with timings.stage("metrics"):
+            scores = score_run(run, config.estimation.warmup_s)
+        path = out_dir / f"{config.name}.mcap"
+        with timings.stage("mcap"):
+            write_run_file(path, run, table.frames(), scene_update(table), force=force)
+        outputs.append(ExperimentOutput(config, run, scores, path))
+    runs = {o.config.name: (o.run, o.scores) for o in outputs}
+    if figures:
+        with timings.stage("figures"):
+            write_figures(out_dir / "figures", {name: run for name, (run, _) in runs.items()})
+    with timings.stage("report"):
+        write_report(out_dir, runs, suite.reference_path, timings=dict(timings.seconds))
+    return outputs, timings
+
+
+def report_from_file(
+    mcap_path: Path, out_dir: Path, *, reference: Path | None = None, force: bool = False
+) -> dict:
+    """``testbench report``: recompute scores, tables and figures from one MCAP file alone."""
+    from testbench.figures import write_figures
+    from testbench.report import write_report
+
+    run = read_run(mcap_path)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    if not force and ((out_dir / "report.md").exists() or (out_dir / "metrics.json").exists()):
+        raise TestbenchError(f"{out_dir}: already holds a report (use --force to replace it)")
+    name = run.recording.metadata.get("experiment", mcap_path.stem)
+    scores = score_run(run)
+    write_figures(out_dir / "figures", {name: run})
+    write_report(out_dir, {name: (run, scores)}, reference if reference is not None else default_reference())
+    return scores
+
+
+def config_of_file(mcap_path: Path) -> ExperimentConfig:
+    """The effective experiment config a run file carries (metadata ``config_json``, TOML attachment)."""
+    rec = read_run(mcap_path).recording
+    if "config_json" not in rec.metadata:
+        raise TestbenchError(f"{mcap_path}: carries no config_json metadata (not written by testbench)")
+    try:
+        table = json.loads(rec.metadata["config_json"])
+    except json.JSONDecodeError as exc:
+        raise TestbenchError(f"{mcap_path}: config_json metadata is not valid JSON ({exc})") from None
+    config = config_from_table(table, default_name=rec.metadata.get("experiment", "experiment"))
+    source = rec.attachments.get(f"{config.name}.toml")
+    return dataclasses.replace(config, source_text=source.decode("utf-8")) if source else config
+
+
+def rerun_file(mcap_path: Path, out_path: Path, *, force: bool = False) -> Path:
+    """``testbench rerun``: re-simulate from the config and seed embedded in ``mcap_path``."""
+    config = config_of_file(mcap_path)
+    timings = Timings()
+    run, table = compute_run(config, timings)
+    return write_run_file(out_path, run, table.frames(), scene_update(table), force=force)
