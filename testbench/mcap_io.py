@@ -31,10 +31,11 @@ import io
 import json
 import os
 import platform
+import re
 import struct
 import tempfile
 import zlib
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from importlib import metadata as importlib_metadata
 from pathlib import Path
@@ -48,10 +49,11 @@ from mcap.stream_reader import CRCValidationError, StreamReader, breakup_chunk
 from mcap.writer import CompressionType, Writer
 from numpy.typing import NDArray
 
-from filters.conventions import quat_to_euler
+from filters.conventions import euler_error, quat_multiply, quat_to_euler
 from testbench import mcap_schemas as ms
 from testbench.errors import McapFormatError, TestbenchError
 from testbench.recording import JOINTS, Recording
+from testbench.results import RAW, EstimateTrack, RunResult
 from testbench.tf import FrameSpec
 
 TOPIC_TF = "/tf"
@@ -59,6 +61,7 @@ TOPIC_IMU_RAW = "/imu/raw"
 TOPIC_IMU_TRUTH = "/imu/truth"
 TOPIC_ATTITUDE_TRUTH = "/attitude/truth"
 TOPIC_JOINTS = "/joints"
+TOPIC_SCENE = "/scene"
 
 #: Topic -> schema name of the channels :meth:`McapRunWriter.write_recording` writes.
 RECORDING_CHANNELS: dict[str, str] = {
@@ -71,9 +74,39 @@ RECORDING_CHANNELS: dict[str, str] = {
 
 #: ``frame_id`` of the IMU messages (the child frame of the last ``/tf`` edge).
 IMU_FRAME = "imu"
+#: Root of the transform tree (ENU navigation frame); parent of the estimated IMU frames.
+WORLD_FRAME = "world"
+
+#: Default repeat period of ``/scene`` (s of simulated time), see :meth:`McapRunWriter.write_run`.
+SCENE_PERIOD_S = 10.0
+
+_NAME = re.compile(r"[a-z0-9_]+")
+
+
+def attitude_topic(estimator: str) -> str:
+    """``/attitude/<estimator>``: the estimator's attitude and its error (``testbench.AttitudeEstimate``)."""
+    return f"/attitude/{estimator}"
+
+
+def filter_state_topic(estimator: str) -> str:
+    """``/filter/<estimator>/state``: the estimator's diagnostics (``testbench.FilterState``)."""
+    return f"/filter/{estimator}/state"
+
+
+def gyro_topic(denoiser: str) -> str:
+    """``/gyro/<denoiser>``: a denoised gyro stream (``testbench.GyroRate``)."""
+    return f"/gyro/{denoiser}"
+
+
+def estimate_frame_id(estimator: str) -> str:
+    """``imu_<estimator>``: the ``/tf`` child frame (parent ``world``) of an estimated IMU attitude."""
+    return f"imu_{estimator}"
+
 
 #: Metadata record holding :attr:`Recording.metadata` (config, seed, versions, ...).
 RUN_METADATA = "testbench.run"
+#: Metadata record holding :attr:`RunResult.settings` (estimator and scoring settings, JSON text).
+ESTIMATION_METADATA = "testbench.estimation"
 #: Metadata record written on close: ``complete`` ("true"/"false"), ``reason``, ``messages``, versions.
 STATUS_METADATA = "testbench.status"
 
@@ -158,13 +191,13 @@ def _tf_template(frame: FrameSpec) -> bytes:
         {"parent_frame_id": frame.parent, "child_frame_id": frame.child}, separators=(",", ":")
     )[1:-1]
     trans = f'"translation":{{"x":{tx!r},"y":{ty!r},"z":{tz!r}}}'
-    return _TS + f"{head},{trans}".encode() + b',"rotation":{"x":%r,"y":%r,"z":%r,"w":%r}}'
+    return _TS + _escape(f"{head},{trans}") + b',"rotation":{"x":%r,"y":%r,"z":%r,"w":%r}}'
 
 
-def _check_finite(name: str, arr: NDArray[np.float64]) -> None:
-    if not np.all(np.isfinite(arr)):
+def _check_finite(name: str, arr: NDArray[Any], owner: str = "Recording") -> None:
+    if arr.dtype.kind == "f" and not np.all(np.isfinite(arr)):
         bad = int(np.argmax(~np.isfinite(arr).reshape(len(arr), -1).all(axis=1)))
-        raise ValueError(f"Recording.{name} has a non-finite value at sample {bad}: JSON cannot carry it")
+        raise ValueError(f"{owner}.{name} has a non-finite value at sample {bad}: JSON cannot carry it")
 
 
 def _encode(payload: Mapping[str, Any]) -> bytes:
@@ -172,6 +205,46 @@ def _encode(payload: Mapping[str, Any]) -> bytes:
         return json.dumps(payload, separators=(",", ":"), allow_nan=False).encode("utf-8")
     except ValueError as exc:
         raise ValueError(f"message cannot be encoded as JSON ({exc}); NaN and infinity are not JSON") from exc
+
+
+def _escape(text: str) -> bytes:
+    """JSON text for a ``%``-format template (``%`` doubled)."""
+    return text.replace("%", "%%").encode("utf-8")
+
+
+def _stamp_table(t_ns: NDArray[np.int64]) -> NDArray[np.float64]:
+    """``[sec, nsec]`` columns as float64 (exact: both < 2**53), printed with ``%d``."""
+    sec, nsec = np.divmod(t_ns, _NS)
+    return np.column_stack([sec, nsec]).astype(np.float64)
+
+
+def _encode_rows(template: bytes, stamp: NDArray[np.float64], *cols: NDArray[np.float64]) -> list[bytes]:
+    """One message per row: ``template % row`` over ``[stamp, cols...]`` (``%r``: shortest repr)."""
+    return [template % tuple(row) for row in np.column_stack([stamp, *cols]).tolist()]
+
+
+_ATTITUDE_ESTIMATE_TEMPLATE = _ATTITUDE_TEMPLATE[:-1] + (
+    b',"roll_error_deg":%r,"pitch_error_deg":%r,"heading_error_deg":%r}'
+)
+_GYRO_RATE_TEMPLATE = _TS + b'"angular_velocity":{"x":%r,"y":%r,"z":%r}}'
+
+
+def _estimate_tf_template(name: str) -> bytes:
+    head = json.dumps(
+        {"parent_frame_id": WORLD_FRAME, "child_frame_id": estimate_frame_id(name)}, separators=(",", ":")
+    )[1:-1]
+    return (
+        _TS
+        + _escape(head)
+        + b',"translation":{"x":%r,"y":%r,"z":%r},"rotation":{"x":%r,"y":%r,"z":%r,"w":%r}}'
+    )
+
+
+def _filter_state_template(filter_kind: str, gyro_source: str) -> bytes:
+    head = json.dumps({"filter": filter_kind, "gyro_source": gyro_source}, separators=(",", ":"))[1:-1]
+    return (
+        _TS + _escape(head) + b',"kp":%r,"alpha_g":%r,"motion_class":%d,"gyro_bias":{"x":%r,"y":%r,"z":%r}}'
+    )
 
 
 def split_ns(time_ns: int) -> dict[str, int]:
@@ -512,13 +585,139 @@ class McapRunWriter:
         int
             Number of messages written.
         """
-        writer = self._require_open()
+        self._require_open()
         self.register_recording_channels()
+        t_ns, slots = self._recording_slots(rec, frames, slice(start, stop))
+        return self._emit(t_ns, slots, [])
+
+    def register_run_channels(self, run: RunResult, *, scene: bool = False) -> None:
+        """Register the channels of :meth:`write_run`: the recording's, then ``/scene`` (if ``scene``),
+        ``/gyro/<denoiser>``, ``/attitude/<estimator>`` and ``/filter/<estimator>/state``."""
+        self.register_recording_channels()
+        if scene:
+            self.register(TOPIC_SCENE, ms.FOXGLOVE_SCENE_UPDATE)
+        for name in run.denoised:
+            self.register(gyro_topic(name), ms.GYRO_RATE)
+        for name in run.estimates:
+            self.register(attitude_topic(name), ms.ATTITUDE_ESTIMATE)
+        for name in run.estimates:
+            self.register(filter_state_topic(name), ms.FILTER_STATE)
+
+    def write_run(
+        self,
+        run: RunResult,
+        frames: Sequence[FrameSpec],
+        start: int = 0,
+        stop: int | None = None,
+        *,
+        scene: Mapping[str, Any] | None = None,
+        scene_period_s: float | None = SCENE_PERIOD_S,
+    ) -> int:
+        """Write samples ``start:stop`` of a whole run: the recording channels plus every estimate.
+
+        Per sample, in this order: ``/scene`` when one is due (see below), the truth ``/tf`` edges,
+        one ``/tf`` FrameTransform ``world -> imu_<estimator>`` per estimator (translation = the true
+        IMU position in world composed from ``frames``, rotation = the estimated ``q_b^n``),
+        ``/imu/raw``, ``/imu/truth``, ``/attitude/truth``, ``/joints``, ``/gyro/<denoiser>`` per
+        denoiser, ``/attitude/<estimator>`` and ``/filter/<estimator>/state`` per estimator.
+        Consecutive slices (a streaming runner) give the same file content as one call.
+
+        Parameters
+        ----------
+        run : RunResult
+            Recording, denoised gyro streams and estimates (all with one row per recording sample).
+        frames : sequence of FrameSpec
+            Edges of the truth tree, parents before children; the last child is the IMU frame.
+        start, stop : int
+            Sample slice to write.
+        scene : dict, optional
+            A ``foxglove.SceneUpdate`` payload (:func:`testbench.scene.scene_update`) for ``/scene``.
+            It is written at the run's first sample time and again every ``scene_period_s`` of
+            simulated time (entity timestamps set to the message time), so that a viewer that seeks
+            into the middle of the file finds the geometry in the last few seconds.
+        scene_period_s : float or None
+            Repeat period of ``/scene`` (s); None or 0 writes it once.
+
+        Returns
+        -------
+        int
+            Number of messages written.
+
+        Raises
+        ------
+        ValueError
+            If an array has the wrong shape or a non-finite value, a name is not a valid channel
+            name, or an estimator reads a gyro stream that ``run.denoised`` does not carry.
+        """
+        self._require_open()
+        check_run(run)
+        self.register_run_channels(run, scene=scene is not None)
+        rec = run.recording
         sl = slice(start, stop)
-        t_ns = np.asarray(rec.time_ns[sl], dtype=np.int64)
+        t_ns, slots = self._recording_slots(rec, frames, sl)
         n = len(t_ns)
         if n == 0:
             return 0
+        stamp = _stamp_table(t_ns)
+        imu_frame = frames[-1].child if frames else IMU_FRAME
+        ja = np.asarray(rec.joint_angle[sl], dtype=np.float64)
+        imu_pos, _ = frame_poses_in_world(frames, ja)[imu_frame] if frames else (np.zeros((n, 3)), None)
+        truth_euler = quat_to_euler(np.asarray(rec.quaternion[sl], dtype=np.float64))
+        est_tf: list[list[bytes]] = []
+        att: list[list[bytes]] = []
+        state: list[list[bytes]] = []
+        for name, track in run.estimates.items():
+            q = np.asarray(track.quaternion[sl], dtype=np.float64)
+            euler = quat_to_euler(q)
+            err = np.degrees(euler_error(euler, truth_euler))
+            est_tf.append(_encode_rows(_estimate_tf_template(name), stamp, imu_pos, q[:, 1:], q[:, :1]))
+            att.append(_encode_rows(_ATTITUDE_ESTIMATE_TEMPLATE, stamp, q, np.degrees(euler), err))
+            template = _filter_state_template(track.filter, track.gyro_source)
+            cols = (
+                np.asarray(track.kp[sl], dtype=np.float64)[:, None],
+                np.asarray(track.alpha[sl], dtype=np.float64)[:, None],
+                np.asarray(track.motion_class[sl], dtype=np.float64)[:, None],
+                np.asarray(track.bias[sl], dtype=np.float64),
+            )
+            state.append(_encode_rows(template, stamp, *cols))
+        gyro = [
+            _encode_rows(_GYRO_RATE_TEMPLATE, stamp, np.asarray(w[sl], dtype=np.float64))
+            for w in run.denoised.values()
+        ]
+        tf_id = self._channel_id(TOPIC_TF)
+        n_truth_tf = len(frames)
+        slots = (
+            slots[:n_truth_tf]
+            + [(tf_id, m) for m in est_tf]
+            + slots[n_truth_tf:]
+            + [(self._channel_id(gyro_topic(k)), m) for k, m in zip(run.denoised, gyro, strict=True)]
+            + [(self._channel_id(attitude_topic(k)), m) for k, m in zip(run.estimates, att, strict=True)]
+            + [
+                (self._channel_id(filter_state_topic(k)), m)
+                for k, m in zip(run.estimates, state, strict=True)
+            ]
+        )
+        extra: list[tuple[int, int, bytes]] = []
+        if scene is not None:
+            all_t = np.asarray(rec.time_ns, dtype=np.int64)
+            first = sl.indices(len(all_t))[0]
+            lo = int(all_t[first - 1]) if first > 0 else -1
+            scene_id = self._channel_id(TOPIC_SCENE)
+            for t in scene_times(int(all_t[0]), int(t_ns[-1]), scene_period_s):
+                if t > lo:
+                    extra.append((t, scene_id, _encode(restamp_scene(scene, t))))
+        return self._emit(t_ns, slots, extra)
+
+    # -- encoding helpers --------------------------------------------------------------------------
+
+    def _recording_slots(
+        self, rec: Recording, frames: Sequence[FrameSpec], sl: slice
+    ) -> tuple[NDArray[np.int64], list[tuple[int, list[bytes]]]]:
+        """Sample times of ``rec[sl]`` and its encoded messages, one (channel id, messages) per slot."""
+        t_ns = np.asarray(rec.time_ns[sl], dtype=np.int64)
+        n = len(t_ns)
+        if n == 0:
+            return t_ns, []
         if np.any(np.diff(t_ns) < 0):
             raise ValueError("Recording.time_ns is not sorted")
         self._check_time(int(t_ns[0]), "write_recording")
@@ -528,14 +727,7 @@ class McapRunWriter:
         for name, arr in arrays.items():
             _check_finite(name, arr)
 
-        # One float64 table per channel: [sec, nsec, fields...]; ``%d`` prints the integer-valued
-        # sec / nsec exactly (< 2**53), ``%r`` prints each double as its shortest round-trip repr.
-        sec, nsec = np.divmod(t_ns, _NS)
-        stamp = np.column_stack([sec, nsec]).astype(np.float64)
-
-        def encode(template: bytes, *cols: NDArray[np.float64]) -> list[bytes]:
-            return [template % tuple(row) for row in np.column_stack([stamp, *cols]).tolist()]
-
+        stamp = _stamp_table(t_ns)
         q = arrays["quaternion"]
         euler_deg = np.degrees(quat_to_euler(q))
         ja, jr, jref = arrays["joint_angle"], arrays["joint_rate"], arrays["joint_reference"]
@@ -554,23 +746,146 @@ class McapRunWriter:
                     raise ValueError(f"frame {frame.child}: unknown joint {frame.joint!r} (have {JOINTS})")
                 fq = frame.quaternions(ja[:, JOINTS.index(frame.joint)])
             # foxglove.Quaternion names its fields x, y, z, w; FrameSpec quaternions are scalar first.
-            per_sample.append(encode(template, fq[:, 1:], fq[:, :1]))
-        per_sample.append(encode(_IMU_TEMPLATE, arrays["gyro"], arrays["accel"]))
-        per_sample.append(encode(_IMU_TEMPLATE, arrays["body_rate"], arrays["specific_force"]))
-        per_sample.append(encode(_ATTITUDE_TEMPLATE, q, euler_deg))
-        per_sample.append(encode(_JOINTS_TEMPLATE, *joint_cols))
+            per_sample.append(_encode_rows(template, stamp, fq[:, 1:], fq[:, :1]))
+        per_sample.append(_encode_rows(_IMU_TEMPLATE, stamp, arrays["gyro"], arrays["accel"]))
+        per_sample.append(_encode_rows(_IMU_TEMPLATE, stamp, arrays["body_rate"], arrays["specific_force"]))
+        per_sample.append(_encode_rows(_ATTITUDE_TEMPLATE, stamp, q, euler_deg))
+        per_sample.append(_encode_rows(_JOINTS_TEMPLATE, stamp, *joint_cols))
 
         ids = [self._channel_id(TOPIC_TF)] * len(frames) + [
             self._channel_id(t) for t in (TOPIC_IMU_RAW, TOPIC_IMU_TRUTH, TOPIC_ATTITUDE_TRUTH, TOPIC_JOINTS)
         ]
+        return t_ns, list(zip(ids, per_sample, strict=True))
+
+    def _emit(
+        self,
+        t_ns: NDArray[np.int64],
+        slots: Sequence[tuple[int, Sequence[bytes]]],
+        extra: Sequence[tuple[int, int, bytes]],
+    ) -> int:
+        """Write sample ``i`` of every slot at ``t_ns[i]``; each ``(time, channel id, data)`` of
+        ``extra`` (sorted by time) goes before the first sample at or after its time."""
+        writer = self._require_open()
+        n = len(t_ns)
+        if n == 0:
+            return 0
+        if extra:
+            self._check_time(int(extra[0][0]), "write")
         add = writer.add_message
+        k = 0
         for i, t in enumerate(t_ns.tolist()):
-            for cid, msgs in zip(ids, per_sample, strict=True):
+            while k < len(extra) and extra[k][0] <= t:
+                te, cid, data = extra[k]
+                add(cid, log_time=te, data=data, publish_time=te)
+                k += 1
+            for cid, msgs in slots:
                 add(cid, log_time=t, data=msgs[i], publish_time=t)
-        count = n * len(ids)
+        if k != len(extra):
+            raise ValueError("extra messages after the last sample of the slice")  # pragma: no cover
+        count = n * len(slots) + len(extra)
         self._last_time = int(t_ns[-1])
         self._messages += count
         return count
+
+
+def check_run(run: RunResult) -> None:
+    """Check that ``run`` can be written: names, shapes, finite values, known gyro sources.
+
+    Raises
+    ------
+    ValueError
+        Naming the first problem found.
+    """
+    n = len(run.recording)
+    for name, w in run.denoised.items():
+        _check_name("denoiser", name)
+        if name == RAW:
+            raise ValueError(f"denoiser name {RAW!r} is reserved for the IMU's own gyro output")
+        arr = np.asarray(w)
+        if arr.shape != (n, 3):
+            raise ValueError(f"denoised[{name!r}] has shape {arr.shape}, expected ({n}, 3)")
+        _check_finite(f"denoised[{name!r}]", arr, "RunResult")
+    for name, track in run.estimates.items():
+        _check_name("estimator", name)
+        if name == "truth":
+            raise ValueError("estimator name 'truth' would collide with /attitude/truth")
+        if track.name != name:
+            raise ValueError(f"estimates[{name!r}].name is {track.name!r}")
+        if track.gyro_source != RAW and track.gyro_source not in run.denoised:
+            have = ", ".join([RAW, *run.denoised])
+            raise ValueError(f"estimator {name!r} reads gyro stream {track.gyro_source!r} (have {have})")
+        for attr, width in (("quaternion", 4), ("bias", 3), ("kp", 0), ("alpha", 0), ("motion_class", 0)):
+            arr = np.asarray(getattr(track, attr))
+            want = (n, width) if width else (n,)
+            if arr.shape != want:
+                raise ValueError(f"estimates[{name!r}].{attr} has shape {arr.shape}, expected {want}")
+            _check_finite(f"estimates[{name!r}].{attr}", arr.reshape(n, -1), "RunResult")
+        mc = np.asarray(track.motion_class)
+        if mc.dtype.kind not in "iu":
+            raise ValueError(f"estimates[{name!r}].motion_class must be an integer array, got {mc.dtype}")
+
+
+def _check_name(kind: str, name: str) -> None:
+    if not isinstance(name, str) or not _NAME.fullmatch(name):
+        raise ValueError(f"{kind} name {name!r} is not a channel name (lower-case letters, digits, '_')")
+
+
+def scene_times(first_ns: int, last_ns: int, period_s: float | None) -> list[int]:
+    """Times (ns) at which :meth:`McapRunWriter.write_run` writes ``/scene``, up to ``last_ns``."""
+    if last_ns < first_ns:
+        return []
+    if not period_s or period_s <= 0:
+        return [first_ns]
+    period = int(round(period_s * _NS))
+    return list(range(first_ns, last_ns + 1, period))
+
+
+def restamp_scene(scene: Mapping[str, Any], time_ns: int) -> dict[str, Any]:
+    """A copy of a SceneUpdate payload whose entities (and deletions) carry timestamp ``time_ns``."""
+    stamp = split_ns(time_ns)
+    out = dict(scene)
+    out["entities"] = [{**e, "timestamp": stamp} for e in scene.get("entities", [])]
+    out["deletions"] = [{**d, "timestamp": stamp} for d in scene.get("deletions", [])]
+    return out
+
+
+def frame_poses_in_world(
+    frames: Sequence[FrameSpec], joint_angle: NDArray[np.float64]
+) -> dict[str, tuple[NDArray[np.float64], NDArray[np.float64]]]:
+    """Pose in the root frame of every frame of the tree, per sample.
+
+    Parameters
+    ----------
+    frames : sequence of FrameSpec
+        Edges, parents before children (the root is the first edge's parent, ``world``).
+    joint_angle : (N, 2)
+        Hinge angles, columns :data:`~testbench.recording.JOINTS`.
+
+    Returns
+    -------
+    dict of str to (position (N, 3), quaternion (N, 4) scalar first)
+    """
+    n = len(joint_angle)
+    poses: dict[str, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
+    for f in frames:
+        if f.parent not in poses:
+            if poses:
+                raise ValueError(f"frame {f.child}: parent {f.parent!r} comes after it or is unknown")
+            poses[f.parent] = (np.zeros((n, 3)), np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)))
+        p_pos, p_q = poses[f.parent]
+        angle = joint_angle[:, JOINTS.index(f.joint)] if f.joint else np.zeros(n)
+        q_rel = f.quaternions(angle)
+        pos = p_pos + _rotate(p_q, np.broadcast_to(np.asarray(f.translation, dtype=np.float64), (n, 3)))
+        poses[f.child] = (pos, quat_multiply(p_q, q_rel))
+    return poses
+
+
+def _rotate(q: NDArray[np.float64], v: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Rotate vectors ``v`` (N, 3) by unit quaternions ``q`` (N, 4), scalar first."""
+    w = q[:, :1]
+    u = q[:, 1:]
+    t = 2.0 * np.cross(u, v)
+    return v + w * t + np.cross(u, t)
 
 
 def write_recording_file(
@@ -592,6 +907,55 @@ def write_recording_file(
         for name, data in rec.attachments.items():
             w.add_attachment(name, data, media_types.get(name))
         w.write_recording(rec, frames)
+    return Path(path)
+
+
+def write_run_file(
+    path: str | os.PathLike[str],
+    run: RunResult,
+    frames: Sequence[FrameSpec],
+    scene: Mapping[str, Any] | None = None,
+    *,
+    force: bool = False,
+    media_types: Mapping[str, str] | None = None,
+    scene_period_s: float | None = SCENE_PERIOD_S,
+    block: int = 2000,
+) -> Path:
+    """Write a whole run to ``path``: everything :func:`write_recording_file` writes, plus the
+    estimates (:meth:`McapRunWriter.write_run`), the ``/scene`` geometry and the metadata record
+    :data:`ESTIMATION_METADATA` holding ``run.settings``.
+
+    Parameters
+    ----------
+    path : path-like
+        Target file (written atomically, see :class:`McapRunWriter`).
+    run : RunResult
+        The run.
+    frames : sequence of FrameSpec
+        The truth tree (``Turntable.frames()``).
+    scene : dict, optional
+        ``foxglove.SceneUpdate`` payload (:func:`testbench.scene.scene_update`); None: no ``/scene``.
+    force : bool
+        Overwrite an existing file.
+    media_types : mapping, optional
+        Attachment name -> media type (default: guessed from the name).
+    scene_period_s : float or None
+        Repeat period of ``/scene`` (s); None writes it once.
+    block : int
+        Samples per :meth:`McapRunWriter.write_run` call (memory bound; the file is the same for any
+        block size).
+    """
+    check_run(run)
+    media_types = media_types or {}
+    rec = run.recording
+    with McapRunWriter(path, force=force) as w:
+        w.add_metadata(RUN_METADATA, rec.metadata)
+        w.add_metadata(ESTIMATION_METADATA, run.settings)
+        for name, data in rec.attachments.items():
+            w.add_attachment(name, data, media_types.get(name))
+        w.register_run_channels(run, scene=scene is not None)
+        for start in range(0, len(rec), max(1, int(block))):
+            w.write_run(run, frames, start, start + block, scene=scene, scene_period_s=scene_period_s)
     return Path(path)
 
 
@@ -630,8 +994,9 @@ def _fail(path: Path, problem: str) -> McapFormatError:
     return McapFormatError(f"{path}: {problem}")
 
 
-def _scan(path: str | os.PathLike[str], keep: Iterable[str] | None = ()) -> _Scan:
-    """Read and CRC-check the whole file; keep the message data of topics ``keep`` (None: all)."""
+def _scan(path: str | os.PathLike[str], keep: Iterable[str] | Callable[[str], bool] | None = ()) -> _Scan:
+    """Read and CRC-check the whole file; keep the message data of topics ``keep`` (None: all;
+    a callable: the topics for which it returns True)."""
     p = Path(path)
     try:
         data = p.read_bytes()
@@ -663,7 +1028,8 @@ def _scan(path: str | os.PathLike[str], keep: Iterable[str] | None = ()) -> _Sca
         scan.summary_crc = True
 
     keep_all = keep is None
-    keep_set = set() if keep is None else set(keep)
+    keep_fn = keep if callable(keep) else None
+    keep_set = set() if keep is None or keep_fn is not None else set(keep)  # type: ignore[arg-type]
     keep_ids: set[int] = set()
     last_time = -1
     try:
@@ -693,7 +1059,11 @@ def _scan(path: str | os.PathLike[str], keep: Iterable[str] | None = ()) -> _Sca
                         )
                     scan.channels[record.id] = record
                     scan.counts[record.id] = 0
-                    if keep_all or record.topic in keep_set:
+                    if (
+                        keep_all
+                        or record.topic in keep_set
+                        or (keep_fn is not None and keep_fn(record.topic))
+                    ):
                         keep_ids.add(record.id)
                         scan.times[record.id] = []
                         scan.datas[record.id] = []
@@ -857,8 +1227,14 @@ def read_recording(path: str | os.PathLike[str], *, require_complete: bool = Fal
         Not an MCAP file, truncated, a CRC mismatch, a missing channel or field, or channels whose
         sample times disagree. The message names the failure.
     """
-    topics = (TOPIC_IMU_RAW, TOPIC_IMU_TRUTH, TOPIC_ATTITUDE_TRUTH, TOPIC_JOINTS)
-    scan = _scan(path, keep=topics)
+    return _recording_from_scan(_scan(path, keep=_RECORDING_TOPICS), require_complete)
+
+
+_RECORDING_TOPICS = (TOPIC_IMU_RAW, TOPIC_IMU_TRUTH, TOPIC_ATTITUDE_TRUTH, TOPIC_JOINTS)
+
+
+def _recording_from_scan(scan: _Scan, require_complete: bool) -> Recording:
+    topics = _RECORDING_TOPICS
     p = scan.path
     ids = scan.topic_ids()
     for topic, schema_name in RECORDING_CHANNELS.items():
@@ -917,6 +1293,136 @@ def read_recording(path: str | os.PathLike[str], *, require_complete: bool = Fal
         metadata=meta,
         attachments={a.name: bytes(a.data) for a in scan.attachments},
     )
+
+
+def _schema_name(scan: _Scan, cid: int) -> str:
+    sid = scan.channels[cid].schema_id
+    return scan.schemas[sid].name if sid in scan.schemas else "<none>"
+
+
+def _is_run_topic(topic: str) -> bool:
+    return topic.startswith(("/attitude/", "/gyro/", "/filter/")) or topic in _RECORDING_TOPICS
+
+
+def _strings(path: Path, topic: str, msgs: list[dict[str, Any]], key: str) -> str:
+    """The value of string field ``key``, which must be the same in every message."""
+    values = set()
+    for k, m in enumerate(msgs):
+        v = m.get(key)
+        if not isinstance(v, str):
+            raise _fail(path, f"channel {topic}: message {k} field {key} is missing or not a string")
+        values.add(v)
+    if len(values) > 1:
+        raise _fail(path, f"channel {topic}: field {key} changes within the run ({sorted(values)})")
+    return values.pop() if values else ""
+
+
+def read_run(path: str | os.PathLike[str], *, require_complete: bool = False) -> RunResult:
+    """Load a file written by :func:`write_run_file` back into its :class:`RunResult`, bit for bit.
+
+    The recording comes from the channels :func:`read_recording` reads; ``denoised[name]`` from
+    ``/gyro/<name>``; ``estimates[name]`` from ``/attitude/<name>`` (quaternion) and
+    ``/filter/<name>/state`` (filter, gyro_source, kp, alpha, motion_class, bias); ``settings`` from
+    the :data:`ESTIMATION_METADATA` record (empty if the file has none). Denoisers and estimators come
+    in the order the writer registered their channels. A file from :func:`write_recording_file` gives
+    a RunResult without estimates. ``/tf`` and ``/scene`` are derived data and are not decoded.
+
+    Raises
+    ------
+    McapFormatError
+        Everything :func:`read_recording` raises for, plus: an estimator channel with the wrong schema
+        or without its partner (``/attitude/<e>`` and ``/filter/<e>/state`` come in pairs), samples
+        at other times than ``/imu/raw``, a missing or non-numeric field, a ``filter`` /
+        ``gyro_source`` that is not one string for the whole run, a ``motion_class`` that is not a
+        small integer, or an estimator reading a gyro stream the file does not carry.
+    """
+    scan = _scan(path, keep=_is_run_topic)
+    p = scan.path
+    rec = _recording_from_scan(scan, require_complete)
+    ids = scan.topic_ids()
+    have = ", ".join(sorted(ids))
+    denoisers: list[str] = []
+    attitude: list[str] = []
+    state: list[str] = []
+    for cid in sorted(scan.channels):
+        topic = scan.channels[cid].topic
+        parts = topic.split("/")
+        if topic == TOPIC_ATTITUDE_TRUTH:
+            continue
+        if len(parts) == 3 and parts[1] == "gyro":
+            kind, schema_name = denoisers, ms.GYRO_RATE
+        elif len(parts) == 3 and parts[1] == "attitude":
+            kind, schema_name = attitude, ms.ATTITUDE_ESTIMATE
+        elif len(parts) == 4 and parts[1] == "filter" and parts[3] == "state":
+            kind, schema_name = state, ms.FILTER_STATE
+        else:
+            continue
+        got = _schema_name(scan, cid)
+        if got != schema_name:
+            raise _fail(p, f"channel {topic} has schema {got!r}, expected {schema_name!r}")
+        kind.append(parts[2])
+    for name in attitude:
+        if name not in state:
+            raise _fail(
+                p, f"missing channel {filter_state_topic(name)} for estimator {name!r} (channels: {have})"
+            )
+    for name in state:
+        if name not in attitude:
+            raise _fail(
+                p, f"missing channel {attitude_topic(name)} for estimator {name!r} (channels: {have})"
+            )
+
+    def decoded(topic: str) -> list[dict[str, Any]]:
+        times, msgs = _decode_all(scan, topic)
+        if not np.array_equal(times, rec.time_ns):
+            raise _fail(
+                p,
+                f"channel {topic} has {len(times)} samples at times that differ from "
+                f"{TOPIC_IMU_RAW} ({len(rec.time_ns)} samples)",
+            )
+        _check_stamps(p, topic, times, msgs)
+        return msgs
+
+    def vec(topic: str, msgs: list[dict[str, Any]], key: str, comps: str) -> NDArray[np.float64]:
+        if not msgs:
+            return np.zeros((0, len(comps)))
+        return np.column_stack([_column(p, topic, msgs, key, c) for c in comps])
+
+    def col(topic: str, msgs: list[dict[str, Any]], key: str) -> NDArray[np.float64]:
+        return _column(p, topic, msgs, key) if msgs else np.zeros(0)
+
+    denoised = {}
+    for name in denoisers:
+        topic = gyro_topic(name)
+        denoised[name] = vec(topic, decoded(topic), "angular_velocity", "xyz")
+    estimates = {}
+    for name in attitude:
+        a_topic, s_topic = attitude_topic(name), filter_state_topic(name)
+        a_msgs, s_msgs = decoded(a_topic), decoded(s_topic)
+        mc = col(s_topic, s_msgs, "motion_class")
+        if np.any(mc != np.round(mc)) or np.any(np.abs(mc) > 127):
+            raise _fail(p, f"channel {s_topic}: field motion_class is not a small integer in every message")
+        source = _strings(p, s_topic, s_msgs, "gyro_source") or RAW
+        if source != RAW and source not in denoised:
+            raise _fail(
+                p,
+                f"estimator {name!r} reads gyro stream {source!r}, but the file has no {gyro_topic(source)}",
+            )
+        estimates[name] = EstimateTrack(
+            name=name,
+            filter=_strings(p, s_topic, s_msgs, "filter"),
+            gyro_source=source,
+            quaternion=vec(a_topic, a_msgs, "quaternion", "wxyz"),
+            bias=vec(s_topic, s_msgs, "gyro_bias", "xyz"),
+            kp=col(s_topic, s_msgs, "kp"),
+            alpha=col(s_topic, s_msgs, "alpha_g"),
+            motion_class=mc.astype(np.int8),
+        )
+    settings: dict[str, str] = {}
+    for record in scan.metadata:
+        if record.name == ESTIMATION_METADATA:
+            settings.update(record.metadata)
+    return RunResult(recording=rec, denoised=denoised, estimates=estimates, settings=settings)
 
 
 def _status(scan: _Scan) -> dict[str, str] | None:

@@ -19,16 +19,19 @@ Channel payloads (field names are a public contract)
     linear_acceleration:{x,y,z} (m/s^2)}``
 ``testbench.Attitude`` (``/attitude/truth``)
     ``{timestamp, quaternion:{w,x,y,z} (q_b^n), roll_deg, pitch_deg, heading_deg}``
-``testbench.AttitudeEstimate`` (``/attitude/<estimator>``, for later)
-    the above plus ``roll_error_deg, pitch_error_deg, heading_error_deg`` (estimate minus truth)
+``testbench.AttitudeEstimate`` (``/attitude/<estimator>``)
+    the above plus ``roll_error_deg, pitch_error_deg, heading_error_deg`` (estimate minus truth,
+    each wrapped to [-180, 180)); the quaternion is the exact estimate, the degrees are for viewers
 ``testbench.Joints`` (``/joints``)
     ``{timestamp, main:{angle_deg, rate_deg_s, reference_deg, angle_rad, rate_rad_s, reference_rad},
     pitch:{...}}``;
     the ``_rad`` fields are what the reader uses (exact round trip), the degrees are for viewers.
-``testbench.GyroRate`` (``/gyro/<denoiser>``, for later)
+``testbench.GyroRate`` (``/gyro/<denoiser>``)
     ``{timestamp, angular_velocity:{x,y,z}}`` (rad/s)
-``testbench.FilterState`` (``/filter/<estimator>/state``, for later)
-    ``{timestamp, alpha_g, motion_class, kp, ki, gyro_bias:{x,y,z}}``
+``testbench.FilterState`` (``/filter/<estimator>/state``)
+    ``{timestamp, filter, gyro_source, kp, alpha_g, motion_class, gyro_bias:{x,y,z}}``: the per-sample
+    diagnostics of :class:`testbench.results.EstimateTrack` (the constant ``ki`` is in the
+    ``testbench.estimation`` metadata record)
 """
 
 from __future__ import annotations
@@ -185,13 +188,19 @@ def _custom_schemas() -> dict[str, dict[str, Any]]:
             angular_velocity=vector3("Angular velocity in b", "rad/s"),
         ),
         FILTER_STATE: obj(
-            "Diagnostics of an attitude estimator",
+            "Per-sample diagnostics of an attitude estimator (testbench.results.EstimateTrack)",
             title=FILTER_STATE,
             timestamp=timestamp(),
-            alpha_g=number("Adaptive-rule input alpha = | |a| - g | (in g), eq. (10)"),
-            motion_class=integer("Adaptive rule in force (1, 2 or 3; 0 for a fixed-gain filter)", minimum=0),
-            kp=number("Proportional gain kp (rad/s)"),
-            ki=number("Integral gain ki (rad/s^2)"),
+            filter=string("Filter kind: cf (fixed-gain complementary filter) or acf (adaptive)"),
+            gyro_source=string("Gyro stream the filter reads: raw or a denoiser name (/gyro/<name>)"),
+            kp=number("Proportional gain kp used at this sample (rad/s); 0 at the initialisation sample"),
+            alpha_g=number("Adaptive-rule input alpha = | |a|/g - 1 | (g), eq. (10)"),
+            motion_class=integer(
+                "Motion class of the adaptive rules: 0 static/uniform, 1 low, 2 high acceleration; "
+                "-1 for the CF and at the initialisation sample",
+                minimum=-1,
+                maximum=2,
+            ),
             gyro_bias=vector3("Gyro bias estimate (integral state) in b", "rad/s"),
         ),
     }

@@ -15,6 +15,7 @@ import subprocess
 from pathlib import Path
 from typing import Any
 
+import mujoco
 import numpy as np
 import pytest
 from mcap.reader import make_reader
@@ -25,7 +26,10 @@ from testbench import errors
 from testbench import mcap_io as mi
 from testbench import mcap_schemas as ms
 from testbench.errors import McapFormatError
+from testbench.model import Turntable, load_turntable
 from testbench.recording import JOINTS, Recording
+from testbench.results import EstimateTrack, RunResult
+from testbench.scene import scene_update
 from testbench.tf import FrameSpec
 
 JS_DIR = Path(__file__).resolve().parent / "js"
@@ -612,3 +616,514 @@ def test_message_that_is_not_json(tmp_path: Path) -> None:
         w.write_encoded("/imu/raw", 0, b'{"timestamp":')
     with pytest.raises(McapFormatError, match=r"/imu/raw: message 0 is not valid JSON"):
         mi.read_channel(path, "/imu/raw")
+
+
+# --------------------------------------------------------------------------------------------------
+# Whole runs: estimates, denoised gyro, filter state, estimated frames, scene (write_run_file / read_run).
+
+ESTIMATORS = {
+    "cf": ("cf", "raw"),
+    "acf": ("acf", "raw"),
+    "rls_acf": ("acf", "rls"),
+    "rwrls_acf": ("acf", "rwrls"),
+}
+
+
+def make_run(
+    rec: Recording, seed: int = 2, estimators: dict[str, tuple[str, str]] | None = None
+) -> RunResult:
+    """A synthetic RunResult on ``rec``: estimates near the truth, awkward doubles, every motion class."""
+    rng = np.random.default_rng(seed)
+    n = len(rec)
+    denoised = {name: rec.gyro + 1e-4 * rng.standard_normal((n, 3)) for name in ("rls", "rwrls")}
+    denoised["rls"][0] = [-0.0, 5e-324, 1e-300]
+    estimates = {}
+    for k, (name, (kind, source)) in enumerate((estimators or ESTIMATORS).items()):
+        small = Rotation.from_rotvec(0.02 * rng.standard_normal((n, 3)))
+        q = (Rotation.from_quat(rec.quaternion[:, [1, 2, 3, 0]]) * small).as_quat()[:, [3, 0, 1, 2]]
+        kp = np.full(n, 1.66145) if kind == "cf" else rng.uniform(0.0, 1.66145, n)
+        kp[0] = 0.0
+        motion = np.full(n, -1, dtype=np.int8) if kind == "cf" else rng.integers(0, 3, n).astype(np.int8)
+        motion[0] = -1
+        estimates[name] = EstimateTrack(
+            name=name,
+            filter=kind,
+            gyro_source=source,
+            quaternion=q,
+            bias=1e-3 * rng.standard_normal((n, 3)) + k * 1e-17,
+            kp=kp,
+            alpha=np.abs(rng.standard_normal(n)) * 0.01,
+            motion_class=motion,
+        )
+    settings = {"estimators": json.dumps({k: list(v) for k, v in ESTIMATORS.items()}), "warmup_s": "20.0"}
+    return RunResult(recording=rec, denoised=denoised, estimates=estimates, settings=settings)
+
+
+@pytest.fixture(scope="module")
+def run(rec: Recording) -> RunResult:
+    return make_run(rec)
+
+
+@pytest.fixture(scope="module")
+def turntable() -> Turntable:
+    return load_turntable()
+
+
+@pytest.fixture(scope="module")
+def scene(turntable: Turntable) -> dict[str, Any]:
+    return scene_update(turntable)
+
+
+@pytest.fixture(scope="module")
+def run_written(tmp_path_factory: pytest.TempPathFactory, run: RunResult, scene: dict[str, Any]) -> Path:
+    path = tmp_path_factory.mktemp("run") / "run.mcap"
+    mi.write_run_file(path, run, make_frames(), scene)
+    return path
+
+
+def all_messages(path: Path) -> list[tuple[str, int, bytes]]:
+    with open(path, "rb") as f:
+        return [
+            (c.topic, m.log_time, bytes(m.data))
+            for _, c, m in make_reader(f).iter_messages(log_time_order=False)
+        ]
+
+
+def assert_runs_bit_equal(a: RunResult, b: RunResult) -> None:
+    for name in Recording.ARRAY_FIELDS:
+        assert_bit_equal(getattr(a.recording, name), getattr(b.recording, name), name)
+    assert list(a.denoised) == list(b.denoised)
+    for name in a.denoised:
+        assert_bit_equal(np.asarray(a.denoised[name]), b.denoised[name], f"denoised[{name}]")
+    assert list(a.estimates) == list(b.estimates)
+    for name, x in a.estimates.items():
+        y = b.estimates[name]
+        assert (x.name, x.filter, x.gyro_source) == (y.name, y.filter, y.gyro_source)
+        for attr in ("quaternion", "bias", "kp", "alpha", "motion_class"):
+            assert_bit_equal(getattr(x, attr), getattr(y, attr), f"{name}.{attr}")
+    assert a.settings == b.settings
+
+
+def test_run_round_trip_is_bit_exact(run_written: Path, run: RunResult) -> None:
+    back = mi.read_run(run_written, require_complete=True)
+    assert_runs_bit_equal(run, back)
+    assert back.recording.metadata == run.recording.metadata
+    assert back.recording.attachments == run.recording.attachments
+    # the derived quantities agree too
+    assert_bit_equal(run.attitude_error("acf"), back.attitude_error("acf"), "attitude_error")
+
+
+def test_run_channels_counts_and_order(run_written: Path) -> None:
+    s = mi.file_summary(run_written)
+    got = {c["topic"]: (c["schema"], c["count"]) for c in s["channels"]}
+    expected = {
+        "/tf": ("foxglove.FrameTransform", (4 + 4) * N),
+        "/imu/raw": ("testbench.Imu", N),
+        "/imu/truth": ("testbench.Imu", N),
+        "/attitude/truth": ("testbench.Attitude", N),
+        "/joints": ("testbench.Joints", N),
+        "/scene": ("foxglove.SceneUpdate", 2),  # 15 s of samples: at the first sample and 10 s later
+        "/gyro/rls": ("testbench.GyroRate", N),
+        "/gyro/rwrls": ("testbench.GyroRate", N),
+    }
+    for name in ESTIMATORS:
+        expected[f"/attitude/{name}"] = ("testbench.AttitudeEstimate", N)
+        expected[f"/filter/{name}/state"] = ("testbench.FilterState", N)
+    assert got == expected
+    assert s["in_log_time_order"] and s["complete"]
+    assert s["metadata"][mi.ESTIMATION_METADATA]["warmup_s"] == "20.0"
+    assert mi.RUN_METADATA in s["metadata"]
+
+
+def test_run_messages_are_compact_json_with_stamps(run_written: Path) -> None:
+    last = -1
+    for topic, t, data in all_messages(run_written):
+        assert t >= last
+        last = t
+        payload = json.loads(data)
+        assert data == json.dumps(payload, separators=(",", ":")).encode(), topic
+        if topic == mi.TOPIC_SCENE:
+            stamps = [e["timestamp"] for e in payload["entities"]]
+        else:
+            stamps = [payload["timestamp"]]
+        for ts in stamps:
+            assert ts["sec"] * 1_000_000_000 + ts["nsec"] == t, topic
+
+
+def test_streamed_run_equals_one_shot(
+    tmp_path: Path, run: RunResult, scene: dict[str, Any], run_written: Path
+) -> None:
+    path = tmp_path / "streamed.mcap"
+    rec = run.recording
+    with mi.McapRunWriter(path) as w:
+        w.add_metadata(mi.RUN_METADATA, rec.metadata)
+        w.add_metadata(mi.ESTIMATION_METADATA, run.settings)
+        for name, data in rec.attachments.items():
+            w.add_attachment(name, data)
+        for start in range(0, N, 37):  # 37 samples = 1.85 s: scene times fall inside and between blocks
+            w.write_run(run, make_frames(), start, start + 37, scene=scene)
+    assert all_messages(path) == all_messages(run_written)
+    other = tmp_path / "blocks.mcap"
+    mi.write_run_file(other, run, make_frames(), scene, block=1)
+    assert all_messages(other) == all_messages(run_written)
+
+
+def test_attitude_estimate_payload_and_heading_wrap(tmp_path: Path, rec: Recording) -> None:
+    run = make_run(rec)
+    truth = rec.euler
+    # estimate = truth with heading turned by +359 deg and roll by -0.5 deg: errors -1 and -0.5 deg
+    est = truth + np.radians([-0.5, 0.0, 359.0])
+    run.estimates["cf"].quaternion = euler_to_quat(est)
+    path = tmp_path / "wrap.mcap"
+    mi.write_run_file(path, run, make_frames())
+    _, msgs = mi.read_channel(path, "/attitude/cf")
+    m = msgs[3]
+    assert list(m) == [
+        "timestamp",
+        "quaternion",
+        "roll_deg",
+        "pitch_deg",
+        "heading_deg",
+        "roll_error_deg",
+        "pitch_error_deg",
+        "heading_error_deg",
+    ]
+    errors = np.array([[m[f"{a}_error_deg"] for a in ("roll", "pitch", "heading")] for m in msgs])
+    assert np.allclose(errors[:, 0], -0.5, atol=1e-6)
+    assert np.allclose(errors[:, 1], 0.0, atol=1e-6)
+    assert np.allclose(errors[:, 2], -1.0, atol=1e-6)
+    assert [m["quaternion"][c] for c in "wxyz"] == run.estimates["cf"].quaternion[3].tolist()
+    heading = np.array([m["heading_deg"] for m in msgs])
+    assert np.all((heading >= -180.0) & (heading <= 180.0))
+    _, state = mi.read_channel(path, "/filter/rls_acf/state")
+    assert list(state[5]) == [
+        "timestamp",
+        "filter",
+        "gyro_source",
+        "kp",
+        "alpha_g",
+        "motion_class",
+        "gyro_bias",
+    ]
+    assert state[5]["filter"] == "acf" and state[5]["gyro_source"] == "rls"
+    assert isinstance(state[5]["motion_class"], int)
+    _, gyro = mi.read_channel(path, "/gyro/rls")
+    assert gyro[0] == {
+        "timestamp": {"sec": 1, "nsec": 999_999_999},
+        "angular_velocity": {"x": -0.0, "y": 5e-324, "z": 1e-300},
+    }
+
+
+def test_estimated_frames_sit_on_the_true_imu(run_written: Path, run: RunResult) -> None:
+    times, tfs = mi.read_channel(run_written, mi.TOPIC_TF)
+    per = 4 + len(ESTIMATORS)
+    assert np.array_equal(times, np.repeat(run.recording.time_ns, per))
+    assert [(m["parent_frame_id"], m["child_frame_id"]) for m in tfs[4:per]] == [
+        ("world", f"imu_{name}") for name in ESTIMATORS
+    ]
+    # independent composition of the truth edges: p_world = p_base + R_base (p_outer + R_outer (...))
+    pos = np.zeros((N, 3))
+    rot = Rotation.identity(N)
+    for k in range(4):
+        edge = tfs[k::per]
+        pos = pos + rot.apply([[m["translation"][c] for c in "xyz"] for m in edge])
+        rot = rot * Rotation.from_quat([[m["rotation"][c] for c in "xyzw"] for m in edge])
+    for j, name in enumerate(ESTIMATORS):
+        est = tfs[4 + j :: per]
+        trans = np.array([[m["translation"][c] for c in "xyz"] for m in est])
+        assert np.max(np.abs(trans - pos)) < 1e-15
+        q = np.array([[m["rotation"][c] for c in "wxyz"] for m in est])
+        assert_bit_equal(q, run.estimates[name].quaternion, name)
+    # and the truth chain still composes to the true attitude
+    truth = Rotation.from_quat(run.recording.quaternion[:, [1, 2, 3, 0]])
+    assert np.max((rot.inv() * truth).magnitude()) < 1e-12
+
+
+def test_scene_is_repeated_and_restamped(run_written: Path, run: RunResult, scene: dict[str, Any]) -> None:
+    times, msgs = mi.read_channel(run_written, mi.TOPIC_SCENE)
+    t0 = int(run.recording.time_ns[0])
+    assert times.tolist() == [t0, t0 + 10_000_000_000]
+    for t, m in zip(times.tolist(), msgs, strict=True):
+        assert [e["id"] for e in m["entities"]] == [e["id"] for e in scene["entities"]]
+        assert all(e["timestamp"] == mi.split_ns(t) for e in m["entities"])
+        assert [e["cubes"] for e in m["entities"]] == [e["cubes"] for e in scene["entities"]]
+    assert mi.scene_times(0, 25 * 10**9, 10.0) == [0, 10 * 10**9, 20 * 10**9]
+    assert mi.scene_times(5, 10**12, None) == [5]
+
+
+def test_run_messages_validate_against_their_schemas(run_written: Path) -> None:
+    jsonschema = need_jsonschema()
+    topics = {
+        "/attitude/cf": ms.ATTITUDE_ESTIMATE,
+        "/filter/acf/state": ms.FILTER_STATE,
+        "/filter/cf/state": ms.FILTER_STATE,
+        "/gyro/rwrls": ms.GYRO_RATE,
+        "/scene": ms.FOXGLOVE_SCENE_UPDATE,
+        "/tf": ms.FOXGLOVE_FRAME_TRANSFORM,
+    }
+    data = mi.read_channels(run_written, topics)
+    for topic, name in topics.items():
+        schema = ms.schema(name)
+        validator = jsonschema.validators.validator_for(schema)(schema)
+        for m in data[topic][1][:80]:
+            validator.validate(m)
+    bad_state = {**data["/filter/acf/state"][1][1], "motion_class": 3}
+    with pytest.raises(jsonschema.ValidationError):
+        jsonschema.Draft202012Validator(ms.schema(ms.FILTER_STATE)).validate(bad_state)
+
+
+def test_read_run_of_a_recording_file_has_no_estimates(written: Path, rec: Recording) -> None:
+    back = mi.read_run(written)
+    assert back.estimates == {} and back.denoised == {} and back.settings == {}
+    assert_bit_equal(back.recording.gyro, rec.gyro, "gyro")
+
+
+def test_write_run_rejects_bad_runs(tmp_path: Path, rec: Recording) -> None:
+    def bad(edit: Any, match: str) -> None:
+        r = make_run(rec)
+        edit(r)
+        path = tmp_path / "bad.mcap"
+        with pytest.raises(ValueError, match=match):
+            mi.write_run_file(path, r, make_frames())
+        assert not path.exists()
+
+    bad(lambda r: r.estimates.__setitem__("truth", r.estimates.pop("cf")), "truth")
+    bad(lambda r: setattr(r.estimates["acf"], "gyro_source", "kalman"), "gyro stream 'kalman'")
+    bad(lambda r: setattr(r.estimates["acf"], "kp", r.estimates["acf"].kp[:-1]), r"acf'\]\.kp has shape")
+    bad(lambda r: r.estimates["acf"].bias.__setitem__((7, 1), np.nan), r"acf'\]\.bias.*sample 7")
+    bad(lambda r: r.denoised.__setitem__("RLS", r.denoised.pop("rls")), "not a channel name")
+    bad(lambda r: setattr(r.estimates["acf"], "motion_class", r.estimates["acf"].kp), "integer")
+
+
+def rewrite(src: Path, dst: Path, edit: Any = None, schemas: dict[str, Any] | None = None) -> Path:
+    """Copy ``src`` message by message; ``edit(topic, index, data)`` returns new bytes or None to drop
+    the message; ``schemas`` maps a topic to another schema name, or to None to drop the channel."""
+    schemas = schemas or {}
+    with open(src, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        topic_schema = {c.topic: summary.schemas[c.schema_id].name for c in summary.channels.values()}
+        meta = [(m.name, m.metadata) for m in reader.iter_metadata()]
+        msgs = [
+            (c.topic, m.log_time, bytes(m.data)) for _, c, m in reader.iter_messages(log_time_order=False)
+        ]
+    index: dict[str, int] = {}
+    with mi.McapRunWriter(dst, force=True) as w:
+        for name, data in meta:
+            if name != mi.STATUS_METADATA:
+                w.add_metadata(name, data)
+        for topic, name in topic_schema.items():
+            if schemas.get(topic, name) is not None:
+                w.register(topic, schemas.get(topic, name))
+        for topic, t, data in msgs:
+            if topic in schemas and schemas[topic] is None:
+                continue
+            k = index.get(topic, 0)
+            index[topic] = k + 1
+            new = edit(topic, k, data) if edit else data
+            if new is not None:
+                w.write_encoded(topic, t, new)
+    return dst
+
+
+def test_rewrite_helper_is_faithful(tmp_path: Path, run_written: Path, run: RunResult) -> None:
+    assert_runs_bit_equal(run, mi.read_run(rewrite(run_written, tmp_path / "copy.mcap")))
+
+
+@pytest.mark.parametrize(
+    ("edit", "schemas", "match"),
+    [
+        (None, {"/filter/cf/state": None}, r"missing channel /filter/cf/state for estimator 'cf'"),
+        (None, {"/attitude/acf": None}, r"missing channel /attitude/acf for estimator 'acf'"),
+        (None, {"/imu/truth": None}, r"missing channel /imu/truth: not a testbench recording"),
+        (lambda t, k, d: None if t == "/gyro/rls" and k == 9 else d, None, r"/gyro/rls has 299 samples"),
+        (
+            lambda t, k, d: d.replace(b'"kp":', b'"kq":') if t == "/filter/acf/state" and k == 4 else d,
+            None,
+            r"/filter/acf/state: message 4 is missing field kp",
+        ),
+        (
+            lambda t, k, d: d[:20] if t == "/attitude/rwrls_acf" and k == 2 else d,
+            None,
+            r"/attitude/rwrls_acf: message 2 is not valid JSON",
+        ),
+        (
+            lambda t, k, d: (
+                d.replace(b'"gyro_source":"rls"', b'"gyro_source":"rwrls"')
+                if t == "/filter/rls_acf/state" and k == 8
+                else d
+            ),
+            None,
+            r"gyro_source changes within the run",
+        ),
+        (None, {"/gyro/rwrls": None}, r"reads gyro stream 'rwrls', but the file has no /gyro/rwrls"),
+        (
+            lambda t, k, d: (
+                d.replace(b'"motion_class":', b'"motion_class":0.5,"x":')
+                if t == "/filter/acf/state" and k == 3
+                else d
+            ),
+            None,
+            r"motion_class is not a small integer",
+        ),
+        (None, {"/gyro/rls": ms.IMU}, r"/gyro/rls has schema 'testbench.Imu', expected 'testbench.GyroRate'"),
+        (None, {"/attitude/cf": ms.ATTITUDE}, r"/attitude/cf has schema"),
+    ],
+)
+def test_read_run_names_damaged_channels(
+    tmp_path: Path, run_written: Path, edit: Any, schemas: dict[str, Any] | None, match: str
+) -> None:
+    bad = rewrite(run_written, tmp_path / "bad.mcap", edit, schemas)
+    with pytest.raises(McapFormatError, match=match):
+        mi.read_run(bad)
+
+
+def test_node_verifier_accepts_run_file(run_written: Path) -> None:
+    rc, report = run_verifier(run_written)
+    assert rc == 0, report["errors"]
+    assert report["ok"] and report["warnings"] == []
+    assert report["topics"]["/scene"]["validated_against"] == "official foxglove.SceneUpdate"
+    assert (
+        report["topics"]["/attitude/rwrls_acf"]["validated_against"] == "embedded testbench.AttitudeEstimate"
+    )
+    assert report["topics"]["/filter/cf/state"]["validated_against"] == "embedded testbench.FilterState"
+    assert set(report["metadata"]) == {mi.RUN_METADATA, mi.ESTIMATION_METADATA, mi.STATUS_METADATA}
+
+
+def test_node_verifier_rejects_a_bad_scene(tmp_path: Path, run_written: Path) -> None:
+    def edit(topic: str, k: int, data: bytes) -> bytes:
+        if topic != mi.TOPIC_SCENE:
+            return data
+        payload = json.loads(data)
+        del payload["entities"][0]["cubes"][0]["size"]["z"]
+        return json.dumps(payload, separators=(",", ":")).encode()
+
+    rc, report = run_verifier(rewrite(run_written, tmp_path / "badscene.mcap", edit))
+    assert rc == 1
+    assert any("foxglove.SceneUpdate" in e for e in report["errors"]), report["errors"]
+
+
+# --------------------------------------------------------------------------------------------------
+# The turntable's geometry as a foxglove.SceneUpdate (testbench.scene).
+
+VISUAL_BODIES = {"base": "base", "outer": "outer", "platform": "platform", "imu_body": "imu"}
+
+
+def scene_geometry_problems(scene: dict[str, Any], model: Any) -> list[str]:
+    """Where the scene's primitives differ from MuJoCo's own sizes (independent of testbench.scene).
+
+    Each entity names its geoms (metadata ``geoms``); the k-th box geom is the k-th cube, the k-th
+    cylinder the k-th cylinder. Foxglove cubes take full extents, cylinders (diameter, diameter,
+    height); MuJoCo stores half-extents and (radius, half-height).
+    """
+    problems = []
+    for e in scene["entities"]:
+        names = dict((m["key"], m["value"]) for m in e["metadata"])["geoms"].split(",")
+        boxes = [n for n in names if model.geom(n).type[0] == 6]
+        cyls = [n for n in names if model.geom(n).type[0] == 5]
+        if len(boxes) != len(e["cubes"]) or len(cyls) != len(e["cylinders"]):
+            problems.append(f"{e['id']}: primitive counts differ from the geoms")
+            continue
+        for name, cube in zip(boxes, e["cubes"], strict=True):
+            want = 2.0 * model.geom(name).size
+            got = [cube["size"][c] for c in "xyz"]
+            if not np.allclose(got, want, rtol=0, atol=1e-12):
+                problems.append(f"{name}: cube size {got}, MJCF full extents {want.tolist()}")
+        for name, cyl in zip(cyls, e["cylinders"], strict=True):
+            r, h = model.geom(name).size[:2]
+            got = [cyl["size"][c] for c in "xyz"]
+            if not np.allclose(got, [2 * r, 2 * r, 2 * h], rtol=0, atol=1e-12):
+                problems.append(f"{name}: cylinder size {got}, MJCF radius {r} half-height {h}")
+    return problems
+
+
+def test_scene_has_one_entity_per_visual_body(scene: dict[str, Any], turntable: Turntable) -> None:
+    m = turntable.model
+    visual = {
+        m.body(int(m.geom_bodyid[g])).name
+        for g in range(m.ngeom)
+        if m.geom_contype[g] == 0 and m.geom_conaffinity[g] == 0 and m.geom_group[g] == 2
+    }
+    assert visual == set(VISUAL_BODIES)
+    got = {e["id"]: e["frame_id"] for e in scene["entities"]}
+    assert got == {f"turntable/{b}": f for b, f in VISUAL_BODIES.items()}
+    frames = {f.child for f in turntable.frames()}
+    for e in scene["entities"]:
+        assert e["frame_id"] in frames
+        assert e["frame_locked"] is True and e["lifetime"] == {"sec": 0, "nsec": 0}
+    # collision hulls (group 3) are not in the scene
+    names = ",".join(dict((x["key"], x["value"]) for x in e["metadata"])["geoms"] for e in scene["entities"])
+    assert "collision" not in names and "imu_axis_z" in names and "base_plate" in names
+
+
+def test_scene_sizes_match_the_mjcf(scene: dict[str, Any], turntable: Turntable) -> None:
+    m = turntable.model
+    assert scene_geometry_problems(scene, m) == []
+    by_id = {e["id"]: e for e in scene["entities"]}
+    # a few geoms by hand: base_plate box half-extents 0.24 0.36 0.015 -> cube 0.48 0.72 0.03
+    plate = by_id["turntable/base"]["cubes"][0]
+    assert [plate["size"][c] for c in "xyz"] == pytest.approx([0.48, 0.72, 0.03], abs=1e-12)
+    assert [plate["pose"]["position"][c] for c in "xyz"] == pytest.approx(m.geom("base_plate").pos.tolist())
+    # hub: cylinder radius 0.045, half-height 0.017 -> size 0.09 0.09 0.034
+    hub = by_id["turntable/platform"]["cylinders"][0]
+    assert [hub["size"][c] for c in "xyz"] == pytest.approx([0.09, 0.09, 0.034], abs=1e-12)
+    assert hub["bottom_scale"] == hub["top_scale"] == 1.0
+    # colours from the materials: base_paint 0.22 0.23 0.25, imu_orange 0.95 0.55 0.10
+    assert plate["color"] == {"r": 0.22, "g": 0.23, "b": 0.25, "a": 1.0}
+    case = by_id["turntable/imu_body"]["cubes"][0]
+    assert case["color"] == {"r": 0.95, "g": 0.55, "b": 0.1, "a": 1.0}
+
+
+def test_scene_check_catches_a_corrupted_size(scene: dict[str, Any], turntable: Turntable) -> None:
+    bad = json.loads(json.dumps(scene))
+    cube = bad["entities"][1]["cubes"][2]
+    cube["size"] = {c: v / 2 for c, v in cube["size"].items()}  # MuJoCo half-extents by mistake
+    cyl = bad["entities"][2]["cylinders"][1]
+    cyl["size"]["z"] /= 2  # half-height instead of height
+    problems = scene_geometry_problems(bad, turntable.model)
+    assert len(problems) == 2
+    assert "ring_front: cube size" in problems[0] and "trunnion_right: cylinder size" in problems[1]
+
+
+def test_scene_poses_match_mujoco_at_a_tilted_pose(scene: dict[str, Any], turntable: Turntable) -> None:
+    """Frame pose (from the tf tree) composed with each primitive's pose = MuJoCo's geom_xpos/xmat."""
+    m = turntable.model
+    data = turntable.make_data()
+    angles = np.array([[0.7, -0.4]])
+    for j, name in enumerate(JOINTS):
+        data.qpos[m.joint(name).qposadr[0]] = angles[0, j]
+    mujoco.mj_forward(m, data)
+    frames = mi.frame_poses_in_world(turntable.frames(), angles)
+    frames["world"] = (np.zeros((1, 3)), np.array([[1.0, 0.0, 0.0, 0.0]]))
+    checked = 0
+    for e in scene["entities"]:
+        f_pos, f_q = frames[e["frame_id"]]
+        f_rot = Rotation.from_quat(f_q[:, [1, 2, 3, 0]])[0]
+        names = dict((x["key"], x["value"]) for x in e["metadata"])["geoms"].split(",")
+        queues = {6: list(e["cubes"]), 5: list(e["cylinders"]), 2: list(e["spheres"])}
+        for name in names:
+            prim = queues[int(m.geom(name).type[0])].pop(0)
+            p = prim["pose"]
+            pos = f_pos[0] + f_rot.apply([p["position"][c] for c in "xyz"])
+            rot = f_rot * Rotation.from_quat([p["orientation"][c] for c in "xyzw"])
+            g = m.geom(name).id
+            assert np.allclose(pos, data.geom_xpos[g], atol=1e-12), name
+            xmat = data.geom_xmat[g].reshape(3, 3)
+            # a box is symmetric, a cylinder is symmetric about z: compare the full rotation anyway
+            assert np.allclose(rot.as_matrix(), xmat, atol=1e-12), name
+            checked += 1
+    assert checked == sum(
+        1
+        for g in range(m.ngeom)
+        if m.geom_contype[g] == 0 and m.geom_conaffinity[g] == 0 and m.geom_group[g] == 2
+    )
+
+
+def test_scene_validates_against_the_official_schema(scene: dict[str, Any]) -> None:
+    jsonschema = need_jsonschema()
+    official = ms.foxglove_schema(ms.FOXGLOVE_SCENE_UPDATE)
+    jsonschema.validators.validator_for(official)(official).validate(scene)
+    broken = json.loads(json.dumps(scene))
+    broken["entities"][0]["frame_locked"] = "yes"
+    with pytest.raises(jsonschema.ValidationError):
+        jsonschema.validate(broken, official)
