@@ -1,0 +1,229 @@
+"""The Foxglove layout ``experiments/foxglove-layout.json`` against a file written by ``write_run_file``.
+
+The layout names topics and message paths (Plot series, the 3D panel's topics and frames, Raw Messages);
+these tests check that each one exists in an MCAP written with the default estimators and denoisers
+(``testbench.estimators.DEFAULT_ESTIMATORS`` / ``DEFAULT_DENOISERS``), that every field a path names
+exists in that channel's messages (and is a number for a Plot series), and that the layout is a
+well-formed Foxglove layout: ``configById``, ``layout`` (a mosaic tree whose leaves are exactly the
+panel ids), ``globalVariables``, ``userNodes``, ``playbackConfig``.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import re
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from testbench import mcap_io as mi
+from testbench.estimators import DEFAULT_DENOISERS, DEFAULT_ESTIMATORS
+from testbench.model import load_turntable
+from testbench.recording import Recording
+from testbench.results import EstimateTrack, RunResult
+from testbench.scene import scene_update
+
+LAYOUT = Path(__file__).resolve().parents[1] / "experiments" / "foxglove-layout.json"
+PANEL_TYPES = {"3D", "Plot", "RawMessages"}
+N = 40
+
+# a topic (optionally quoted) and then .field.field...; no filters, slices or variables
+_PATH = re.compile(r'^(?P<topic>"[^"]+"|/[A-Za-z0-9_/\-]+)(?P<fields>(\.[A-Za-z_][A-Za-z0-9_]*)*)$')
+
+
+def parse_path(path: str) -> tuple[str, list[str]]:
+    """``/attitude/cf.roll_error_deg`` -> (``/attitude/cf``, ``["roll_error_deg"]``)."""
+    m = _PATH.match(path)
+    if m is None:
+        raise ValueError(f"unsupported message path {path!r}")
+    topic = m["topic"].strip('"')
+    return topic, [f for f in m["fields"].split(".") if f]
+
+
+def mosaic_leaves(node: Any) -> Iterator[str]:
+    if isinstance(node, str):
+        yield node
+        return
+    assert isinstance(node, dict) and node.get("direction") in ("row", "column"), node
+    assert 0 < node.get("splitPercentage", 50) < 100
+    yield from mosaic_leaves(node["first"])
+    yield from mosaic_leaves(node["second"])
+
+
+def layout_references(layout: dict[str, Any]) -> list[tuple[str, str, list[str] | None, bool]]:
+    """Every (panel id, topic, field path or None, must be numeric) the layout refers to."""
+    refs: list[tuple[str, str, list[str] | None, bool]] = []
+    for panel, cfg in layout["configById"].items():
+        kind = panel.split("!", 1)[0]
+        if kind == "Plot":
+            for series in cfg["paths"]:
+                topic, fields = parse_path(series["value"])
+                refs.append((panel, topic, fields, True))
+        elif kind == "3D":
+            refs.extend((panel, topic, None, False) for topic in cfg["topics"])
+        elif kind == "RawMessages":
+            topic, fields = parse_path(cfg["topicPath"])
+            refs.append((panel, topic, fields or None, False))
+    return refs
+
+
+def field_problem(msg: dict[str, Any], fields: list[str], numeric: bool) -> str | None:
+    """Why ``msg`` has no (numeric) value at ``fields``, or None."""
+    value: Any = msg
+    for depth, name in enumerate(fields):
+        if not isinstance(value, dict) or name not in value:
+            return f"has no field {'.'.join(fields[: depth + 1])}"
+        value = value[name]
+    if numeric and (isinstance(value, bool) or not isinstance(value, (int, float))):
+        return f"field {'.'.join(fields)} is not a number"
+    return None
+
+
+def layout_problems(layout: dict[str, Any], mcap: Path) -> list[str]:
+    """What in ``layout`` does not exist in the file ``mcap`` (empty: everything does)."""
+    problems: list[str] = []
+    summary = mi.file_summary(mcap)
+    topics = {c["topic"] for c in summary["channels"]}
+    refs = layout_references(layout)
+    wanted = sorted({t for _, t, _, _ in refs if t in topics} | {mi.TOPIC_TF})
+    data = mi.read_channels(mcap, wanted)
+    for panel, topic, fields, numeric in refs:
+        if topic not in topics:
+            problems.append(f"{panel}: topic {topic} is not in the file")
+            continue
+        if fields is None:
+            continue
+        msgs = data[topic][1]
+        if not msgs:
+            problems.append(f"{panel}: topic {topic} has no messages")
+        for k, msg in enumerate(msgs[:5]):
+            problem = field_problem(msg, fields, numeric)
+            if problem:
+                problems.append(f"{panel}: {topic} message {k} {problem}")
+                break
+    frames = {m["child_frame_id"] for m in data[mi.TOPIC_TF][1]} | {
+        m["parent_frame_id"] for m in data[mi.TOPIC_TF][1]
+    }
+    for panel, cfg in layout["configById"].items():
+        if panel.startswith("3D!"):
+            if cfg.get("followTf") not in frames:
+                problems.append(f"{panel}: followTf {cfg.get('followTf')!r} is not a /tf frame")
+            for key in cfg.get("transforms", {}):
+                if key.removeprefix("frame:") not in frames:
+                    problems.append(f"{panel}: transform {key} is not a /tf frame")
+    return problems
+
+
+def default_run() -> RunResult:
+    """A short synthetic run with the default estimator and denoiser names."""
+    rng = np.random.default_rng(3)
+    t = np.arange(N, dtype=np.int64) * 50_000_000
+    ident = np.tile([1.0, 0.0, 0.0, 0.0], (N, 1))
+    rec = Recording(
+        time_ns=t,
+        quaternion=ident,
+        body_rate=np.zeros((N, 3)),
+        specific_force=np.tile([0.0, 0.0, 9.80665], (N, 1)),
+        joint_angle=np.zeros((N, 2)),
+        joint_rate=np.zeros((N, 2)),
+        joint_reference=np.zeros((N, 2)),
+        gyro=1e-3 * rng.standard_normal((N, 3)),
+        accel=np.tile([0.0, 0.0, 9.80665], (N, 1)),
+        metadata={"seed": "3"},
+        attachments={"turntable.xml": b"<mujoco/>"},
+    )
+    denoised = {name: rec.gyro * 0.5 for name in DEFAULT_DENOISERS}
+    estimates = {
+        name: EstimateTrack(
+            name=name,
+            filter=spec["filter"],
+            gyro_source=spec["gyro"],
+            quaternion=ident.copy(),
+            bias=np.zeros((N, 3)),
+            kp=np.full(N, 1.66145),
+            alpha=np.zeros(N),
+            motion_class=np.zeros(N, dtype=np.int8),
+        )
+        for name, spec in DEFAULT_ESTIMATORS.items()
+    }
+    return RunResult(recording=rec, denoised=denoised, estimates=estimates, settings={"warmup_s": "20.0"})
+
+
+@pytest.fixture(scope="module")
+def layout() -> dict[str, Any]:
+    return json.loads(LAYOUT.read_text(encoding="utf-8"))
+
+
+@pytest.fixture(scope="module")
+def mcap(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("layout") / "run.mcap"
+    table = load_turntable()
+    mi.write_run_file(path, default_run(), table.frames(), scene_update(table))
+    return path
+
+
+def test_layout_is_a_foxglove_layout(layout: dict[str, Any]) -> None:
+    assert set(layout) >= {"configById", "layout", "globalVariables", "userNodes", "playbackConfig"}
+    leaves = list(mosaic_leaves(layout["layout"]))
+    assert len(leaves) == len(set(leaves))
+    assert set(leaves) == set(layout["configById"])
+    for panel in leaves:
+        kind, _, ident = panel.partition("!")
+        assert kind in PANEL_TYPES and ident, panel
+    plots = [cfg for panel, cfg in layout["configById"].items() if panel.startswith("Plot!")]
+    assert plots
+    for cfg in plots:
+        assert cfg["xAxisVal"] == "timestamp"
+        for series in cfg["paths"]:
+            assert series["enabled"] is True and series["timestampMethod"] == "receiveTime"
+
+
+def test_layout_shows_what_the_brief_asks(layout: dict[str, Any]) -> None:
+    refs = {(topic, ".".join(fields or [])) for _, topic, fields, _ in layout_references(layout)}
+    for est in ("cf", "acf", "rwrls_acf"):
+        for angle in ("roll", "pitch", "heading"):
+            assert (f"/attitude/{est}", f"{angle}_error_deg") in refs
+    for topic in ("/imu/raw", "/gyro/rls", "/gyro/rwrls"):
+        assert (topic, "angular_velocity.y") in refs
+    assert ("/filter/acf/state", "kp") in refs and ("/filter/acf/state", "motion_class") in refs
+    (three_d,) = [cfg for panel, cfg in layout["configById"].items() if panel.startswith("3D!")]
+    assert three_d["followTf"] == "world"
+    assert three_d["topics"]["/scene"]["visible"] is True
+    shown = {k.removeprefix("frame:") for k, v in three_d["transforms"].items() if v.get("visible")}
+    assert shown >= {"world", "base", "outer", "platform", "imu"} | {f"imu_{e}" for e in DEFAULT_ESTIMATORS}
+
+
+def test_every_topic_and_field_of_the_layout_is_in_the_file(layout: dict[str, Any], mcap: Path) -> None:
+    assert layout_problems(layout, mcap) == []
+
+
+def test_the_check_catches_a_missing_topic_field_and_frame(layout: dict[str, Any], mcap: Path) -> None:
+    bad = copy.deepcopy(layout)
+    plot = bad["configById"]["Plot!roll_error"]["paths"]
+    plot.append({**plot[0], "value": "/attitude/kalman.roll_error_deg"})
+    plot.append({**plot[0], "value": "/attitude/cf.roll_err_deg"})
+    plot.append({**plot[0], "value": "/attitude/cf.quaternion"})  # an object, not a number
+    bad["configById"]["3D!turntable"]["transforms"]["frame:imu_kalman"] = {"visible": True}
+    bad["configById"]["3D!turntable"]["topics"]["/markers"] = {"visible": True}
+    problems = "\n".join(layout_problems(bad, mcap))
+    assert "topic /attitude/kalman is not in the file" in problems
+    assert "/attitude/cf message 0 has no field roll_err_deg" in problems
+    assert "/attitude/cf message 0 field quaternion is not a number" in problems
+    assert "transform frame:imu_kalman is not a /tf frame" in problems
+    assert "topic /markers is not in the file" in problems
+    assert len(problems.splitlines()) == 5
+
+
+def test_message_path_parser() -> None:
+    assert parse_path("/filter/rwrls_acf/state.gyro_bias.x") == (
+        "/filter/rwrls_acf/state",
+        ["gyro_bias", "x"],
+    )
+    assert parse_path('"/odd topic".a') == ("/odd topic", ["a"])
+    assert parse_path("/scene") == ("/scene", [])
+    with pytest.raises(ValueError, match="unsupported"):
+        parse_path("/attitude/cf.roll_error_deg{x==1}")
