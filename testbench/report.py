@@ -194,12 +194,24 @@ def load_reference(path: str | Path | None = None) -> Reference:
 
 
 def fmt(value: float | None, sig: int = SIG_FIGS) -> str:
-    """``value`` with ``sig`` significant figures in positional notation; ``n/a`` for None/NaN."""
+    """``value`` with ``sig`` significant figures (trailing zeros kept) in positional notation.
+
+    ``n/a`` for None/NaN; ``0.0001097`` -> ``0.00010970``, ``430`` -> ``430.00``.
+    """
     if value is None or not math.isfinite(value):
         return "n/a"
     if value == 0.0:
         return "0"
-    return np.format_float_positional(value, precision=sig, unique=False, fractional=False, trim="-")
+    exponent = math.floor(math.log10(abs(value)))
+    decimals = sig - 1 - exponent
+    if abs(round(value, decimals)) >= 10.0 ** (exponent + 1):  # rounding carried into a new digit
+        decimals -= 1
+    return f"{value:.{max(decimals, 0)}f}"
+
+
+def _g(value: float | None) -> str:
+    """A setting (duration, rate, warm-up) in its shortest form."""
+    return "n/a" if value is None else f"{value:g}"
 
 
 def fmt_s(value: float | None) -> str:
@@ -219,7 +231,7 @@ def _listing(items: Sequence[str]) -> str:
 
 def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
     out = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
-    out += ["| " + " | ".join(r) + " |" for r in rows]
+    out += ["| " + " | ".join(c.replace("|", "\\|") for c in r) + " |" for r in rows]
     return out
 
 
@@ -494,18 +506,18 @@ def _run_section(name: str, scores: Mapping[str, Any]) -> list[str]:
         ["IMU preset", f"`{run.get('imu_preset')}`"],
         [
             "duration",
-            f"{fmt(run.get('duration_s'))} s ({run.get('n_samples')} samples at "
-            f"{fmt(run.get('output_rate_hz'))} Hz)",
+            f"{_g(run.get('duration_s'))} s ({run.get('n_samples')} samples at "
+            f"{_g(run.get('output_rate_hz'))} Hz)",
         ],
         [
             "warm-up window",
-            f"first {fmt(scores.get('warmup_s'))} s excluded from every statistic (gyro RMSE included); "
-            f"scored t = {fmt(sc.get('start_s'))} .. {fmt(sc.get('end_s'))} s "
+            f"first {_g(scores.get('warmup_s'))} s excluded from every statistic (gyro RMSE included); "
+            f"scored t = {_g(sc.get('start_s'))} .. {_g(sc.get('end_s'))} s "
             f"({sc.get('n_samples')} samples)",
         ],
         [
             "settle time",
-            f"first time after which |error| stays <= {fmt(scores.get('settle_threshold_deg'))} deg, "
+            f"first time after which |error| stays <= {_g(scores.get('settle_threshold_deg'))} deg, "
             "counted from t = 0",
         ],
         ["roles", ", ".join(f"{ROLE_LABELS.get(k, k)} = `{v}`" for k, v in roles.items() if k != RAW)],

@@ -425,6 +425,8 @@ def test_report_without_reference_tables() -> None:
 
 def test_fmt_significant_figures() -> None:
     assert fmt(0.00012055) == "0.00012055"
+    assert fmt(0.0001097) == "0.00010970"  # trailing zeros kept: 5 significant figures
+    assert fmt(1.0) == "1.0000" and fmt(0.99997, 4) == "1.000"
     assert fmt(-0.41461) == "-0.41461"
     assert fmt(1.23456789) == "1.2346"
     assert fmt(None) == "n/a" and fmt(float("nan")) == "n/a"
