@@ -18,10 +18,9 @@ the paper's full method). Long series are decimated for plotting only (never for
 
 from __future__ import annotations
 
+import io
 import json
 import math
-import os
-import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -35,6 +34,7 @@ from matplotlib.figure import Figure  # noqa: E402
 
 from filters.conventions import EULER_NAMES, STANDARD_GRAVITY  # noqa: E402
 from testbench.metrics import DEFAULT_ROLES, GYRO_AXES, MOTION_CLASS_NAMES, SETTLE_THRESHOLD_DEG  # noqa: E402
+from testbench.report import atomic_write  # noqa: E402
 from testbench.results import RAW, RunResult  # noqa: E402
 
 #: Paper figure numbers (gyro, attitude, attitude error) of the shipped experiments.
@@ -62,17 +62,13 @@ def _stride(n: int, max_points: int) -> int:
 
 
 def _save(fig: Figure, path: Path) -> Path:
-    """Save ``fig`` as PNG to a temp file beside ``path``, then ``os.replace`` it; close the figure."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".png.tmp")
+    """Render ``fig`` as PNG and write it atomically (temp file + ``os.replace``); close the figure."""
+    buf = io.BytesIO()
     try:
-        with os.fdopen(fd, "wb") as f:
-            fig.savefig(f, format="png", dpi=DPI)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+        fig.savefig(buf, format="png", dpi=DPI)
     finally:
         plt.close(fig)
+    atomic_write(path, buf.getvalue())
     return path
 
 

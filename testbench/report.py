@@ -17,7 +17,7 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
+import secrets
 import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -834,15 +834,19 @@ def build_metrics(
     }
 
 
-def _atomic_write_text(path: Path, text: str) -> None:
-    """Write ``text`` to a temp file beside ``path``, then ``os.replace`` it onto ``path``."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+def atomic_write(path: Path, data: bytes) -> None:
+    """Write ``data`` to a fresh temp file beside ``path``, then ``os.replace`` it onto ``path``.
+
+    Readers never see a partial file; the temp file is created with ``open(..., "xb")`` so it gets
+    the usual permissions (umask), and is removed if anything fails.
+    """
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
     try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
+        with open(tmp, "xb") as f:
+            f.write(data)
         os.replace(tmp, path)
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
         raise
 
 
@@ -898,6 +902,6 @@ def write_report(
     text = render_report(experiments, reference, claims=claims, config_text=config_text, timings=timings)
     doc = build_metrics(experiments, reference, claims=claims, timings=timings)
     report_path, metrics_path = out / "report.md", out / "metrics.json"
-    _atomic_write_text(metrics_path, json.dumps(doc, indent=2, allow_nan=False, sort_keys=False) + "\n")
-    _atomic_write_text(report_path, text)
+    atomic_write(metrics_path, (json.dumps(doc, indent=2, allow_nan=False) + "\n").encode("utf-8"))
+    atomic_write(report_path, text.encode("utf-8"))
     return report_path, metrics_path
