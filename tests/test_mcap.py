@@ -768,12 +768,15 @@ def test_streamed_run_equals_one_shot(
     assert all_messages(other) == all_messages(run_written)
 
 
-def test_attitude_estimate_payload_and_heading_wrap(tmp_path: Path, rec: Recording) -> None:
-    run = make_run(rec)
+def test_attitude_estimate_payload_and_heading_wrap(tmp_path: Path) -> None:
+    rec = make_recording()
+    # true heading 179.6 deg, estimate 1 deg further (180.6 = -179.4 deg): the heading error is +1 deg,
+    # not -359; roll 0.5 deg low
     truth = rec.euler
-    # estimate = truth with heading turned by +359 deg and roll by -0.5 deg: errors -1 and -0.5 deg
-    est = truth + np.radians([-0.5, 0.0, 359.0])
-    run.estimates["cf"].quaternion = euler_to_quat(est)
+    truth[:, 2] = np.radians(179.6)
+    rec.quaternion = euler_to_quat(truth)
+    run = make_run(rec)
+    run.estimates["cf"].quaternion = euler_to_quat(truth + np.radians([-0.5, 0.0, 1.0]))
     path = tmp_path / "wrap.mcap"
     mi.write_run_file(path, run, make_frames())
     _, msgs = mi.read_channel(path, "/attitude/cf")
@@ -791,7 +794,7 @@ def test_attitude_estimate_payload_and_heading_wrap(tmp_path: Path, rec: Recordi
     errors = np.array([[m[f"{a}_error_deg"] for a in ("roll", "pitch", "heading")] for m in msgs])
     assert np.allclose(errors[:, 0], -0.5, atol=1e-6)
     assert np.allclose(errors[:, 1], 0.0, atol=1e-6)
-    assert np.allclose(errors[:, 2], -1.0, atol=1e-6)
+    assert np.allclose(errors[:, 2], 1.0, atol=1e-6)
     assert [m["quaternion"][c] for c in "wxyz"] == run.estimates["cf"].quaternion[3].tolist()
     heading = np.array([m["heading_deg"] for m in msgs])
     assert np.all((heading >= -180.0) & (heading <= 180.0))
@@ -1085,15 +1088,36 @@ def test_scene_check_catches_a_corrupted_size(scene: dict[str, Any], turntable: 
     assert "ring_front: cube size" in problems[0] and "trunnion_right: cylinder size" in problems[1]
 
 
-def test_scene_poses_match_mujoco_at_a_tilted_pose(scene: dict[str, Any], turntable: Turntable) -> None:
+def variant_turntable(tmp_path: Path) -> Turntable:
+    """The shipped MJCF with the IMU site offset and turned in its body, and the counterweight moved
+    into a jointless child body of the platform (exercises the frame offset and the walk up the tree)."""
+    xml = (Path(mi.__file__).resolve().parents[1] / "models" / "turntable.xml").read_text()
+    site = '<site name="imu" pos="0 0 0" size="0.006"/>'
+    weight = (
+        '<geom name="counterweight" class="visual" material="steel" pos="0 0 -0.035" size="0.04 0.04 0.013"/>'
+    )
+    assert site in xml and weight in xml
+    xml = xml.replace(site, '<site name="imu" pos="0.004 -0.003 0.002" euler="0.1 0.2 -0.3" size="0.006"/>')
+    xml = xml.replace(weight, f'<body name="ballast" pos="0 0.01 -0.02" euler="0 0.3 0.5">{weight}</body>')
+    path = tmp_path / "variant.xml"
+    path.write_text(xml)
+    return load_turntable(path)
+
+
+@pytest.mark.parametrize("variant", [False, True])
+def test_scene_poses_match_mujoco_at_a_tilted_pose(
+    tmp_path: Path, turntable: Turntable, variant: bool
+) -> None:
     """Frame pose (from the tf tree) composed with each primitive's pose = MuJoCo's geom_xpos/xmat."""
-    m = turntable.model
-    data = turntable.make_data()
+    table = variant_turntable(tmp_path) if variant else turntable
+    scene = scene_update(table)
+    m = table.model
+    data = table.make_data()
     angles = np.array([[0.7, -0.4]])
     for j, name in enumerate(JOINTS):
         data.qpos[m.joint(name).qposadr[0]] = angles[0, j]
     mujoco.mj_forward(m, data)
-    frames = mi.frame_poses_in_world(turntable.frames(), angles)
+    frames = mi.frame_poses_in_world(table.frames(), angles)
     frames["world"] = (np.zeros((1, 3)), np.array([[1.0, 0.0, 0.0, 0.0]]))
     checked = 0
     for e in scene["entities"]:
@@ -1117,6 +1141,9 @@ def test_scene_poses_match_mujoco_at_a_tilted_pose(scene: dict[str, Any], turnta
         for g in range(m.ngeom)
         if m.geom_contype[g] == 0 and m.geom_conaffinity[g] == 0 and m.geom_group[g] == 2
     )
+    if variant:
+        by_id = {e["id"]: e["frame_id"] for e in scene["entities"]}
+        assert by_id["turntable/ballast"] == "platform" and by_id["turntable/imu_body"] == "imu"
 
 
 def test_scene_validates_against_the_official_schema(scene: dict[str, Any]) -> None:
