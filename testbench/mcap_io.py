@@ -3,26 +3,38 @@
 Writing: :class:`McapRunWriter` is a context manager that writes into a temporary file beside the
 target and renames it into place only when the block ends without an exception, so a target file is
 always a complete MCAP (zstd chunks, data / chunk / summary CRCs). :meth:`McapRunWriter.write_recording`
-turns a slice of a :class:`~testbench.recording.Recording` into the channels
+turns a slice of a :class:`~testbench.recording.Recording` into the recording channels;
+:meth:`McapRunWriter.write_run` a slice of a :class:`~testbench.results.RunResult` into those plus the
+estimation channels:
 
-=====================  ===========================  ==================================================
-topic                  schema                       messages per sample
-=====================  ===========================  ==================================================
-``/tf``                ``foxglove.FrameTransform``  one per tree edge (world->base->outer->platform->imu)
-``/imu/raw``           ``testbench.Imu``            1 (measured gyro / accel)
-``/imu/truth``         ``testbench.Imu``            1 (true body rate / specific force)
-``/attitude/truth``    ``testbench.Attitude``       1
-``/joints``            ``testbench.Joints``         1
-=====================  ===========================  ==================================================
+===============================  ==============================  ===========================================
+topic                            schema                          messages per sample
+===============================  ==============================  ===========================================
+``/tf``                          ``foxglove.FrameTransform``     one per tree edge (world->base->outer->
+                                                                 platform->imu), then (runs) one
+                                                                 ``world -> imu_<estimator>`` per estimator
+``/imu/raw``                     ``testbench.Imu``               1 (measured gyro / accel)
+``/imu/truth``                   ``testbench.Imu``               1 (true body rate / specific force)
+``/attitude/truth``              ``testbench.Attitude``          1
+``/joints``                      ``testbench.Joints``            1
+``/scene``                       ``foxglove.SceneUpdate``        (runs) the MJCF geometry, at the first
+                                                                 sample and every :data:`SCENE_PERIOD_S`
+``/gyro/<denoiser>``             ``testbench.GyroRate``          (runs) 1 per denoiser
+``/attitude/<estimator>``        ``testbench.AttitudeEstimate``  (runs) 1 per estimator
+``/filter/<estimator>/state``    ``testbench.FilterState``       (runs) 1 per estimator
+===============================  ==============================  ===========================================
 
 all with ``log_time = publish_time`` = the sample time in integer ns, in log-time order. Every file
 also carries the run description (metadata record ``testbench.run``), a status record
-(``testbench.status``: ``complete``, message count, writer versions) and attachments (MJCF, config).
+(``testbench.status``: ``complete``, message count, writer versions) and attachments (MJCF, config);
+run files also the record ``testbench.estimation`` (:attr:`RunResult.settings`).
+:func:`write_recording_file` and :func:`write_run_file` write a whole file in one call.
 
-Reading: :func:`read_recording` gives the :class:`~testbench.recording.Recording` back bit for bit;
-:func:`read_channel` decodes one topic; :func:`file_summary` describes a file for ``testbench info``.
-Every read validates the CRCs and raises :class:`~testbench.errors.McapFormatError` naming the
-failure (not an MCAP file, truncated, CRC mismatch, missing channel, missing field).
+Reading: :func:`read_recording` gives the :class:`~testbench.recording.Recording` back bit for bit,
+:func:`read_run` the whole :class:`~testbench.results.RunResult`; :func:`read_channel` decodes one
+topic; :func:`file_summary` describes a file for ``testbench info``. Every read validates the CRCs and
+raises :class:`~testbench.errors.McapFormatError` naming the failure (not an MCAP file, truncated, CRC
+mismatch, missing channel, missing field).
 """
 
 from __future__ import annotations

@@ -1154,3 +1154,30 @@ def test_scene_validates_against_the_official_schema(scene: dict[str, Any]) -> N
     broken["entities"][0]["frame_locked"] = "yes"
     with pytest.raises(jsonschema.ValidationError):
         jsonschema.validate(broken, official)
+
+
+def test_node_verifier_checks_scene_frames_and_tree(tmp_path: Path, run_written: Path) -> None:
+    rc, report = run_verifier(run_written)
+    assert rc == 0 and set(report["frames"]) == {"world", "base", "outer", "platform", "imu"} | {
+        f"imu_{e}" for e in ESTIMATORS
+    }
+
+    def unknown_frame(topic: str, k: int, data: bytes) -> bytes:
+        if topic != mi.TOPIC_SCENE:
+            return data
+        payload = json.loads(data)
+        payload["entities"][2]["frame_id"] = "gimbal"
+        return json.dumps(payload, separators=(",", ":")).encode()
+
+    rc, report = run_verifier(rewrite(run_written, tmp_path / "frame.mcap", unknown_frame))
+    assert rc == 1 and any("frame gimbal" in e for e in report["errors"]), report["errors"]
+
+    def two_parents(topic: str, k: int, data: bytes) -> bytes:
+        if topic == mi.TOPIC_TF and k == 8 * 5 + 4:  # sample 5, the first estimated frame
+            return data.replace(b'"parent_frame_id":"world"', b'"parent_frame_id":"platform"')
+        return data
+
+    rc, report = run_verifier(rewrite(run_written, tmp_path / "parents.mcap", two_parents))
+    assert rc == 1 and any("imu_cf has parents world and platform" in e for e in report["errors"]), report[
+        "errors"
+    ]

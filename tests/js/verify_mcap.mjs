@@ -17,6 +17,9 @@
 //      file carries for its channel.
 //   5. Counts agree between the two readers and the Statistics record; the file has at least one
 //      metadata record and one attachment (design.md section 6).
+//   6. The transform tree: every foxglove.FrameTransform child frame has one parent for the whole file,
+//      and every foxglove.SceneUpdate entity sits in a frame that /tf defines (if the file has any
+//      FrameTransform), so a viewer can place it.
 // Prints a JSON summary on stdout; exit code 0 = valid, 1 = problems found, 2 = bad usage.
 import { readFileSync } from "node:fs";
 import { readFile } from "node:fs/promises";
@@ -111,6 +114,7 @@ const summary = {
   topics: {},
   chunks: 0,
   compression: [],
+  frames: [],
   metadata: [],
   attachments: [],
   crc: { data_section: "not checked", summary: "not checked", chunks: "not checked" },
@@ -145,6 +149,8 @@ const readable = {
   },
 };
 const indexedCounts = new Map();
+const parents = new Map(); // child frame -> parent frame (foxglove.FrameTransform)
+const entityFrames = new Map(); // SceneUpdate entity frame_id -> first topic that uses it
 let indexed;
 let indexedOk = false; // the indexed reader got through the whole file
 try {
@@ -189,6 +195,20 @@ try {
     const entry = schema ? validatorFor(schema) : null;
     if (!entry) continue;
     topic.validated_against = entry.official ? `official ${schema.name}` : `embedded ${schema.name}`;
+    if (schema.name === "foxglove.FrameTransform" && value && typeof value.child_frame_id === "string") {
+      const known = parents.get(value.child_frame_id);
+      if (known === undefined) {
+        parents.set(value.child_frame_id, value.parent_frame_id);
+      } else if (known !== value.parent_frame_id) {
+        error(`${channel.topic} @ ${message.logTime}: frame ${value.child_frame_id} has parents ${known} and ${value.parent_frame_id}`);
+      }
+    } else if (schema.name === "foxglove.SceneUpdate" && value && Array.isArray(value.entities)) {
+      for (const entity of value.entities) {
+        if (entity && typeof entity.frame_id === "string" && !entityFrames.has(entity.frame_id)) {
+          entityFrames.set(entity.frame_id, channel.topic);
+        }
+      }
+    }
     if (!entry.validate(value)) {
       const detail = entry.validate.errors
         .map((e) => `${e.instancePath || "/"} ${e.message}`)
@@ -280,6 +300,13 @@ try {
 }
 
 if (indexedOk) {
+  const frames = new Set([...parents.keys(), ...parents.values()]);
+  summary.frames = [...frames].sort();
+  if (frames.size > 0) {
+    for (const [frame, topic] of entityFrames) {
+      if (!frames.has(frame)) error(`${topic}: scene entity in frame ${frame}, which no FrameTransform defines`);
+    }
+  }
   if (summary.metadata.length === 0) error("no metadata record (config, seed, versions)");
   if (summary.attachments.length === 0) error("no attachment (MJCF, config)");
   if (summary.messages === 0) error("no messages");
