@@ -15,6 +15,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from testbench.errors import TestbenchError
+from testbench.interrupts import Interrupted
 
 
 class _Progress:
@@ -57,20 +58,17 @@ def _check_output(path: Path, force: bool) -> None:
 def cmd_simulate(args: argparse.Namespace) -> int:
     """``testbench simulate CONFIG --out FILE.mcap``: truth and IMU data of one experiment."""
     from testbench.config import load_config
-    from testbench.mcap_io import write_recording_file
     from testbench.paths import resolve_experiment
-    from testbench.sim import load_model_for, simulate
+    from testbench.runner import simulate_to_file
 
     out = Path(args.out)
     config = load_config(
         resolve_experiment(args.config), duration_s=args.duration, seed=args.seed, imu_preset=args.imu
     )
     _check_output(out, args.force)
-    table = load_model_for(config)
-    rec = simulate(config, table=table, progress=_progress(f"simulate {config.name}"))
-    write_recording_file(out, rec, table.frames(), force=args.force)
+    n = simulate_to_file(config, out, force=args.force, progress=_progress(f"simulate {config.name}"))
     print(
-        f"{out}: {config.name}, {len(rec)} samples at {config.output_rate_hz:g} Hz "
+        f"{out}: {config.name}, {n} samples at {config.output_rate_hz:g} Hz "
         f"({config.duration_s:g} s), imu={config.imu.name}, seed={config.seed}"
     )
     return 0
@@ -152,7 +150,7 @@ def cmd_info(args: argparse.Namespace) -> int:
 
 def _add_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("config", help="experiment TOML (a path, or the name of a shipped experiment)")
-    p.add_argument("--out", required=True, help="output file")
+    p.add_argument("--out", required=True, help="output MCAP file (simulate) or directory (run)")
     p.add_argument("--duration", type=float, help="override experiment.duration_s (s)")
     p.add_argument("--seed", type=int, help="override experiment.seed")
     p.add_argument("--imu", help="override imu.preset (e.g. ideal, paper-3dm-e10a)")
@@ -197,11 +195,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.func(args))
+    except Interrupted as exc:
+        print(f"testbench: {exc}", file=sys.stderr)
+        return exc.exit_code
     except TestbenchError as exc:
         print(f"testbench: error: {exc}", file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt:
-        print("testbench: interrupted", file=sys.stderr)
+        print("testbench: interrupted by SIGINT", file=sys.stderr)
         return 130
     except Exception as exc:  # a bug or an environment failure: one line, exit 1
         if os.environ.get("TESTBENCH_DEBUG"):

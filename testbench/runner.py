@@ -20,13 +20,13 @@ from typing import Any
 from testbench.config import ExperimentConfig, Suite, config_from_table
 from testbench.errors import TestbenchError
 from testbench.estimators import run_estimators
-from testbench.mcap_io import read_run, write_run_file
+from testbench.interrupts import Interrupted, deferred_signals
+from testbench.mcap_io import RUN_METADATA, McapRunWriter, read_run, write_run_file
 from testbench.metrics import score_run
 from testbench.model import Turntable
 from testbench.paths import experiments_dir
 from testbench.results import RunResult
-from testbench.scene import scene_update
-from testbench.sim import load_model_for, rng_for, simulate
+from testbench.sim import load_model_for, rng_for, run_attachments, run_metadata, simulate, stream_simulation
 
 Progress = Callable[[str], Callable[[int, int], None]]
 
@@ -60,6 +60,52 @@ class ExperimentOutput:
     run: RunResult
     scores: dict[str, Any]
     mcap_path: Path
+
+
+def simulate_to_file(
+    config: ExperimentConfig,
+    out: Path,
+    *,
+    force: bool = False,
+    chunk_samples: int = 2048,
+    progress: Callable[[int, int], None] | None = None,
+) -> int:
+    """``testbench simulate``: stream one experiment into an MCAP file (memory bounded by the chunk).
+
+    On SIGINT / SIGTERM the file is closed properly with every chunk written so far and marked
+    incomplete in its status metadata, then :class:`Interrupted` is raised.
+
+    Returns
+    -------
+    int
+        Number of samples written.
+    """
+    table = load_model_for(config)
+    written = 0
+    stopped: Interrupted | None = None
+    with McapRunWriter(out, force=force) as writer:
+        writer.add_metadata(RUN_METADATA, run_metadata(config))
+        for name, data in run_attachments(config, table).items():
+            writer.add_attachment(name, data)
+        frames = table.frames()
+        try:
+            with deferred_signals() as stop:
+                for chunk in stream_simulation(
+                    config, table=table, chunk_samples=chunk_samples, progress=progress
+                ):
+                    writer.write_recording(chunk, frames)
+                    written += len(chunk)
+                    stop.check()
+        except Interrupted as exc:
+            stopped = exc
+            writer.mark_incomplete(f"{exc.signal_name} after {written} of {config.n_output} samples")
+    if stopped is not None:
+        raise Interrupted(
+            stopped.signum,
+            f"interrupted by {stopped.signal_name}: {out} holds the first {written} of {config.n_output} "
+            "samples, marked incomplete",
+        )
+    return written
 
 
 def default_reference() -> Path | None:
@@ -100,6 +146,7 @@ def run_suite(
     """Run every experiment of ``suite`` into ``out_dir`` and write the report and figures."""
     from testbench.figures import write_figures
     from testbench.report import write_report
+    from testbench.scene import scene_update
 
     out_dir.mkdir(parents=True, exist_ok=True)
     if not force:
@@ -159,6 +206,8 @@ def config_of_file(mcap_path: Path) -> ExperimentConfig:
 
 def rerun_file(mcap_path: Path, out_path: Path, *, force: bool = False) -> Path:
     """``testbench rerun``: re-simulate from the config and seed embedded in ``mcap_path``."""
+    from testbench.scene import scene_update
+
     config = config_of_file(mcap_path)
     timings = Timings()
     run, table = compute_run(config, timings)
