@@ -662,10 +662,10 @@ class McapRunWriter:
             name, or an estimator reads a gyro stream that ``run.denoised`` does not carry.
         """
         self._require_open()
-        check_run(run)
+        sl = slice(start, stop)
+        check_run(run, sl)
         self.register_run_channels(run, scene=scene is not None)
         rec = run.recording
-        sl = slice(start, stop)
         t_ns, slots = self._recording_slots(rec, frames, sl)
         n = len(t_ns)
         if n == 0:
@@ -800,8 +800,9 @@ class McapRunWriter:
         return count
 
 
-def check_run(run: RunResult) -> None:
-    """Check that ``run`` can be written: names, shapes, finite values, known gyro sources.
+def check_run(run: RunResult, samples: slice = slice(None)) -> None:
+    """Check that ``run`` can be written: names, shapes, finite values (of rows ``samples``), known
+    gyro sources.
 
     Raises
     ------
@@ -816,7 +817,7 @@ def check_run(run: RunResult) -> None:
         arr = np.asarray(w)
         if arr.shape != (n, 3):
             raise ValueError(f"denoised[{name!r}] has shape {arr.shape}, expected ({n}, 3)")
-        _check_finite(f"denoised[{name!r}]", arr, "RunResult")
+        _check_finite(f"denoised[{name!r}]", arr[samples], "RunResult")
     for name, track in run.estimates.items():
         _check_name("estimator", name)
         if name == "truth":
@@ -831,7 +832,7 @@ def check_run(run: RunResult) -> None:
             want = (n, width) if width else (n,)
             if arr.shape != want:
                 raise ValueError(f"estimates[{name!r}].{attr} has shape {arr.shape}, expected {want}")
-            _check_finite(f"estimates[{name!r}].{attr}", arr.reshape(n, -1), "RunResult")
+            _check_finite(f"estimates[{name!r}].{attr}", arr.reshape(n, -1)[samples], "RunResult")
         mc = np.asarray(track.motion_class)
         if mc.dtype.kind not in "iu":
             raise ValueError(f"estimates[{name!r}].motion_class must be an integer array, got {mc.dtype}")
