@@ -9,6 +9,56 @@
 - :mod:`filters.pipeline` -- :class:`Pipeline` (denoiser -> attitude filter).
 
 Depends on numpy, scipy and numba only (never on mujoco or testbench), so it runs on logged data.
+
+Hostile input
+-------------
+Real logs contain dropouts, free fall, saturation and broken timestamps. Every case below has one
+defined behaviour, identical in per-sample ``update()`` and batch ``run()`` (bit for bit), and no
+estimator ever returns NaN or a non-unit quaternion: the complementary filters' ``quaternion``,
+``bias`` and ``error`` are always finite with ``| |q| - 1 |`` at rounding level, the denoisers'
+output is finite and their covariance stays finite, symmetric and positive definite. Each sample of
+a complementary filter reports what happened in ``AttitudeResult.flags`` (bits of :class:`Flag`).
+
+==========================================  =========================================================
+input                                       complementary filters (CF / ACF)
+==========================================  =========================================================
+gyro NaN/Inf (any axis), or an increment    prediction skipped (attitude held), accelerometer
+``(w dt)^2`` that overflows                 correction still applied, bias integral frozen;
+                                            ``GYRO_INVALID``
+gyro ``|w_i| >= gyro_range`` (optional)     axis clipped to +-range (a lower bound of the true
+                                            rate) for the prediction, bias integral frozen;
+                                            ``GYRO_SATURATED``
+very large rates (e.g. 1e4 rad/s)           exact exponential map: unit quaternion to rounding
+accel NaN/Inf, or ``|a| < min_accel_g g``   correction skipped (gyro only), ``kp = 0``; ACF
+(default 0.1 g: free fall, zero vector)     motion class 2; ``ACCEL_INVALID | ACCEL_REJECTED``
+accel ``|a_i| >= accel_range`` (optional)   as above; ``ACCEL_SATURATED | ACCEL_REJECTED``
+no usable sample yet (first samples NaN,    output = identity placeholder, nothing else changes;
+zero or saturated accelerometer)            the first usable accelerometer sample (or
+                                            ``initial_quaternion``) initialises; ``UNINITIALISED``
+                                            then ``REINITIALISED``
+``dt <= 0`` or non-finite (repeated or      ``update()``: ``ValueError``; ``run()``: ``ValueError``
+non-monotonic timestamps)                   naming the first bad index, state unchanged. With
+                                            ``on_bad_dt="hold"``: state held unchanged at that
+                                            sample; ``DT_INVALID``. A scalar ``dt`` must be valid.
+gap: ``dt > max_dt`` (default 1 s)          propagated over ``dt`` with the exact exponential map
+                                            (exact for a constant rate), no PI correction, no bias
+                                            update; then, if the accelerometer is usable and
+                                            ``alpha <= h``, the tilt is re-aligned to it by the
+                                            smallest rotation (heading kept): ``GAP |
+                                            REINITIALISED``, else ``GAP | ACCEL_REJECTED``
+==========================================  =========================================================
+
+RLS / RW-RLS (per axis): a NaN/Inf entry is skipped -- the output is the prediction ``w^T x`` of the
+unchanged state (0 before the axis' first finite sample), ``w``, ``P``, regressor and error window
+untouched (RW-RLS still consumes that sample's random draw, so streams stay aligned). Every update
+is transactional; a finite sample the update cannot absorb (overflow, or a badly conditioned step
+whose ``P`` fails a Cholesky check) re-initialises the axis from that sample. Counters:
+``n_skipped``, ``n_resets``. In a :class:`Pipeline`, hostile raw gyro rows (non-finite, or saturated
+for the estimator's ``gyro_range``) reach the estimator unfiltered, so it flags and handles them as
+it would without a denoiser.
+
+Threads: no kernel uses ``parallel=True`` or any threading, so results do not depend on
+``NUMBA_NUM_THREADS`` (pinned by ``tests/test_filters_hostile.py``).
 """
 
 from filters.complementary import (
@@ -19,6 +69,7 @@ from filters.complementary import (
     AdaptiveComplementaryFilter,
     AttitudeResult,
     ComplementaryFilter,
+    Flag,
     PILoop,
     adaptive_gain,
     pi_loop,
@@ -31,6 +82,7 @@ __all__ = [
     "AdaptiveComplementaryFilter",
     "AttitudeResult",
     "ComplementaryFilter",
+    "Flag",
     "H_DEFAULT",
     "KI_DEFAULT",
     "KP_MAX",

@@ -32,21 +32,31 @@ def as_samples(a: ArrayLike, name: str, n: int | None = None) -> FloatArray:
     return arr
 
 
-def as_dt(dt: float | ArrayLike, n: int) -> FloatArray:
-    """Time step(s) as a float64 array of length 1 (scalar) or ``n``; all finite and > 0.
+def as_dt(dt: float | ArrayLike, n: int, *, allow_bad: bool = False) -> FloatArray:
+    """Time step(s) as a float64 array of length 1 (scalar) or ``n``.
 
-    ``dt[k]`` is the step ending at sample ``k``; ``dt[0]`` is never used by the filters but must
-    still be valid when an array is given.
+    ``dt[k]`` is the step ending at sample ``k``. A scalar must always be finite and > 0. An array
+    must be too (``dt[0]`` included, though an initialising sample never uses it), else
+    ``ValueError`` names the first bad index -- unless ``allow_bad`` (the filters'
+    ``on_bad_dt="hold"``), which passes bad entries on to the compiled loop.
     """
     d = np.asarray(dt, dtype=np.float64)
     if d.ndim == 0:
-        d = d.reshape(1).copy()
-    elif d.ndim != 1 or d.shape[0] != n:
+        if not (math.isfinite(float(d)) and float(d) > 0.0):
+            raise ValueError(f"dt must be finite and > 0 (seconds), got {float(d)!r}")
+        return d.reshape(1).copy()
+    if d.ndim != 1 or d.shape[0] != n:
         raise ValueError(f"dt must be a scalar or have shape ({n},), got {d.shape}")
-    else:
-        d = np.ascontiguousarray(d)
-    if d.size and not (np.all(np.isfinite(d)) and np.all(d > 0.0)):
-        raise ValueError("dt must be finite and > 0 (seconds)")
+    d = np.ascontiguousarray(d)
+    if not allow_bad:
+        bad = ~(np.isfinite(d) & (d > 0.0))
+        if bad.any():
+            k = int(np.argmax(bad))
+            raise ValueError(
+                f"dt[{k}] = {d[k]!r} is not finite and > 0 (seconds; {int(bad.sum())} bad entries; "
+                "non-monotonic or repeated timestamps give dt <= 0); pass on_bad_dt='hold' to hold "
+                "the state over such samples"
+            )
     return d
 
 

@@ -38,16 +38,18 @@ attitude at that sample's time); every later sample ``k`` propagates with ``gyro
 
 from __future__ import annotations
 
+import enum
 import math
 from dataclasses import dataclass
 from functools import cached_property
+from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from filters import _kernels
 from filters._checks import as_dt, as_quaternion, as_samples, as_vector3, positive
-from filters.conventions import STANDARD_GRAVITY, FloatArray, euler_to_quat, quat_to_euler, tilt_from_accel
+from filters.conventions import STANDARD_GRAVITY, FloatArray, quat_to_euler
 
 __all__ = [
     "OMEGA_AM",
@@ -58,6 +60,7 @@ __all__ = [
     "pi_loop",
     "adaptive_gain",
     "AttitudeResult",
+    "Flag",
     "ComplementaryFilter",
     "AdaptiveComplementaryFilter",
 ]
@@ -75,6 +78,29 @@ MOTION_STATIC = _kernels.MOTION_STATIC
 MOTION_LOW = _kernels.MOTION_LOW
 MOTION_HIGH = _kernels.MOTION_HIGH
 MOTION_NONE = _kernels.MOTION_NONE
+
+#: Default free-fall threshold: accelerometer norms below this fraction of g give no correction.
+MIN_ACCEL_G = 0.1
+#: Default gap threshold (s): a step longer than this is a gap, not a sample interval.
+MAX_DT_DEFAULT = 1.0
+
+
+class Flag(enum.IntFlag):
+    """Per-sample status bits of the complementary filters (``AttitudeResult.flags``, ``.flags``).
+
+    Test with ``(result.flags & Flag.GAP) != 0``; ``Flag(0)`` is a nominal sample. See the
+    "Hostile input" section of :mod:`filters` for what the filter does in each case.
+    """
+
+    GYRO_INVALID = _kernels.FLAG_GYRO_INVALID  #: gyro NaN/Inf (or overflowing increment): no prediction
+    GYRO_SATURATED = _kernels.FLAG_GYRO_SATURATED  #: ``|gyro_i| >= gyro_range``: clipped, bias frozen
+    ACCEL_INVALID = _kernels.FLAG_ACCEL_INVALID  #: accel NaN/Inf or ``|a| < min_accel_g g``: no correction
+    ACCEL_SATURATED = _kernels.FLAG_ACCEL_SATURATED  #: ``|accel_i| >= accel_range``: no correction
+    ACCEL_REJECTED = _kernels.FLAG_ACCEL_REJECTED  #: no accelerometer correction (any reason, rule 3)
+    GAP = _kernels.FLAG_GAP  #: ``dt > max_dt``: exact propagation, tilt re-aligned when possible
+    REINITIALISED = _kernels.FLAG_REINITIALISED  #: attitude (re)initialised at this sample
+    DT_INVALID = _kernels.FLAG_DT_INVALID  #: ``dt <= 0`` or non-finite (``on_bad_dt="hold"``): held
+    UNINITIALISED = _kernels.FLAG_UNINITIALISED  #: no usable sample yet: identity placeholder output
 
 
 @dataclass(frozen=True)
@@ -144,8 +170,14 @@ class AttitudeResult:
     alpha : ndarray (N,)
         ``| |a|/g - 1 |`` of each sample, eq. (10) (g).
     motion_class : ndarray (N,) int8
-        0 static/uniform, 1 low acceleration, 2 high acceleration (ACF); -1 for the fixed-gain CF
-        and at an initialisation sample.
+        0 static/uniform, 1 low acceleration, 2 high acceleration or unusable accelerometer (ACF);
+        -1 for the fixed-gain CF, at an initialisation sample and at a held (bad ``dt``) sample.
+    flags : ndarray (N,) uint16
+        :class:`Flag` bits of each sample (0 = nominal).
+
+    ``quaternion``, ``bias`` and ``error`` are always finite and ``quaternion`` is unit to rounding;
+    ``kp`` is NaN only at (un)initialising samples, ``alpha`` only where the accelerometer sample
+    itself is NaN.
     """
 
     quaternion: FloatArray
@@ -154,6 +186,7 @@ class AttitudeResult:
     kp: FloatArray
     alpha: FloatArray
     motion_class: np.ndarray
+    flags: np.ndarray
 
     @cached_property
     def euler(self) -> FloatArray:
@@ -189,6 +222,11 @@ class _PIComplementaryFilter:
         beta: float = 0.0,
         h: float = H_DEFAULT,
         freeze_integral_when_rejected: bool = True,
+        min_accel_g: float = MIN_ACCEL_G,
+        accel_range: float | None = None,
+        gyro_range: float | None = None,
+        max_dt: float | None = MAX_DT_DEFAULT,
+        on_bad_dt: Literal["raise", "hold"] = "raise",
     ) -> None:
         self._kp = positive(kp, "kp", allow_zero=True)
         self._ki = positive(ki, "ki", allow_zero=True)
@@ -196,31 +234,62 @@ class _PIComplementaryFilter:
         self._beta = float(beta)
         self._h = float(h)
         self._freeze = bool(freeze_integral_when_rejected)
+        self._min_accel_g = positive(min_accel_g, "min_accel_g", allow_zero=True)
+        self._accel_range = None if accel_range is None else positive(accel_range, "accel_range")
+        self._gyro_range = None if gyro_range is None else positive(gyro_range, "gyro_range")
+        self._max_dt = None if max_dt is None else positive(max_dt, "max_dt")
+        if on_bad_dt not in ("raise", "hold"):
+            raise ValueError(f"on_bad_dt must be 'raise' or 'hold', got {on_bad_dt!r}")
+        self._on_bad_dt = on_bad_dt
         self._q_init = (
             None if initial_quaternion is None else as_quaternion(initial_quaternion, "initial_quaternion")
         )
         self._b_init = np.zeros(3) if initial_bias is None else as_vector3(initial_bias, "initial_bias")
+        cfg = np.zeros(_kernels.PI_CFG_SIZE)
+        cfg[_kernels.CFG_KP] = self._kp
+        cfg[_kernels.CFG_KI] = self._ki
+        cfg[_kernels.CFG_GRAVITY] = self._gravity
+        cfg[_kernels.CFG_BETA] = self._beta
+        cfg[_kernels.CFG_H] = self._h
+        cfg[_kernels.CFG_ADAPTIVE] = float(self._adaptive)
+        cfg[_kernels.CFG_FREEZE] = float(self._freeze)
+        cfg[_kernels.CFG_MIN_ACCEL] = self._min_accel_g * self._gravity
+        cfg[_kernels.CFG_ACCEL_RANGE] = math.inf if self._accel_range is None else self._accel_range
+        cfg[_kernels.CFG_GYRO_RANGE] = math.inf if self._gyro_range is None else self._gyro_range
+        cfg[_kernels.CFG_MAX_DT] = math.inf if self._max_dt is None else self._max_dt
+        cfg[_kernels.CFG_HOLD_BAD_DT] = float(on_bad_dt == "hold")
+        if self._q_init is not None:
+            cfg[_kernels.CFG_HAS_Q0] = 1.0
+            cfg[_kernels.CFG_Q0 : _kernels.CFG_Q0 + 4] = self._q_init
+        self._cfg = cfg
         self._state = np.zeros(_kernels.PI_STATE_SIZE)
         self.reset()
 
     # ------------------------------------------------------------------ state
     def reset(self) -> None:
-        """Forget all samples: the next sample initialises the attitude again."""
+        """Forget all samples: the next usable sample initialises the attitude again."""
         self._state[:] = 0.0
+        self._state[0] = 1.0  # identity placeholder until initialised
+        self._state[10] = 1.0
         self._state[4:7] = self._b_init
-        self._initialised = False
         self.kp = math.nan  #: gain used at the last sample
         self.alpha = math.nan  #: eq. (10) at the last sample (g)
         self.motion_class = MOTION_NONE  #: motion class of the last sample
+        self._flags = 0
 
     @property
     def initialised(self) -> bool:
-        """Whether the attitude has been initialised (after the first sample)."""
-        return self._initialised
+        """Whether the attitude has been initialised (by a usable sample or ``initial_quaternion``)."""
+        return bool(self._state[14] != 0.0)
+
+    @property
+    def flags(self) -> Flag:
+        """:class:`Flag` bits of the last sample."""
+        return Flag(self._flags)
 
     @property
     def quaternion(self) -> FloatArray:
-        """Posterior ``q_b^n`` after the last sample (copy)."""
+        """Posterior ``q_b^n`` after the last sample (copy); the identity before initialisation."""
         return self._state[:4].copy()
 
     @property
@@ -249,31 +318,35 @@ class _PIComplementaryFilter:
         """Gains and constants of the filter."""
         return {"kp": self._kp, "ki": self._ki, "gravity": self._gravity}
 
-    def _initialise(self, accel_row: FloatArray) -> None:
-        if self._q_init is not None:
-            q = self._q_init
-        else:
-            a = np.asarray(accel_row, dtype=np.float64)
-            if not (np.all(np.isfinite(a)) and np.linalg.norm(a) > 0.0):
-                raise ValueError("cannot initialise from an accelerometer sample of zero or non-finite norm")
-            roll, pitch = tilt_from_accel(a)
-            q = euler_to_quat([roll, pitch, 0.0])
-        self._state[:4] = q
-        self._state[10:14] = q
-        self._initialised = True
+    @property
+    def limits(self) -> dict[str, float | str | None]:
+        """Hostile-input settings: ``min_accel_g``, ``accel_range``, ``gyro_range``, ``max_dt``,
+        ``on_bad_dt`` (None = not checked)."""
+        return {
+            "min_accel_g": self._min_accel_g, "accel_range": self._accel_range,
+            "gyro_range": self._gyro_range, "max_dt": self._max_dt, "on_bad_dt": self._on_bad_dt,
+        }  # fmt: skip
 
     # ------------------------------------------------------------------ per sample
     def update(self, gyro: ArrayLike, accel: ArrayLike, dt: float) -> FloatArray:
-        """Process one sample; returns the posterior ``q_b^n`` (4,).
+        """Process one sample; returns the posterior ``q_b^n`` (4,), always finite and unit.
 
         Parameters
         ----------
         gyro : array_like (3,)
-            Body rate (rad/s).
+            Body rate (rad/s). NaN/Inf: prediction skipped (:attr:`Flag.GYRO_INVALID`).
         accel : array_like (3,)
-            Specific force (m/s^2), ``+g`` on body z when level.
+            Specific force (m/s^2), ``+g`` on body z when level. NaN/Inf, free fall or saturated:
+            correction skipped.
         dt : float
-            Step ending at this sample (s); ignored for the initialising sample.
+            Step ending at this sample (s); ignored for the initialising sample. ``dt <= 0`` or
+            non-finite raises ``ValueError``, or holds the state with ``on_bad_dt="hold"``.
+
+        Raises
+        ------
+        ValueError
+            Malformed ``gyro``/``accel``, or a bad ``dt`` with ``on_bad_dt="raise"`` (the state is
+            then unchanged).
         """
         try:
             gx, gy, gz = gyro
@@ -281,20 +354,14 @@ class _PIComplementaryFilter:
         except (TypeError, ValueError):
             raise ValueError("gyro and accel must each have 3 elements") from None
         h = float(dt)
-        if not h > 0.0 or h == math.inf:
-            raise ValueError(f"dt must be finite and > 0 (seconds), got {dt!r}")
-        if not self._initialised:
-            self._initialise(np.array([ax, ay, az], dtype=np.float64))
-            self.kp, self.alpha, self.motion_class = math.nan, self._alpha_of(ax, ay, az), MOTION_NONE
-            return self._state[:4].copy()
-        self.kp, self.alpha, self.motion_class = _kernels.pi_step(
-            self._state, float(gx), float(gy), float(gz), float(ax), float(ay), float(az), h,
-            self._kp, self._ki, self._adaptive, self._gravity, self._beta, self._h, self._freeze,
-        )  # fmt: skip
+        if not (h > 0.0 and h < math.inf) and self._on_bad_dt == "raise":
+            raise ValueError(
+                f"dt must be finite and > 0 (seconds), got {dt!r}; pass on_bad_dt='hold' to hold the state"
+            )
+        self.kp, self.alpha, self.motion_class, self._flags = _kernels.pi_step(
+            self._state, float(gx), float(gy), float(gz), float(ax), float(ay), float(az), h, self._cfg
+        )
         return self._state[:4].copy()
-
-    def _alpha_of(self, ax: float, ay: float, az: float) -> float:
-        return abs(math.sqrt(ax * ax + ay * ay + az * az) / self._gravity - 1.0)
 
     # ------------------------------------------------------------------ batch
     def run(self, gyro: ArrayLike, accel: ArrayLike, dt: float | ArrayLike) -> AttitudeResult:
@@ -307,7 +374,9 @@ class _PIComplementaryFilter:
         accel : array_like (N, 3)
             Specific force (m/s^2).
         dt : float or array_like (N,)
-            Step ending at each sample (s); a scalar for uniform sampling.
+            Step ending at each sample (s); a scalar for uniform sampling. A scalar must be finite
+            and > 0; bad array entries raise ``ValueError`` naming the first bad index (state
+            unchanged), or hold the state at those samples with ``on_bad_dt="hold"``.
 
         Returns
         -------
@@ -317,34 +386,23 @@ class _PIComplementaryFilter:
         g = as_samples(gyro, "gyro")
         n = g.shape[0]
         a = as_samples(accel, "accel", n)
-        d = as_dt(dt, n)
+        d = as_dt(dt, n, allow_bad=self._on_bad_dt == "hold")
         out_q = np.empty((n, 4))
         out_b = np.empty((n, 3))
         out_e = np.empty((n, 3))
         out_kp = np.empty(n)
         out_alpha = np.empty(n)
         out_cls = np.empty(n, dtype=np.int8)
-        start = 0
-        if n and not self._initialised:
-            self._initialise(a[0])
-            out_q[0] = self._state[:4]
-            out_b[0] = self._state[4:7]
-            out_e[0] = 0.0
-            out_kp[0] = math.nan
-            out_alpha[0] = self._alpha_of(*a[0])
-            out_cls[0] = MOTION_NONE
-            start = 1
-        if n - start > 0:
-            _kernels.pi_loop(
-                self._state, g[start:], a[start:], d if d.shape[0] == 1 else d[start:],
-                self._kp, self._ki, self._adaptive, self._gravity, self._beta, self._h, self._freeze,
-                out_q[start:], out_b[start:], out_e[start:], out_kp[start:], out_alpha[start:],
-                out_cls[start:],
-            )  # fmt: skip
-        self.kp = float(out_kp[-1]) if n else self.kp
-        self.alpha = float(out_alpha[-1]) if n else self.alpha
-        self.motion_class = int(out_cls[-1]) if n else self.motion_class
-        return AttitudeResult(out_q, out_b, out_e, out_kp, out_alpha, out_cls)
+        out_flags = np.empty(n, dtype=np.uint16)
+        _kernels.pi_loop(
+            self._state, g, a, d, self._cfg, out_q, out_b, out_e, out_kp, out_alpha, out_cls, out_flags
+        )
+        if n:
+            self.kp = float(out_kp[-1])
+            self.alpha = float(out_alpha[-1])
+            self.motion_class = int(out_cls[-1])
+            self._flags = int(out_flags[-1])
+        return AttitudeResult(out_q, out_b, out_e, out_kp, out_alpha, out_cls, out_flags)
 
 
 class ComplementaryFilter(_PIComplementaryFilter):
@@ -363,6 +421,34 @@ class ComplementaryFilter(_PIComplementaryFilter):
         (:func:`filters.conventions.tilt_from_accel`), heading 0.
     initial_bias : array_like (3,), optional
         Initial gyro bias estimate (rad/s), default zero.
+    min_accel_g : float, default 0.1
+        Free-fall threshold: an accelerometer sample with ``|a| < min_accel_g * g`` gives no
+        correction (:attr:`Flag.ACCEL_INVALID`) and cannot initialise the attitude.
+    accel_range : float, optional
+        Accelerometer full scale (m/s^2): a sample with any ``|a_i| >= accel_range`` is saturated and
+        gives no correction (:attr:`Flag.ACCEL_SATURATED`). Default: not checked.
+    gyro_range : float, optional
+        Gyro full scale (rad/s): an axis with ``|w_i| >= gyro_range`` is saturated; the sample is
+        clipped to the range (a lower bound of the true rate) for the prediction and the bias
+        integral is frozen (:attr:`Flag.GYRO_SATURATED`). Default: not checked.
+    max_dt : float or None, default 1.0
+        Gap threshold (s). A step ``dt > max_dt`` is a gap (:attr:`Flag.GAP`): the attitude is
+        propagated with the exact exponential map over ``dt`` (exact for a constant rate), no PI
+        correction and no bias update; then, if the accelerometer is usable and ``alpha <= h``,
+        the tilt is re-aligned to it by the smallest rotation (heading kept as far as possible,
+        :attr:`Flag.REINITIALISED`). ``None``: never a gap.
+    on_bad_dt : {"raise", "hold"}, default "raise"
+        ``dt <= 0`` or non-finite (e.g. repeated or non-monotonic timestamps): ``"raise"`` gives
+        ``ValueError`` (naming the first bad index in :meth:`run`); ``"hold"`` leaves the state
+        unchanged at that sample (:attr:`Flag.DT_INVALID`).
+
+    Notes
+    -----
+    Hostile input never yields NaN or a non-unit quaternion; per-sample behaviour is in
+    ``AttitudeResult.flags`` (:class:`Flag`) and the "Hostile input" section of :mod:`filters`.
+    Until a usable sample arrives (``initial_quaternion`` given, or an accelerometer sample that is
+    finite, unsaturated and above the free-fall threshold) the output is the identity, flagged
+    :attr:`Flag.UNINITIALISED`.
 
     Examples
     --------
@@ -382,10 +468,16 @@ class ComplementaryFilter(_PIComplementaryFilter):
         gravity: float = STANDARD_GRAVITY,
         initial_quaternion: ArrayLike | None = None,
         initial_bias: ArrayLike | None = None,
+        min_accel_g: float = MIN_ACCEL_G,
+        accel_range: float | None = None,
+        gyro_range: float | None = None,
+        max_dt: float | None = MAX_DT_DEFAULT,
+        on_bad_dt: Literal["raise", "hold"] = "raise",
     ) -> None:
         super().__init__(
             kp, ki, gravity=gravity, initial_quaternion=initial_quaternion, initial_bias=initial_bias,
-            freeze_integral_when_rejected=False,
+            freeze_integral_when_rejected=False, min_accel_g=min_accel_g, accel_range=accel_range,
+            gyro_range=gyro_range, max_dt=max_dt, on_bad_dt=on_bad_dt,
         )  # fmt: skip
 
     @property
@@ -422,6 +514,32 @@ class AdaptiveComplementaryFilter(_PIComplementaryFilter):
     initial_quaternion, initial_bias : see :class:`ComplementaryFilter`.
     freeze_integral_when_rejected : bool, default True
         Freeze the bias integral in class 2 (see above).
+    min_accel_g : float, default 0.1
+        Free-fall threshold: an accelerometer sample with ``|a| < min_accel_g * g`` gives no
+        correction (:attr:`Flag.ACCEL_INVALID`) and cannot initialise the attitude.
+    accel_range : float, optional
+        Accelerometer full scale (m/s^2): a sample with any ``|a_i| >= accel_range`` is saturated and
+        gives no correction (:attr:`Flag.ACCEL_SATURATED`). Default: not checked.
+    gyro_range : float, optional
+        Gyro full scale (rad/s): an axis with ``|w_i| >= gyro_range`` is saturated; the sample is
+        clipped to the range (a lower bound of the true rate) for the prediction and the bias
+        integral is frozen (:attr:`Flag.GYRO_SATURATED`). Default: not checked.
+    max_dt : float or None, default 1.0
+        Gap threshold (s). A step ``dt > max_dt`` is a gap (:attr:`Flag.GAP`): the attitude is
+        propagated with the exact exponential map over ``dt`` (exact for a constant rate), no PI
+        correction and no bias update; then, if the accelerometer is usable and ``alpha <= h``,
+        the tilt is re-aligned to it by the smallest rotation (heading kept as far as possible,
+        :attr:`Flag.REINITIALISED`). ``None``: never a gap.
+    on_bad_dt : {"raise", "hold"}, default "raise"
+        ``dt <= 0`` or non-finite (e.g. repeated or non-monotonic timestamps): ``"raise"`` gives
+        ``ValueError`` (naming the first bad index in :meth:`run`); ``"hold"`` leaves the state
+        unchanged at that sample (:attr:`Flag.DT_INVALID`).
+
+    Notes
+    -----
+    An unusable accelerometer sample (NaN/Inf, free fall, saturated) is counted as class 2
+    (``kp = 0``, no correction, integral frozen whatever ``freeze_integral_when_rejected``). Other
+    hostile cases as for :class:`ComplementaryFilter`.
     """
 
     _adaptive = True
@@ -437,6 +555,11 @@ class AdaptiveComplementaryFilter(_PIComplementaryFilter):
         initial_quaternion: ArrayLike | None = None,
         initial_bias: ArrayLike | None = None,
         freeze_integral_when_rejected: bool = True,
+        min_accel_g: float = MIN_ACCEL_G,
+        accel_range: float | None = None,
+        gyro_range: float | None = None,
+        max_dt: float | None = MAX_DT_DEFAULT,
+        on_bad_dt: Literal["raise", "hold"] = "raise",
     ) -> None:
         sigma = np.broadcast_to(np.asarray(accel_noise_std, dtype=np.float64), (3,)).copy()
         if not (np.all(np.isfinite(sigma)) and np.all(sigma >= 0.0)):
@@ -450,6 +573,8 @@ class AdaptiveComplementaryFilter(_PIComplementaryFilter):
         super().__init__(
             kp_max, ki, gravity=g, initial_quaternion=initial_quaternion, initial_bias=initial_bias,
             beta=beta, h=h, freeze_integral_when_rejected=freeze_integral_when_rejected,
+            min_accel_g=min_accel_g, accel_range=accel_range, gyro_range=gyro_range, max_dt=max_dt,
+            on_bad_dt=on_bad_dt,
         )  # fmt: skip
 
     @property

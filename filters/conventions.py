@@ -79,17 +79,36 @@ def dcm_to_quat(c: ArrayLike) -> FloatArray:
     return from_rotation(Rotation.from_matrix(np.asarray(c, dtype=np.float64)))
 
 
+#: Below this ``cos(pitch)`` (pitch within 1e-4 rad = 0.006 deg of +-90 deg) :func:`dcm_to_euler`
+#: switches from eq. (7) to its gimbal-lock-safe form.
+GIMBAL_LOCK_COS = 1e-4
+
+
 def dcm_to_euler(c: ArrayLike) -> FloatArray:
     """Euler angles ``[roll, pitch, heading]`` (rad) from ``C_b^n`` (paper eq. (7), erratum 4.2).
 
     ``pitch = asin(T32)``, ``roll = atan2(-T31, T33)``, ``heading = atan2(-T12, T22)``; ``T32`` is
-    clipped to [-1, 1] so rounding never gives NaN. At gimbal lock (|pitch| = 90 deg) roll and
-    heading are not separable; the atan2 forms then return a consistent but arbitrary split.
+    clipped to [-1, 1] so rounding (a slightly non-orthonormal input) never gives NaN.
+
+    Near gimbal lock (``cos(pitch) = hypot(T31, T33) < GIMBAL_LOCK_COS``) roll and heading are
+    ill-conditioned in eq. (7) (rounding / cos(pitch)), so there the same angles are computed in a
+    form that is exact to rounding: ``heading = atan2(-T12, T22)`` (any value at exact lock), then
+    ``M = Rz(heading)^T C = Rx(pitch) Ry(roll)`` gives ``roll = atan2(M13, M11)`` and
+    ``pitch = atan2(T32, hypot(T12, T22))``. So ``euler_to_dcm(dcm_to_euler(C))`` reproduces ``C``
+    everywhere, including exactly at +-90 deg, where roll and heading are not separable and the
+    split is the one with ``heading = atan2(-T12, T22)`` (``0`` or ``pi`` when both are exactly 0).
     """
     c = np.asarray(c, dtype=np.float64)
     pitch = np.arcsin(np.clip(c[..., 2, 1], -1.0, 1.0))
     roll = np.arctan2(-c[..., 2, 0], c[..., 2, 2])
     heading = np.arctan2(-c[..., 0, 1], c[..., 1, 1])
+    lock = np.hypot(c[..., 2, 0], c[..., 2, 2]) < GIMBAL_LOCK_COS
+    if np.any(lock):
+        ch, sh = np.cos(heading), np.sin(heading)
+        m11 = ch * c[..., 0, 0] + sh * c[..., 1, 0]
+        m13 = ch * c[..., 0, 2] + sh * c[..., 1, 2]
+        roll = np.where(lock, np.arctan2(m13, m11), roll)
+        pitch = np.where(lock, np.arctan2(c[..., 2, 1], np.hypot(c[..., 0, 1], c[..., 1, 1])), pitch)
     return np.stack([roll, pitch, heading], axis=-1)
 
 

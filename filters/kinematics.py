@@ -7,6 +7,11 @@ The attitude ``q = q_b^n`` (scalar first) obeys eq. (4)
 with ``M'`` the 4 x 4 matrix of eq. (5). Over a step ``dt`` with constant body rate ``w`` its exact
 solution is ``q(t + dt) = q(t) ⊗ exp([0, w dt / 2])``, which :func:`exp_step` implements
 (renormalised after every step). DCM and Euler angles come from :mod:`filters.conventions`.
+
+The exponential map stays exact and unit for any finite increment (very large rates included:
+``|q| - 1`` stays at rounding level for ``|w| dt`` of 1e4 rad). A non-finite increment (NaN/Inf rate,
+or ``(w dt)^2`` overflowing) leaves ``q`` unchanged, so :func:`integrate_gyro` holds the attitude
+over such samples instead of returning NaN.
 """
 
 from __future__ import annotations

@@ -1,9 +1,17 @@
-"""Denoiser -> attitude filter chain (the paper's full method: RW-RLS gyro, then the ACF)."""
+"""Denoiser -> attitude filter chain (the paper's full method: RW-RLS gyro, then the ACF).
+
+Hostile gyro samples bypass the denoiser's output: a raw gyro row with a NaN/Inf entry, or (when
+the estimator has a ``gyro_range``) a saturated entry, reaches the estimator as it is, so the
+estimator flags it and reacts exactly as it would without a denoiser (prediction skipped, or
+clipped with the bias frozen). The denoiser itself skips non-finite entries without touching its
+state (:mod:`filters.rls`).
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
 from numpy.typing import ArrayLike
 
 from filters._checks import as_samples
@@ -18,7 +26,7 @@ __all__ = ["Pipeline", "PipelineResult"]
 class PipelineResult:
     """Output of :meth:`Pipeline.run`: the gyro the estimator saw and its attitude result."""
 
-    gyro: FloatArray  #: (N, 3) denoised gyro (rad/s), or the input when there is no denoiser
+    gyro: FloatArray  #: (N, 3) gyro the estimator saw (rad/s): denoised, raw where the raw row is hostile
     attitude: AttitudeResult
 
 
@@ -55,16 +63,33 @@ class Pipeline:
         if self.denoiser is not None:
             self.denoiser.reset()
 
+    def _hostile(self, raw: FloatArray) -> np.ndarray:
+        """Rows of ``raw`` (N, 3) that must reach the estimator unfiltered."""
+        bad = ~np.isfinite(raw).all(axis=1)
+        rng = self.estimator._gyro_range
+        if rng is not None:
+            bad |= (np.abs(raw) >= rng).any(axis=1)
+        return bad
+
     def update(self, gyro: ArrayLike, accel: ArrayLike, dt: float) -> FloatArray:
         """One sample through both stages; returns the posterior ``q_b^n`` (4,)."""
-        g = gyro if self.denoiser is None else self.denoiser.update(gyro)
+        if self.denoiser is None:
+            return self.estimator.update(gyro, accel, dt)
+        raw = np.asarray(gyro, dtype=np.float64)
+        g = self.denoiser.update(raw)
+        if self._hostile(raw.reshape(1, -1))[0]:
+            g = raw
         return self.estimator.update(g, accel, dt)
 
     def run(self, gyro: ArrayLike, accel: ArrayLike, dt: float | ArrayLike) -> PipelineResult:
         """Batch version of :meth:`update` (identical results)."""
         g = as_samples(gyro, "gyro")
         if self.denoiser is not None:
-            g = self.denoiser.run(g)
+            raw = g
+            g = self.denoiser.run(raw)
+            bad = self._hostile(raw)
+            if bad.any():
+                g[bad] = raw[bad]
         return PipelineResult(gyro=g, attitude=self.estimator.run(g, accel, dt))
 
     def __repr__(self) -> str:

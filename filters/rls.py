@@ -35,6 +35,17 @@ in the same order (in chunks), so ``run`` equals repeated ``update`` bit for bit
 
 Start-up: ``w(0) = [1/M, ..., 1/M]`` (the predictor starts as a moving average), ``P(0) = p0 I``,
 and the regressor is pre-filled with the first sample (the paper's ``x(0)``).
+
+Hostile input (per axis; the axes are independent):
+
+- a NaN/Inf sample is skipped: the output is the prediction ``w^T x`` from the unchanged state
+  (0 before the first finite sample of that axis), and ``w``, ``P``, the regressor and the error
+  window are not touched -- no NaN poisoning (:attr:`RLSDenoiser.n_skipped` counts them);
+- every update is transactional: the new ``w`` and ``P`` are committed only if all their entries
+  are finite and ``trace(P) > 0``, and for a badly conditioned step (``x^T P x > 1e8 lambda``, e.g.
+  huge inputs) only if ``P`` passes a Cholesky check. A finite sample the update cannot absorb
+  re-initialises that axis from it (``w(0)``, ``P(0)``, regressor filled with the sample, output =
+  the sample; :attr:`RLSDenoiser.n_resets`), so ``P`` stays finite, symmetric and positive definite.
 """
 
 from __future__ import annotations
@@ -112,17 +123,19 @@ class RLSDenoiser:
         self._p = np.empty((na, m, m))
         self._x = np.empty((na, m))
         self._ewin = np.empty((na, self._window))
-        self._counters = np.zeros(1, dtype=np.int64)
+        self._counters = np.zeros((na, 3), dtype=np.int64)  # used | skipped | resets, per axis
+        self._ylast = np.zeros(na)
         self._out1 = np.empty((1, na))
         self._no_draws = np.empty((1, 0))
 
     def reset(self) -> None:
-        """Back to ``w(0)``, ``P(0)``; the next sample re-initialises the regressor."""
+        """Back to ``w(0)``, ``P(0)``; the next finite sample re-initialises the regressor."""
         self._w[:] = self._w0
         self._p[:] = self._p0 * np.eye(self._m)
         self._x[:] = 0.0
         self._ewin[:] = 0.0
-        self._counters[0] = 0
+        self._counters[:] = 0
+        self._ylast[:] = 0.0
 
     # ------------------------------------------------------------------ state
     @property
@@ -151,7 +164,17 @@ class RLSDenoiser:
     @property
     def n_samples(self) -> int:
         """Samples processed since construction or reset."""
-        return int(self._counters[0])
+        return int(self._counters[0, _kernels.RLS_N_USED] + self._counters[0, _kernels.RLS_N_SKIPPED])
+
+    @property
+    def n_skipped(self) -> np.ndarray:
+        """Non-finite samples skipped per axis (n_axes,) since construction or reset."""
+        return self._counters[:, _kernels.RLS_N_SKIPPED].copy()
+
+    @property
+    def n_resets(self) -> np.ndarray:
+        """Axis re-initialisations forced by a sample the update could not absorb, per axis (n_axes,)."""
+        return self._counters[:, _kernels.RLS_N_RESET].copy()
 
     # ------------------------------------------------------------------ processing
     def _check_rows(self, data: ArrayLike) -> FloatArray:
@@ -161,13 +184,15 @@ class RLSDenoiser:
         return d
 
     def update(self, sample: ArrayLike) -> FloatArray:
-        """Denoise one sample (n_axes,); returns ``y(n)`` (n_axes,), eq. (13)."""
+        """Denoise one sample (n_axes,); returns ``y(n)`` (n_axes,), eq. (13), always finite.
+
+        A NaN/Inf entry is skipped on its axis (output = prediction, state unchanged)."""
         d = np.asarray(sample, dtype=np.float64)
         if d.shape != (self._n_axes,):
             raise ValueError(f"sample must have shape ({self._n_axes},), got {d.shape}")
         _kernels.rls_loop(
-            d.reshape(1, -1), self._w, self._p, self._x, self._ewin, self._counters, self._draw_one(),
-            self._lam, self._trace_max, self._random_weighted, self._out1,
+            d.reshape(1, -1), self._w, self._p, self._x, self._ewin, self._counters, self._ylast, self._w0,
+            self._p0, self._draw_one(), self._lam, self._trace_max, self._random_weighted, self._out1,
         )  # fmt: skip
         return self._out1[0].copy()
 
@@ -177,22 +202,22 @@ class RLSDenoiser:
     def run(self, data: ArrayLike) -> FloatArray:
         """Denoise a batch (N, n_axes) -> (N, n_axes); continues from the current state.
 
-        Identical to calling :meth:`update` on each row.
+        Identical to calling :meth:`update` on each row (NaN/Inf entries skipped the same way).
         """
         d = self._check_rows(data)
         out = np.empty_like(d)
         n = d.shape[0]
         if not self._random_weighted:
             _kernels.rls_loop(
-                d, self._w, self._p, self._x, self._ewin, self._counters, np.empty((n, 0)), self._lam,
-                self._trace_max, False, out,
+                d, self._w, self._p, self._x, self._ewin, self._counters, self._ylast, self._w0, self._p0,
+                np.empty((n, 0)), self._lam, self._trace_max, False, out,
             )  # fmt: skip
             return out
         for s in range(0, n, _CHUNK):
             e = min(n, s + _CHUNK)
             _kernels.rls_loop(
-                d[s:e], self._w, self._p, self._x, self._ewin, self._counters, self._draw_block(e - s),
-                self._lam, self._trace_max, True, out[s:e],
+                d[s:e], self._w, self._p, self._x, self._ewin, self._counters, self._ylast, self._w0,
+                self._p0, self._draw_block(e - s), self._lam, self._trace_max, True, out[s:e],
             )  # fmt: skip
         return out
 
@@ -265,9 +290,9 @@ class RandomWeightedRLSDenoiser(RLSDenoiser):
     @property
     def error_window(self) -> FloatArray:
         """The last ``N`` a-priori errors per axis, newest first (n_axes, N); zeros not yet filled."""
-        head = (int(self._counters[0]) - 1) % self._nwin
-        idx = (head - np.arange(self._nwin)) % self._nwin
-        return self._ewin[:, idx].copy()
+        heads = (self._counters[:, _kernels.RLS_N_USED] - 1) % self._nwin
+        idx = (heads[:, None] - np.arange(self._nwin)[None, :]) % self._nwin
+        return np.take_along_axis(self._ewin, idx, axis=1)
 
     def _draw_one(self) -> np.ndarray:
         return self._rng.standard_exponential((1, self._nwin))
@@ -277,4 +302,3 @@ class RandomWeightedRLSDenoiser(RLSDenoiser):
 
     def __repr__(self) -> str:
         return super().__repr__()[:-1] + f", window={self._nwin}, seed={self._seed})"
-

@@ -408,7 +408,8 @@ def test_zero_norm_accel_sample_skips_correction() -> None:
         (lambda: filters.ComplementaryFilter().run(np.zeros((5, 2)), np.zeros((5, 2)), 0.1), ValueError),
         (lambda: filters.ComplementaryFilter().run(np.zeros((5, 3)), np.ones((5, 3)), -0.1), ValueError),
         (lambda: filters.ComplementaryFilter().run(np.zeros((5, 3)), np.ones((5, 3)), [1] * 4), ValueError),
-        (lambda: filters.ComplementaryFilter().run(np.zeros((5, 3)), np.zeros((5, 3)), 0.1), ValueError),
+        # an all-zero accelerometer no longer raises: the filter waits, flagged UNINITIALISED
+        # (tests/test_filters_hostile.py)
         (lambda: filters.ComplementaryFilter().update([0, 0, 0], [0, 0, 1], 0.0), ValueError),
         (lambda: filters.ComplementaryFilter().update([0, 0], [0, 0, 1], 0.1), ValueError),
     ],
