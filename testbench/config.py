@@ -89,7 +89,7 @@ class ExperimentConfig:
 
     def to_json(self) -> str:
         """The effective config table as JSON (what ``rerun`` reads back)."""
-        return json.dumps(self.table, sort_keys=True)
+        return json.dumps(self.table)  # key order kept: it sets the order chains run and draw in
 
 
 def read_toml(path: str | Path) -> dict[str, Any]:
