@@ -18,13 +18,9 @@ tests/js/node_modules/.package-lock.json: tests/js/package-lock.json
 
 js: tests/js/node_modules/.package-lock.json
 
-## The main job: simulate the paper's static and swing experiments into $(OUT)/.
+## The main job: the paper reproduction into $(OUT)/ (MCAP per experiment, report.md, metrics.json, figures/).
 reproduce: $(BIN)/testbench
-	@mkdir -p $(OUT)
-	$(BIN)/testbench simulate experiments/static.toml --out $(OUT)/static.mcap --force
-	$(BIN)/testbench simulate experiments/swing.toml --out $(OUT)/swing.mcap --force
-	$(BIN)/testbench info $(OUT)/static.mcap
-	$(BIN)/testbench info $(OUT)/swing.mcap
+	MPLBACKEND=Agg $(BIN)/testbench run experiments/paper.toml --out $(OUT) --force
 
 ## The test suite (quick tier; a few minutes on 2 cores).
 test: $(BIN)/testbench js
