@@ -229,26 +229,49 @@ def estimation_from_config(
     return EstimationConfig(denoisers, estimators, warmup)
 
 
+class EstimatorBank:
+    """The built denoisers and filters of one experiment, fed chunk by chunk with state carried.
+
+    Feeding consecutive chunks of a recording gives, bit for bit, what one call on the whole
+    recording gives (the filters continue from their state; RW-RLS draws its weights in sample order).
+    Denoisers are built in config order, each RW-RLS drawing from ``rng`` in that order.
+    """
+
+    def __init__(self, estimation: EstimationConfig, *, gravity: float, rng: np.random.Generator) -> None:
+        self.estimation = estimation
+        self.denoisers = {name: spec.build(rng) for name, spec in estimation.denoisers.items()}
+        self.filters = {name: spec.build(gravity) for name, spec in estimation.estimators.items()}
+
+    def process(self, recording: Recording, dt: float) -> RunResult:
+        """Run the next chunk of ``recording`` (sample interval ``dt`` s) through every stage."""
+        denoised = {name: d.run(recording.gyro) for name, d in self.denoisers.items()}
+        result = RunResult(recording=recording, denoised=denoised, settings=self.estimation.as_settings())
+        for name, spec in self.estimation.estimators.items():
+            att = self.filters[name].run(result.gyro(spec.gyro), recording.accel, dt)
+            result.estimates[name] = EstimateTrack(
+                name=name,
+                filter=spec.filter,
+                gyro_source=spec.gyro,
+                quaternion=att.quaternion,
+                bias=att.bias,
+                kp=np.nan_to_num(att.kp, nan=0.0),
+                alpha=att.alpha,
+                motion_class=np.asarray(att.motion_class, dtype=np.int8),
+            )
+        return result
+
+
 def run_estimators(
-    estimation: EstimationConfig, recording: Recording, *, gravity: float, rng: np.random.Generator
+    estimation: EstimationConfig,
+    recording: Recording,
+    *,
+    gravity: float,
+    rng: np.random.Generator,
+    dt: float | None = None,
 ) -> RunResult:
     """Run every denoiser, then every estimator on its gyro stream; return the :class:`RunResult`.
 
-    Denoisers run in config order, each RW-RLS drawing from ``rng`` in that order (deterministic).
+    ``dt`` defaults to the recording's nominal sample interval.
     """
-    dt = recording.dt
-    denoised = {name: spec.build(rng).run(recording.gyro) for name, spec in estimation.denoisers.items()}
-    result = RunResult(recording=recording, denoised=denoised, settings=estimation.as_settings())
-    for name, spec in estimation.estimators.items():
-        att = spec.build(gravity).run(result.gyro(spec.gyro), recording.accel, dt)
-        result.estimates[name] = EstimateTrack(
-            name=name,
-            filter=spec.filter,
-            gyro_source=spec.gyro,
-            quaternion=att.quaternion,
-            bias=att.bias,
-            kp=np.nan_to_num(att.kp, nan=0.0),
-            alpha=att.alpha,
-            motion_class=np.asarray(att.motion_class, dtype=np.int8),
-        )
-    return result
+    bank = EstimatorBank(estimation, gravity=gravity, rng=rng)
+    return bank.process(recording, recording.dt if dt is None else dt)

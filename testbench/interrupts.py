@@ -34,6 +34,10 @@ class StopFlag:
     def __init__(self) -> None:
         self.signum: int | None = None
 
+    def signal_name(self) -> str:
+        """Name of the signal received (``SIGINT``, ``SIGTERM``), empty if none."""
+        return signal.Signals(self.signum).name if self.signum is not None else ""
+
     def check(self) -> None:
         if self.signum is not None:
             raise Interrupted(self.signum)

@@ -81,6 +81,28 @@ class RunResult:
     estimates: dict[str, EstimateTrack] = field(default_factory=dict)
     settings: dict[str, str] = field(default_factory=dict)
 
+    @classmethod
+    def concatenate(cls, parts: list[RunResult]) -> RunResult:
+        """Join the results of consecutive chunks of one run."""
+        if not parts:
+            raise ValueError("no chunks to concatenate")
+        first = parts[0]
+        rec = Recording.concatenate([p.recording for p in parts])
+        denoised = {k: np.concatenate([p.denoised[k] for p in parts]) for k in first.denoised}
+        estimates = {}
+        for name, track in first.estimates.items():
+            tracks = [p.estimates[name] for p in parts]
+            estimates[name] = EstimateTrack(
+                name=name,
+                filter=track.filter,
+                gyro_source=track.gyro_source,
+                **{
+                    f: np.concatenate([getattr(t, f) for t in tracks])
+                    for f in ("quaternion", "bias", "kp", "alpha", "motion_class")
+                },
+            )
+        return cls(recording=rec, denoised=denoised, estimates=estimates, settings=dict(first.settings))
+
     def gyro(self, source: str) -> FloatArray:
         """The gyro stream ``source``: ``raw`` or a denoiser's output."""
         if source == RAW:

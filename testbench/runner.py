@@ -19,9 +19,9 @@ from typing import Any
 
 from testbench.config import ExperimentConfig, Suite, config_from_table
 from testbench.errors import TestbenchError
-from testbench.estimators import run_estimators
-from testbench.interrupts import Interrupted, deferred_signals
-from testbench.mcap_io import RUN_METADATA, McapRunWriter, read_run, write_run_file
+from testbench.estimators import EstimatorBank, run_estimators
+from testbench.interrupts import Interrupted, StopFlag, deferred_signals
+from testbench.mcap_io import ESTIMATION_METADATA, RUN_METADATA, McapRunWriter, read_run, write_run_file
 from testbench.metrics import score_run
 from testbench.model import Turntable
 from testbench.paths import experiments_dir
@@ -117,7 +117,7 @@ def default_reference() -> Path | None:
 def compute_run(
     config: ExperimentConfig, timings: Timings, progress: Callable[[int, int], None] | None = None
 ) -> tuple[RunResult, Turntable]:
-    """Simulate one experiment and run its estimator chains."""
+    """Simulate one experiment and run its estimator chains, in memory (no file)."""
     with timings.stage("simulation"):
         table = load_model_for(config)
         rec = simulate(config, table=table, progress=progress)
@@ -126,6 +126,68 @@ def compute_run(
             config.estimation, rec, gravity=config.gravity, rng=rng_for(config.seed, "rwrls")
         )
     return run, table
+
+
+def stream_experiment(
+    config: ExperimentConfig,
+    out: Path,
+    timings: Timings,
+    *,
+    force: bool = False,
+    stop: StopFlag | None = None,
+    chunk_samples: int = 2048,
+    progress: Callable[[int, int], None] | None = None,
+) -> tuple[RunResult, bool]:
+    """Simulate, estimate and write one experiment chunk by chunk into ``out``.
+
+    Each chunk of ``chunk_samples`` IMU samples goes through the simulation, every denoiser and
+    filter (state carried, so the result equals the one-shot run bit for bit) and into the MCAP
+    file before the next is made. The chunks are also kept (output-rate arrays, about 0.7 kB per
+    sample) for scoring and figures. When ``stop`` is raised between chunks the file is closed
+    with everything so far and marked incomplete.
+
+    Returns
+    -------
+    RunResult, bool
+        What was produced, and whether the run completed.
+    """
+    from testbench.scene import scene_update
+
+    with timings.stage("simulation"):
+        table = load_model_for(config)
+        stream = stream_simulation(config, table=table, chunk_samples=chunk_samples, progress=progress)
+    with timings.stage("filters"):
+        bank = EstimatorBank(config.estimation, gravity=config.gravity, rng=rng_for(config.seed, "rwrls"))
+    dt = 1.0 / config.output_rate_hz
+    parts: list[RunResult] = []
+    complete = True
+    with McapRunWriter(out, force=force) as writer:
+        with timings.stage("mcap"):
+            writer.add_metadata(RUN_METADATA, run_metadata(config))
+            writer.add_metadata(ESTIMATION_METADATA, config.estimation.as_settings())
+            for name, data in run_attachments(config, table).items():
+                writer.add_attachment(name, data)
+            frames = table.frames()
+            scene = scene_update(table)
+        while True:
+            with timings.stage("simulation"):
+                chunk = next(stream, None)
+            if chunk is None:
+                break
+            with timings.stage("filters"):
+                part = bank.process(chunk, dt)
+            with timings.stage("mcap"):
+                writer.write_run(part, frames, scene=scene)
+            parts.append(part)
+            if stop is not None and stop.signum is not None:
+                complete = False
+                n = sum(len(p.recording) for p in parts)
+                writer.mark_incomplete(f"{stop.signal_name()} after {n} of {config.n_output} samples")
+                break
+    run = RunResult.concatenate(parts)
+    run.recording.metadata = run_metadata(config)
+    run.recording.attachments = run_attachments(config, table)
+    return run, complete
 
 
 def _planned_outputs(suite: Suite, out_dir: Path) -> list[Path]:
@@ -143,10 +205,14 @@ def run_suite(
     progress: Progress | None = None,
     figures: bool = True,
 ) -> tuple[list[ExperimentOutput], Timings]:
-    """Run every experiment of ``suite`` into ``out_dir`` and write the report and figures."""
+    """Run every experiment of ``suite`` into ``out_dir`` and write the report and figures.
+
+    On SIGINT / SIGTERM the experiment in progress keeps a valid MCAP file with everything produced
+    so far, marked incomplete; later experiments and the report are skipped and
+    :class:`Interrupted` is raised.
+    """
     from testbench.figures import write_figures
     from testbench.report import write_report
-    from testbench.scene import scene_update
 
     out_dir.mkdir(parents=True, exist_ok=True)
     if not force:
@@ -155,20 +221,28 @@ def run_suite(
             raise TestbenchError(f"{existing[0]}: already exists (use --force to replace the run)")
     timings = Timings()
     outputs = []
-    for config in suite.experiments:
-        run, table = compute_run(config, timings, progress(f"simulate {config.name}") if progress else None)
-        with timings.stage("metrics"):
-            scores = score_run(run, config.estimation.warmup_s)
-        path = out_dir / f"{config.name}.mcap"
-        with timings.stage("mcap"):
-            write_run_file(path, run, table.frames(), scene_update(table), force=force)
-        outputs.append(ExperimentOutput(config, run, scores, path))
-    runs = {o.config.name: (o.run, o.scores) for o in outputs}
-    if figures:
-        with timings.stage("figures"):
-            write_figures(out_dir / "figures", {name: run for name, (run, _) in runs.items()})
-    with timings.stage("report"):
-        write_report(out_dir, runs, suite.reference_path, timings=dict(timings.seconds))
+    with deferred_signals() as stop:
+        for config in suite.experiments:
+            path = out_dir / f"{config.name}.mcap"
+            bar = progress(f"{config.name}") if progress else None
+            run, complete = stream_experiment(config, path, timings, force=force, stop=stop, progress=bar)
+            if not complete:
+                assert stop.signum is not None
+                raise Interrupted(
+                    stop.signum,
+                    f"interrupted by {stop.signal_name()}: {path} holds the first {len(run.recording)} of "
+                    f"{config.n_output} samples, marked incomplete; no report written",
+                )
+            with timings.stage("metrics"):
+                scores = score_run(run, config.estimation.warmup_s)
+            outputs.append(ExperimentOutput(config, run, scores, path))
+            stop.check()
+        runs = {o.config.name: (o.run, o.scores) for o in outputs}
+        if figures:
+            with timings.stage("figures"):
+                write_figures(out_dir / "figures", {name: run for name, (run, _) in runs.items()})
+        with timings.stage("report"):
+            write_report(out_dir, runs, suite.reference_path, timings=dict(timings.seconds))
     return outputs, timings
 
 
