@@ -148,6 +148,18 @@ class AllanFit:
         return ieee_adev(tau, self.noise_density, self.bias_instability, self.random_walk)
 
 
+def ieee_term_avar(term: str, value: float, tau: ArrayLike) -> FloatArray:
+    """Allan variance of one term of (1): ``N^2 / tau``, ``(0.664 B)^2`` or ``K^2 tau / 3``."""
+    t = np.asarray(tau, dtype=np.float64)
+    if term == "N":
+        return value * value / t
+    if term == "B":
+        return np.full_like(t, (BIAS_INSTABILITY_FLOOR * value) ** 2)
+    if term == "K":
+        return value * value * t / 3.0
+    raise ValueError(f"term must be N, B or K, got {term!r}")
+
+
 def ieee_adev(tau: ArrayLike, n: float, b: float, k: float) -> FloatArray:
     """``sqrt(N^2 / tau + (0.664 B)^2 + K^2 tau / 3)``, equation (1)."""
     t = np.asarray(tau, dtype=np.float64)
@@ -373,11 +385,14 @@ def allan_from_recording(
     *,
     taus: ArrayLike | None = None,
     fit_range: tuple[float, float] | None = None,
+    source: str | None = None,
 ) -> AllanResult:
     """Allan analysis of ``rec.gyro - rec.body_rate`` and ``rec.accel - rec.specific_force``.
 
-    The sample rate is ``1 / rec.dt``. ``static`` is set when the true body rate is zero
-    throughout (see the module docstring for moving recordings).
+    The sample rate is ``1 / rec.dt``. ``static`` is set when the true body rate stays below
+    :data:`STATIC_RATE_TOL` and the true specific force varies by less than
+    :data:`STATIC_FORCE_TOL` (see the module docstring for moving recordings). ``source``
+    (default: the recording's experiment name) labels the result.
     """
     if len(rec) < 2 * MIN_AVERAGES:
         raise AllanError(f"recording has {len(rec)} samples: too short for an Allan deviation")
@@ -391,7 +406,7 @@ def allan_from_recording(
         rate,
         taus=taus,
         fit_range=fit_range,
-        source=str(rec.metadata.get("experiment", "")),
+        source=str(rec.metadata.get("experiment", "")) if source is None else source,
         static=static,
     )
 
@@ -440,15 +455,9 @@ def compare_to_model(
                 share = float(np.max(terms[term][:, i] / np.where(total[:, i] > 0, total[:, i], np.inf)))
                 identifiable = conf > 0.0 and share >= IDENTIFIABLE_SHARE
                 if conf == 0.0:
-                    fitted_adev = np.sqrt(
-                        {
-                            "N": fit**2 / tau,
-                            "B": np.full_like(tau, (BIAS_INSTABILITY_FLOOR * fit) ** 2),
-                            "K": fit**2 * tau / 3.0,
-                        }[term]
-                    )
+                    fitted_avar = ieee_term_avar(term, fit, tau)
                     measured = np.interp(tau, c.tau, c.adev)
-                    ok: bool | None = bool(np.all(fitted_adev**2 < IDENTIFIABLE_SHARE * measured**2))
+                    ok: bool | None = bool(np.all(fitted_avar < IDENTIFIABLE_SHARE * measured**2))
                 elif identifiable:
                     ok = abs(fit / conf - 1.0) <= tol[term]
                 else:
@@ -617,9 +626,7 @@ def allan_report(path_to_mcap: str | os.PathLike[str], out_png: str | os.PathLik
 
     p = Path(path_to_mcap)
     rec = read_recording(p)
-    result = allan_from_recording(rec)
-    result = AllanResult(result.rate_hz, result.n_samples, result.curves, source=p.name,
-                         static=result.static, notes=result.notes)  # fmt: skip
+    result = allan_from_recording(rec, source=p.name)
     model = configured_model(rec)
     png = plot_allan(result, out_png, model)
     summary = result_to_dict(result)
@@ -650,6 +657,7 @@ __all__ = [
     "default_taus",
     "fit_allan",
     "ieee_adev",
+    "ieee_term_avar",
     "model_adev",
     "model_avar_terms",
     "plot_allan",
