@@ -80,8 +80,10 @@ MIN_AVERAGES = 10
 FIT_ITERATIONS = 4
 #: Default comparison tolerances (relative) per term, as in tests/test_imu.py's Allan checks.
 DEFAULT_RTOL: dict[str, float] = {"N": 0.05, "B": 0.20, "K": 0.10}
-#: A configured term is identifiable when it carries at least this share of the Allan variance.
+#: A configured term is identifiable when it carries at least this share of the Allan variance ...
 IDENTIFIABLE_SHARE = 0.5
+#: ... at some tau with at least this many averages (``n / m``; ADEV statistical error ~13 %).
+RELIABLE_AVERAGES = 30
 
 #: A recording is static when the true rate stays below this (rad/s; MuJoCo leaves ~1e-13) ...
 STATIC_RATE_TOL = 1e-9
@@ -421,15 +423,21 @@ def compare_to_model(
 ) -> dict[str, Any]:
     """Fitted versus configured ``N``, ``B``, ``K`` per sensor and axis, with a pass/fail verdict.
 
+    Only *reliable* taus count here: those with at least :data:`RELIABLE_AVERAGES` averages
+    (``tau <= T / 30``), where the Allan deviation's statistical error is below ~13 %.
     For each term: ``configured``, ``fitted``, ``ratio`` (fitted / configured, ``None`` when
     configured is 0), ``identifiable`` (the configured term carries >= 50 % of the configured Allan
-    variance at some analysed tau) and ``ok``:
+    variance at some reliable tau) and ``ok``:
 
     - identifiable term: ``|fitted / configured - 1| <= rtol[term]``;
     - configured 0: the fitted term carries less than 50 % of the measured Allan variance at every
-      analysed tau (nothing is detected where none was configured -- the same share that makes a
+      reliable tau (nothing is detected where none was configured -- the same share that makes a
       configured term identifiable);
     - configured but not identifiable: not judged (``ok`` is ``None``).
+
+    The tolerances are fixed (default :data:`DEFAULT_RTOL`), not scaled with the record length: a
+    bias instability whose floor emerges only near ``T / 30`` is judged on few averages, and a
+    1 h record can miss the 20 % bound for ``B`` by chance (see the report numbers).
 
     Returns
     -------
@@ -445,7 +453,8 @@ def compare_to_model(
         out[sensor] = {}
         for i, axis in enumerate(AXES):
             c = result.curves[(sensor, axis)]
-            tau = c.tau[(c.tau >= c.fit.tau_range[0]) & (c.tau <= c.fit.tau_range[1])]
+            reliable = c.tau * result.rate_hz * RELIABLE_AVERAGES <= result.n_samples
+            tau = c.tau[(c.tau >= c.fit.tau_range[0]) & (c.tau <= c.fit.tau_range[1]) & reliable]
             terms = model_avar_terms(sm, tau)
             total = terms["N"] + terms["B"] + terms["K"]
             entry: dict[str, Any] = {}
