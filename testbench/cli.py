@@ -13,6 +13,7 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import NoReturn
 
 from testbench.errors import TestbenchError
 from testbench.interrupts import Interrupted
@@ -98,7 +99,7 @@ def cmd_report(args: argparse.Namespace) -> int:
     from testbench.runner import report_from_file
 
     out = Path(args.out)
-    report_from_file(Path(args.file), out, force=args.force)
+    report_from_file(Path(args.file), out, force=args.force, warn=lambda m: print(m, file=sys.stderr))
     print(f"{out / 'report.md'}, {out / 'metrics.json'}, {out / 'figures'}/")
     return 0
 
@@ -157,13 +158,20 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--force", action="store_true", help="replace an existing output")
 
 
+class _OneLineParser(argparse.ArgumentParser):
+    """Argument errors as one line on stderr (``testbench: error: ...``), exit code 2."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"testbench: error: {self.prog}: {message} (see --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every subcommand."""
-    parser = argparse.ArgumentParser(
+    parser = _OneLineParser(
         prog="testbench",
         description="MuJoCo two-axis turntable testbench for MEMS attitude estimation (Chen et al. 2019).",
     )
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=_OneLineParser)
     p = sub.add_parser("simulate", help="simulate one experiment: truth + IMU data to one MCAP file")
     _add_run_options(p)
     p.set_defaults(func=cmd_simulate)
@@ -192,7 +200,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``testbench`` console script."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help (0) or a one-line argument error (2)
+        return int(exc.code or 0)
     try:
         return int(args.func(args))
     except Interrupted as exc:

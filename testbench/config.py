@@ -206,6 +206,15 @@ def load_config(
     return dataclasses.replace(config, source_text=p.read_text(encoding="utf-8"))
 
 
+def check_scoring(config: ExperimentConfig) -> None:
+    """Refuse a warm-up that leaves nothing to score (only ``run`` and ``sweep`` score)."""
+    warmup = config.estimation.warmup_s
+    if warmup >= config.duration_s:
+        raise ConfigError(
+            "scoring.warmup_s", f"{warmup:g} s leaves nothing to score in a {config.duration_s:g} s run"
+        )
+
+
 @dataclass(frozen=True)
 class Suite:
     """What ``testbench run`` runs: one or more experiments and the paper's reference values.
@@ -237,7 +246,9 @@ def load_suite(
     table = read_toml(p)
     overrides = {"duration_s": duration_s, "seed": seed, "imu_preset": imu_preset}
     if "run" not in table:
-        return Suite(p.stem, (load_config(p, **overrides),))
+        single = load_config(p, **overrides)
+        check_scoring(single)
+        return Suite(p.stem, (single,))
     top = take_keys(table, {"run": REQUIRED}, "")
     run = take_keys(top["run"], {"name": p.stem, "experiments": REQUIRED, "reference": ""}, "run")
     files = run["experiments"]
@@ -253,6 +264,8 @@ def load_suite(
         except ConfigError as exc:
             raise ConfigError(f"{sub.name}: {exc.key}" if exc.key else sub.name, exc.problem) from None
     names = [e.name for e in experiments]
+    for e in experiments:
+        check_scoring(e)
     if len(set(names)) != len(names):
         raise ConfigError("run.experiments", f"experiment names must differ, got {names}")
     reference = None

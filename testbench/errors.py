@@ -24,3 +24,7 @@ class ProfileError(ConfigError):
 
 class McapFormatError(TestbenchError):
     """An MCAP file that is not one of ours or is damaged (names the failure: CRC, channel, schema)."""
+
+
+class TruncatedMcapError(McapFormatError):
+    """An MCAP file that ends early (an unfinished write, a cut copy): its intact part is readable."""

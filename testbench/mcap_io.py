@@ -63,7 +63,7 @@ from numpy.typing import NDArray
 
 from filters.conventions import euler_error, quat_multiply, quat_to_euler
 from testbench import mcap_schemas as ms
-from testbench.errors import McapFormatError, TestbenchError
+from testbench.errors import McapFormatError, TestbenchError, TruncatedMcapError
 from testbench.recording import JOINTS, Recording
 from testbench.results import RAW, EstimateTrack, RunResult
 from testbench.tf import FrameSpec
@@ -998,6 +998,7 @@ class _Scan:
     data_crc: bool = False
     summary_crc: bool = False
     in_order: bool = True
+    truncated: bool = False
 
     def topic_ids(self) -> dict[str, int]:
         return {c.topic: cid for cid, c in self.channels.items()}
@@ -1007,22 +1008,8 @@ def _fail(path: Path, problem: str) -> McapFormatError:
     return McapFormatError(f"{path}: {problem}")
 
 
-def _scan(path: str | os.PathLike[str], keep: Iterable[str] | Callable[[str], bool] | None = ()) -> _Scan:
-    """Read and CRC-check the whole file; keep the message data of topics ``keep`` (None: all;
-    a callable: the topics for which it returns True)."""
-    p = Path(path)
-    try:
-        data = p.read_bytes()
-    except FileNotFoundError:
-        raise _fail(p, "no such file") from None
-    except OSError as exc:
-        raise _fail(p, f"cannot read ({exc.strerror})") from exc
-    scan = _Scan(path=p, size=len(data))
-    if len(data) < 2 * len(_MAGIC) or data[: len(_MAGIC)] != _MAGIC:
-        raise _fail(p, "not an MCAP file (no MCAP magic at the start)")
-    if data[-len(_MAGIC) :] != _MAGIC or len(data) < 2 * len(_MAGIC) + _FOOTER_LEN:
-        raise _fail(p, "truncated or unfinished MCAP file (no footer and magic at the end)")
-
+def _check_summary_crc(p: Path, data: bytes, scan: _Scan) -> None:
+    """Check the footer record and the summary CRC of a complete file."""
     # Summary CRC (the Python reader does not check it): CRC32 of the summary section and the footer
     # fields up to the CRC, per the MCAP specification.
     footer_at = len(data) - len(_MAGIC) - _FOOTER_LEN
@@ -1039,6 +1026,42 @@ def _scan(path: str | os.PathLike[str], keep: Iterable[str] | Callable[[str], bo
         if actual != summary_crc:
             raise _fail(p, f"summary CRC mismatch (stored {summary_crc:#010x}, computed {actual:#010x})")
         scan.summary_crc = True
+
+
+def _scan(
+    path: str | os.PathLike[str],
+    keep: Iterable[str] | Callable[[str], bool] | None = (),
+    *,
+    recover: bool = False,
+) -> _Scan:
+    """Read and CRC-check the whole file; keep the message data of topics ``keep`` (None: all;
+    a callable: the topics for which it returns True).
+
+    A file that ends early raises :class:`TruncatedMcapError`; with ``recover`` it is read up to
+    the last intact record instead (``scan.truncated`` set), and every kept channel is cut to the
+    samples that all of them have (the writer emits one message per channel per sample, in order).
+    """
+    p = Path(path)
+    try:
+        data = p.read_bytes()
+    except FileNotFoundError:
+        raise _fail(p, "no such file") from None
+    except OSError as exc:
+        raise _fail(p, f"cannot read ({exc.strerror})") from exc
+    scan = _Scan(path=p, size=len(data))
+    if len(data) < 2 * len(_MAGIC) or data[: len(_MAGIC)] != _MAGIC:
+        raise _fail(p, "not an MCAP file (no MCAP magic at the start)")
+    if data[-len(_MAGIC) :] != _MAGIC or len(data) < 2 * len(_MAGIC) + _FOOTER_LEN:
+        if not recover:
+            raise _truncated(
+                p,
+                "truncated or unfinished MCAP file (no footer and magic at the end; "
+                "`testbench report` can read its intact part)",
+            )
+        scan.truncated = True
+
+    if not scan.truncated:
+        _check_summary_crc(p, data, scan)
 
     keep_all = keep is None
     keep_fn = keep if callable(keep) else None
@@ -1094,23 +1117,37 @@ def _scan(path: str | os.PathLike[str], keep: Iterable[str] | Callable[[str], bo
                 break
     except McapFormatError:
         raise
-    except CRCValidationError as exc:
+    except Exception as exc:
+        if not (recover and scan.truncated):
+            raise _read_error(p, exc) from exc
+    if scan.header is None:
+        raise _fail(p, "no MCAP header record")
+    if scan.truncated and keep_ids:
+        n = min(len(scan.times[c]) for c in keep_ids)
+        for c in keep_ids:
+            del scan.times[c][n:], scan.datas[c][n:]
+    return scan
+
+
+def _truncated(p: Path, problem: str) -> TruncatedMcapError:
+    return TruncatedMcapError(f"{p}: {problem}")
+
+
+def _read_error(p: Path, exc: Exception) -> McapFormatError:
+    """The :class:`McapFormatError` naming what the mcap reader failed on."""
+    if isinstance(exc, CRCValidationError):
         what = type(exc.record).__name__
         where = "data section" if what == "DataEnd" else what.lower()
-        raise _fail(
+        return _fail(
             p,
             f"{where} CRC mismatch (stored {exc.expected:#010x}, computed {exc.actual:#010x}): "
             "the file is damaged",
-        ) from exc
-    except InvalidMagic as exc:
-        raise _fail(p, f"not a valid MCAP file ({exc})") from exc
-    except (EndOfFile, RecordLengthLimitExceeded) as exc:
-        raise _fail(p, f"truncated or damaged MCAP file ({type(exc).__name__}: {exc})") from exc
-    except Exception as exc:  # zstd errors, struct errors, bad UTF-8 in a record, ...
-        raise _fail(p, f"damaged MCAP file ({type(exc).__name__}: {exc})") from exc
-    if scan.header is None:
-        raise _fail(p, "no MCAP header record")
-    return scan
+        )
+    if isinstance(exc, InvalidMagic):
+        return _fail(p, f"not a valid MCAP file ({exc})")
+    if isinstance(exc, EndOfFile | RecordLengthLimitExceeded):
+        return _truncated(p, f"truncated or damaged MCAP file ({type(exc).__name__}: {exc})")
+    return _fail(p, f"damaged MCAP file ({type(exc).__name__}: {exc})")  # zstd, struct, UTF-8, ...
 
 
 def _records_with_chunks(reader: StreamReader, scan: _Scan) -> Iterable[Any]:
@@ -1219,7 +1256,9 @@ def _check_stamps(path: Path, topic: str, times: NDArray[np.int64], msgs: list[d
         raise _fail(path, f"channel {topic}: message {k} timestamp differs from its log time {times[k]} ns")
 
 
-def read_recording(path: str | os.PathLike[str], *, require_complete: bool = False) -> Recording:
+def read_recording(
+    path: str | os.PathLike[str], *, require_complete: bool = False, recover: bool = False
+) -> Recording:
     """Load a testbench MCAP file back into the :class:`Recording` it was written from, bit for bit.
 
     Arrays come from ``/imu/raw`` (gyro, accel), ``/imu/truth`` (body rate, specific force),
@@ -1233,6 +1272,9 @@ def read_recording(path: str | os.PathLike[str], *, require_complete: bool = Fal
         The file.
     require_complete : bool
         Raise if the writer marked the file incomplete (:meth:`McapRunWriter.mark_incomplete`).
+    recover : bool
+        Read a truncated file up to its last intact chunk (the samples every channel has) instead of
+        raising :class:`~testbench.errors.TruncatedMcapError`.
 
     Raises
     ------
@@ -1240,7 +1282,7 @@ def read_recording(path: str | os.PathLike[str], *, require_complete: bool = Fal
         Not an MCAP file, truncated, a CRC mismatch, a missing channel or field, or channels whose
         sample times disagree. The message names the failure.
     """
-    return _recording_from_scan(_scan(path, keep=_RECORDING_TOPICS), require_complete)
+    return _recording_from_scan(_scan(path, keep=_RECORDING_TOPICS, recover=recover), require_complete)
 
 
 _RECORDING_TOPICS = (TOPIC_IMU_RAW, TOPIC_IMU_TRUTH, TOPIC_ATTITUDE_TRUTH, TOPIC_JOINTS)
@@ -1259,9 +1301,9 @@ def _recording_from_scan(scan: _Scan, require_complete: bool) -> Recording:
         if got != schema_name:
             raise _fail(p, f"channel {topic} has schema {got!r}, expected {schema_name!r}")
     status = _status(scan)
-    if status is None:
+    if status is None and not scan.truncated:  # a cut file lost its closing status record
         raise _fail(p, f"no {STATUS_METADATA} metadata record: not written by testbench")
-    if require_complete and status.get("complete") != "true":
+    if require_complete and (status is None or status.get("complete") != "true"):
         raise _fail(p, f"run is marked incomplete ({status.get('reason') or 'no reason given'})")
 
     decoded = {t: _decode_all(scan, t) for t in topics}
@@ -1330,7 +1372,9 @@ def _strings(path: Path, topic: str, msgs: list[dict[str, Any]], key: str) -> st
     return values.pop() if values else ""
 
 
-def read_run(path: str | os.PathLike[str], *, require_complete: bool = False) -> RunResult:
+def read_run(
+    path: str | os.PathLike[str], *, require_complete: bool = False, recover: bool = False
+) -> RunResult:
     """Load a file written by :func:`write_run_file` back into its :class:`RunResult`, bit for bit.
 
     The recording comes from the channels :func:`read_recording` reads; ``denoised[name]`` from
@@ -1349,7 +1393,7 @@ def read_run(path: str | os.PathLike[str], *, require_complete: bool = False) ->
         ``gyro_source`` that is not one string for the whole run, a ``motion_class`` that is not a
         small integer, or an estimator reading a gyro stream the file does not carry.
     """
-    scan = _scan(path, keep=_is_run_topic)
+    scan = _scan(path, keep=_is_run_topic, recover=recover)
     p = scan.path
     rec = _recording_from_scan(scan, require_complete)
     ids = scan.topic_ids()

@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from testbench.config import ExperimentConfig, Suite, config_from_table
-from testbench.errors import TestbenchError
+from testbench.errors import TestbenchError, TruncatedMcapError
 from testbench.estimators import EstimatorBank, run_estimators
 from testbench.interrupts import Interrupted, StopFlag, deferred_signals
 from testbench.mcap_io import ESTIMATION_METADATA, RUN_METADATA, McapRunWriter, read_run, write_run_file
@@ -26,7 +26,15 @@ from testbench.metrics import score_run
 from testbench.model import Turntable
 from testbench.paths import experiments_dir
 from testbench.results import RunResult
-from testbench.sim import load_model_for, rng_for, run_attachments, run_metadata, simulate, stream_simulation
+from testbench.sim import (
+    check_motion,
+    load_model_for,
+    rng_for,
+    run_attachments,
+    run_metadata,
+    simulate,
+    stream_simulation,
+)
 
 Progress = Callable[[str], Callable[[int, int], None]]
 
@@ -80,7 +88,7 @@ def simulate_to_file(
     int
         Number of samples written.
     """
-    table = load_model_for(config)
+    table = preflight(config)
     written = 0
     stopped: Interrupted | None = None
     with McapRunWriter(out, force=force) as writer:
@@ -106,6 +114,13 @@ def simulate_to_file(
             "samples, marked incomplete",
         )
     return written
+
+
+def preflight(config: ExperimentConfig) -> Turntable:
+    """Load the model and check the motion over the whole run; raises before any output exists."""
+    table = load_model_for(config)
+    check_motion(config, table, (config.n_output - 1) * config.decimation + 1)
+    return table
 
 
 def default_reference() -> Path | None:
@@ -214,11 +229,13 @@ def run_suite(
     from testbench.figures import write_figures
     from testbench.report import write_report
 
-    out_dir.mkdir(parents=True, exist_ok=True)
     if not force:
         existing = [p for p in _planned_outputs(suite, out_dir) if p.exists()]
         if existing:
             raise TestbenchError(f"{existing[0]}: already exists (use --force to replace the run)")
+    for config in suite.experiments:  # refuse an infeasible motion before anything is written
+        preflight(config)
+    out_dir.mkdir(parents=True, exist_ok=True)
     timings = Timings()
     outputs = []
     with deferred_signals() as stop:
@@ -247,18 +264,39 @@ def run_suite(
 
 
 def report_from_file(
-    mcap_path: Path, out_dir: Path, *, reference: Path | None = None, force: bool = False
+    mcap_path: Path,
+    out_dir: Path,
+    *,
+    reference: Path | None = None,
+    force: bool = False,
+    warn: Callable[[str], None] | None = None,
 ) -> dict:
-    """``testbench report``: recompute scores, tables and figures from one MCAP file alone."""
+    """``testbench report``: recompute scores, tables and figures from one MCAP file alone.
+
+    A truncated file (an interrupted copy, a full disk) is reported from its intact part, with a
+    warning through ``warn``; a damaged one (CRC mismatch, wrong schema, missing channel) is refused.
+    """
     from testbench.figures import write_figures
     from testbench.report import write_report
 
-    run = read_run(mcap_path)
-    out_dir.mkdir(parents=True, exist_ok=True)
     if not force and ((out_dir / "report.md").exists() or (out_dir / "metrics.json").exists()):
         raise TestbenchError(f"{out_dir}: already holds a report (use --force to replace it)")
+    try:
+        run = read_run(mcap_path)
+    except TruncatedMcapError as exc:
+        run = read_run(mcap_path, recover=True)
+        t = run.recording.time
+        if warn is not None:
+            end = f"up to t = {t[-1]:.2f} s" if len(t) else "no samples"
+            warn(f"warning: {exc}; reporting its intact part ({len(t)} samples, {end})")
+    if len(run.recording) < 2:
+        raise TestbenchError(f"{mcap_path}: fewer than 2 intact samples, nothing to report")
     name = run.recording.metadata.get("experiment", mcap_path.stem)
-    scores = score_run(run)
+    try:
+        scores = score_run(run)
+    except ValueError as exc:  # e.g. the warm-up is longer than the intact part
+        raise TestbenchError(f"{mcap_path}: {exc}") from None
+    out_dir.mkdir(parents=True, exist_ok=True)
     write_figures(out_dir / "figures", {name: run})
     write_report(out_dir, {name: (run, scores)}, reference if reference is not None else default_reference())
     return scores
