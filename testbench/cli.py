@@ -116,7 +116,11 @@ def cmd_rerun(args: argparse.Namespace) -> int:
 
 
 def cmd_info(args: argparse.Namespace) -> int:
-    """``testbench info FILE.mcap``: channels, counts, duration, metadata."""
+    """``testbench info FILE.mcap``: channels, counts, duration, metadata.
+
+    Every CRC is checked; a file written by testbench is also checked against the channel contract
+    (schemas, channel pairs, fields), so a damaged or foreign-schema file is refused with exit 2.
+    """
     if args.presets:
         from testbench.imu import PRESETS, get_preset
 
@@ -126,10 +130,12 @@ def cmd_info(args: argparse.Namespace) -> int:
         return 0
     if args.file is None:
         raise TestbenchError("info: give an MCAP file (or --presets)")
-    from testbench.mcap_io import file_summary
+    from testbench.mcap_io import RUN_METADATA, file_summary, read_run
 
     path = Path(args.file)
     summary = file_summary(path)
+    if RUN_METADATA in summary["metadata"]:  # one of ours: check the channel contract too
+        read_run(path)
     print(f"file: {path} ({summary['size_bytes']} bytes, CRCs checked)")
     complete = {True: "yes", False: "NO (interrupted or failed run)", None: "unknown"}[summary["complete"]]
     print(f"complete: {complete}")
