@@ -115,6 +115,47 @@ def cmd_rerun(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_allan(args: argparse.Namespace) -> int:
+    """``testbench allan FILE.mcap --out DIR``: Allan deviation of the raw IMU, fitted N, B, K."""
+    import json
+
+    from testbench.allan import allan_report
+    from testbench.report import atomic_write
+
+    out = Path(args.out)
+    png, js = out / "allan.png", out / "allan.json"
+    if not args.force and (png.exists() or js.exists()):
+        raise TestbenchError(f"{out}: already holds an Allan analysis (use --force to replace it)")
+    out.mkdir(parents=True, exist_ok=True)
+    result = allan_report(Path(args.file), png)
+    atomic_write(js, json.dumps(result, indent=2, sort_keys=True).encode("utf-8"))
+    comparison = result.get("comparison") or {}
+    for failure in comparison.get("failures", []):
+        print(f"mismatch: {failure}")
+    verdict = comparison.get("ok")
+    print(
+        f"{png}, {js}"
+        + (
+            ""
+            if verdict is None
+            else f"; fitted values {'match' if verdict else 'DO NOT match'} the configured model"
+        )
+    )
+    return 0
+
+
+def cmd_kalibr(args: argparse.Namespace) -> int:
+    """``testbench kalibr PRESET --out imu.yaml``: export an IMU preset as a Kalibr imu.yaml."""
+    from testbench.imu import get_preset
+    from testbench.kalibr import export_kalibr
+
+    out = Path(args.out)
+    _check_output(out, args.force)
+    export_kalibr(get_preset(args.preset), out, reduce=args.reduce)
+    print(f"{out}: Kalibr imu.yaml of preset {args.preset} (per-axis values reduced by {args.reduce})")
+    return 0
+
+
 def cmd_info(args: argparse.Namespace) -> int:
     """``testbench info FILE.mcap``: channels, counts, duration, metadata.
 
@@ -160,7 +201,7 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", required=True, help="output MCAP file (simulate) or directory (run)")
     p.add_argument("--duration", type=float, help="override experiment.duration_s (s)")
     p.add_argument("--seed", type=int, help="override experiment.seed")
-    p.add_argument("--imu", help="override imu.preset (e.g. ideal, paper-3dm-e10a)")
+    p.add_argument("--imu", help="override imu.preset (ideal, paper-3dm-e10a, mpu-6050) or a Kalibr imu.yaml")
     p.add_argument("--force", action="store_true", help="replace an existing output")
 
 
@@ -196,6 +237,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="new MCAP file")
     p.add_argument("--force", action="store_true", help="replace an existing output")
     p.set_defaults(func=cmd_rerun)
+    p = sub.add_parser("allan", help="Allan deviation of a run's raw IMU data with fitted N, B, K")
+    p.add_argument("file", help="MCAP file written by testbench simulate or run")
+    p.add_argument("--out", required=True, help="output directory (allan.png, allan.json)")
+    p.add_argument("--force", action="store_true", help="replace an existing analysis")
+    p.set_defaults(func=cmd_allan)
+    p = sub.add_parser("kalibr", help="export an IMU preset as a Kalibr imu.yaml (import: --imu FILE.yaml)")
+    p.add_argument("preset", help="IMU preset name (testbench info --presets)")
+    p.add_argument("--out", required=True, help="output imu.yaml")
+    p.add_argument("--reduce", choices=("max", "rms"), default="max", help="how per-axis values become one")
+    p.add_argument("--force", action="store_true", help="replace an existing output")
+    p.set_defaults(func=cmd_kalibr)
     p = sub.add_parser("info", help="channels, counts, duration and metadata of an MCAP file")
     p.add_argument("file", nargs="?", help="MCAP file written by testbench")
     p.add_argument("--presets", action="store_true", help="list the IMU presets instead")

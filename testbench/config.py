@@ -119,7 +119,13 @@ def apply_overrides(
     if seed is not None:
         out.setdefault("experiment", {})["seed"] = seed
     if imu_preset is not None:
-        out.setdefault("imu", {})["preset"] = imu_preset
+        if imu_preset.endswith((".yaml", ".yml")):  # a Kalibr imu.yaml: noise densities, random walks, rate
+            from testbench.kalibr import kalibr_imu_table, read_kalibr_yaml
+
+            path = Path(imu_preset)
+            out["imu"] = kalibr_imu_table(read_kalibr_yaml(path), name=f"kalibr-{path.stem}")
+        else:
+            out.setdefault("imu", {})["preset"] = imu_preset
     return out
 
 
