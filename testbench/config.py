@@ -19,7 +19,13 @@ from typing import Any
 
 from filters.conventions import STANDARD_GRAVITY
 from testbench.errors import ConfigError
-from testbench.estimators import EstimationConfig, estimation_from_config
+from testbench.estimators import (
+    DEFAULT_DENOISERS,
+    DEFAULT_ESTIMATORS,
+    PEER_KINDS,
+    EstimationConfig,
+    estimation_from_config,
+)
 from testbench.imu import ImuModel, imu_model_from_config
 from testbench.motion import Profile, profile_from_config
 from testbench.paths import models_dir
@@ -111,9 +117,21 @@ def apply_overrides(
     duration_s: float | None = None,
     seed: int | None = None,
     imu_preset: str | None = None,
+    peers: bool = False,
 ) -> dict[str, Any]:
-    """Return a copy of ``table`` with the command-line overrides written into it."""
+    """Return a copy of ``table`` with the overrides written into it.
+
+    ``peers`` adds ahrs' ``mahony``, ``madgwick`` and ``ekf`` on the raw gyro to the estimators
+    (the paper's default chains stay when the table names none).
+    """
     out = copy.deepcopy(dict(table))
+    if peers:
+        if "estimators" not in out:
+            out["estimators"] = copy.deepcopy(DEFAULT_ESTIMATORS)
+            out.setdefault("denoisers", copy.deepcopy(DEFAULT_DENOISERS))
+        for peer in PEER_KINDS:
+            if isinstance(out["estimators"], dict):
+                out["estimators"].setdefault(peer, {"filter": peer, "gyro": "raw"})
     if duration_s is not None:
         out.setdefault("experiment", {})["duration_s"] = duration_s
     if seed is not None:
@@ -204,10 +222,13 @@ def load_config(
     duration_s: float | None = None,
     seed: int | None = None,
     imu_preset: str | None = None,
+    peers: bool = False,
 ) -> ExperimentConfig:
-    """Read, override and validate an experiment TOML file."""
+    """Read, override and validate an experiment TOML file (see :func:`apply_overrides`)."""
     p = Path(path)
-    table = apply_overrides(read_toml(p), duration_s=duration_s, seed=seed, imu_preset=imu_preset)
+    table = apply_overrides(
+        read_toml(p), duration_s=duration_s, seed=seed, imu_preset=imu_preset, peers=peers
+    )
     config = config_from_table(table, base_dir=p.parent, default_name=p.stem)
     return dataclasses.replace(config, source_text=p.read_text(encoding="utf-8"))
 
@@ -231,6 +252,7 @@ class Suite:
         name = "paper"
         experiments = ["static.toml", "swing.toml"]   # relative to this file
         reference = "paper_reference.toml"            # optional: the paper's Tables 2-5
+        peers = true                                  # optional: add ahrs' Mahony, Madgwick, EKF
 
     Any other experiment file is a suite of one.
     """
@@ -250,13 +272,18 @@ def load_suite(
     """Read a suite (or a single experiment) file; overrides apply to every experiment."""
     p = Path(path)
     table = read_toml(p)
-    overrides = {"duration_s": duration_s, "seed": seed, "imu_preset": imu_preset}
+    overrides: dict[str, Any] = {"duration_s": duration_s, "seed": seed, "imu_preset": imu_preset}
     if "run" not in table:
         single = load_config(p, **overrides)
         check_scoring(single)
         return Suite(p.stem, (single,))
     top = take_keys(table, {"run": REQUIRED}, "")
-    run = take_keys(top["run"], {"name": p.stem, "experiments": REQUIRED, "reference": ""}, "run")
+    run = take_keys(
+        top["run"], {"name": p.stem, "experiments": REQUIRED, "reference": "", "peers": False}, "run"
+    )
+    if not isinstance(run["peers"], bool):
+        raise ConfigError("run.peers", f"expected true or false, got {run['peers']!r}")
+    overrides["peers"] = run["peers"]
     files = run["experiments"]
     if not isinstance(files, list) or not files:
         raise ConfigError("run.experiments", "expected a non-empty list of experiment files")

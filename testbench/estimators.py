@@ -27,6 +27,7 @@ datasheet would.
 from __future__ import annotations
 
 import json
+import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -49,7 +50,8 @@ from testbench.results import RAW, EstimateTrack, RunResult
 from testbench.validate import integer, number, string, take_keys
 
 DENOISER_KINDS = ("rls", "rwrls")
-FILTER_KINDS = ("cf", "acf")
+PEER_KINDS = ("mahony", "madgwick", "ekf")
+FILTER_KINDS = ("cf", "acf", *PEER_KINDS)
 
 DEFAULT_DENOISERS: dict[str, dict[str, Any]] = {
     "rls": {"kind": "rls"},
@@ -97,8 +99,16 @@ class EstimatorSpec:
     h: float = H_DEFAULT
     accel_noise_std: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
-    def build(self, gravity: float) -> ComplementaryFilter | AdaptiveComplementaryFilter:
-        """A fresh filter (initialised from the first accelerometer sample)."""
+    def build(self, gravity: float) -> ComplementaryFilter | AdaptiveComplementaryFilter | Any:
+        """A fresh filter (initialised from the first accelerometer sample).
+
+        ``mahony``, ``madgwick`` and ``ekf`` are ahrs 0.4.0's filters behind the conventions adapter
+        of :mod:`testbench.peers` (the ``peers`` extra), with ahrs' default gains.
+        """
+        if self.filter in PEER_KINDS:
+            from testbench.peers import PeerFilter
+
+            return PeerFilter(self.filter)
         if self.filter == "cf":
             return ComplementaryFilter(self.kp, self.ki, gravity=gravity)
         return AdaptiveComplementaryFilter(
@@ -199,6 +209,12 @@ def estimation_from_config(
             for key in ("h", "accel_noise_std"):
                 if key in table:
                     raise ConfigError(f"{path}.{key}", "only used by filter = 'acf'")
+        if kind in PEER_KINDS:
+            for key in ("kp", "ki", "h", "accel_noise_std"):
+                if key in table:
+                    raise ConfigError(
+                        f"{path}.{key}", f"not a parameter of the ahrs peer {kind!r} (ahrs defaults)"
+                    )
         noise = v["accel_noise_std"]
         if noise == "imu":
             noise_std = sigma
@@ -217,10 +233,11 @@ def estimation_from_config(
             h=number(v["h"], f"{path}.h", positive=True),
             accel_noise_std=noise_std,  # type: ignore[arg-type]
         )
-        try:
-            spec.build(9.80665)
-        except (ValueError, TypeError) as exc:
-            raise ConfigError(path, str(exc)) from None
+        if kind not in PEER_KINDS:
+            try:
+                spec.build(9.80665)
+            except (ValueError, TypeError) as exc:
+                raise ConfigError(path, str(exc)) from None
         estimators[name] = spec
     if not estimators:
         raise ConfigError("estimators", "at least one estimator is needed")
@@ -241,13 +258,32 @@ class EstimatorBank:
         self.estimation = estimation
         self.denoisers = {name: spec.build(rng) for name, spec in estimation.denoisers.items()}
         self.filters = {name: spec.build(gravity) for name, spec in estimation.estimators.items()}
+        self.seconds = dict.fromkeys([*self.denoisers, *self.filters], 0.0)
+        self.samples = 0  # samples in the timed chunks
+        self._chunks = 0
+
+    def speeds(self) -> dict[str, float]:
+        """Samples per second of each denoiser and filter (wall time of its own stage).
+
+        The first chunk is not timed: it pays for loading the compiled kernels, not for filtering.
+        NaN when only one chunk ran.
+        """
+        return {k: (self.samples / v if v > 0 else float("nan")) for k, v in self.seconds.items()}
 
     def process(self, recording: Recording, dt: float) -> RunResult:
         """Run the next chunk of ``recording`` (sample interval ``dt`` s) through every stage."""
-        denoised = {name: d.run(recording.gyro) for name, d in self.denoisers.items()}
+        timed = self._chunks > 0
+        self._chunks += 1
+        denoised = {}
+        for name, d in self.denoisers.items():
+            t0 = time.perf_counter()
+            denoised[name] = d.run(recording.gyro)
+            self.seconds[name] += (time.perf_counter() - t0) if timed else 0.0
         result = RunResult(recording=recording, denoised=denoised, settings=self.estimation.as_settings())
         for name, spec in self.estimation.estimators.items():
+            t0 = time.perf_counter()
             att = self.filters[name].run(result.gyro(spec.gyro), recording.accel, dt)
+            self.seconds[name] += (time.perf_counter() - t0) if timed else 0.0
             result.estimates[name] = EstimateTrack(
                 name=name,
                 filter=spec.filter,
@@ -258,6 +294,7 @@ class EstimatorBank:
                 alpha=att.alpha,
                 motion_class=np.asarray(att.motion_class, dtype=np.int8),
             )
+        self.samples += len(recording) if timed else 0
         return result
 
 

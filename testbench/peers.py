@@ -130,6 +130,114 @@ def initial_quaternion(accel0: ArrayLike) -> FloatArray:
     return euler_to_quat([roll, pitch, 0.0])
 
 
+class PeerFilter:
+    """One ahrs peer kept alive across chunks: feeding consecutive chunks equals one batch call.
+
+    The ahrs filter object (Mahony's bias integral, the EKF's covariance) and the last quaternion
+    carry over, so :meth:`run` on consecutive chunks gives, bit for bit, what one call on the
+    concatenation gives -- which is ahrs' own batch loop, ``Q[0] = q0``, ``Q[k] = update(Q[k-1], ...)``.
+
+    Parameters
+    ----------
+    peer : {"mahony", "madgwick", "ekf"}
+    q0 : (4,) array_like, optional
+        Initial ``q_b^n`` (ours); default :func:`initial_quaternion` of the first accelerometer sample.
+    params : mapping, optional
+        Extra keyword arguments of the ahrs constructor (``k_P``, ``k_I`` for Mahony, ``gain`` for
+        Madgwick, ``noises`` for the EKF, ...); defaults are ahrs'.
+    frames : FrameMap
+        The convention mapping; anything but :data:`AHRS_FRAMES` is for tests of wrong adapters.
+    """
+
+    def __init__(
+        self,
+        peer: str,
+        *,
+        q0: ArrayLike | None = None,
+        params: Mapping[str, Any] | None = None,
+        frames: FrameMap = AHRS_FRAMES,
+    ) -> None:
+        if peer not in PEERS:
+            raise ValueError(f"unknown peer {peer!r} (known: {', '.join(PEERS)})")
+        self.peer = peer
+        self.frames = frames
+        self.params = dict(params or {})
+        self.q0 = None if q0 is None else np.asarray(q0, dtype=np.float64)
+        self._filter: Any = None
+        self._step: Any = None
+        self._dt: float | None = None
+        self._q_last: FloatArray | None = None  # peer frames
+
+    def _build(self, dt: float) -> None:
+        af = _ahrs_filters()
+        freq = 1.0 / dt
+        if self.peer == "mahony":
+            self._filter = af.Mahony(frequency=freq, **self.params)
+            self._step = self._filter.updateIMU
+        elif self.peer == "madgwick":
+            self._filter = af.Madgwick(frequency=freq, **self.params)
+            self._step = self._filter.updateIMU
+        else:
+            self._filter = af.EKF(frequency=freq, frame=self.frames.ekf_frame, **self.params)
+            self._step = self._filter.update
+        self._dt = dt
+
+    def run(self, gyro: ArrayLike, accel: ArrayLike, dt: float) -> EstimateTrack:
+        """Estimate the next chunk; returns an :class:`EstimateTrack` in our conventions."""
+        q, bias = self.run_arrays(gyro, accel, dt)
+        n = q.shape[0]
+        return EstimateTrack(
+            name=self.peer,
+            filter=self.peer,
+            gyro_source=RAW,
+            quaternion=q,
+            bias=bias,
+            kp=np.zeros(n),
+            alpha=np.zeros(n),
+            motion_class=np.full(n, -1, dtype=np.int8),
+        )
+
+    def run_arrays(self, gyro: ArrayLike, accel: ArrayLike, dt: float) -> tuple[FloatArray, FloatArray]:
+        """Estimate the next chunk: our ``q_b^n`` (N, 4) and the gyro bias track (N, 3)."""
+        g, a, dt = _check_inputs(gyro, accel, dt)
+        if self._filter is None:
+            self._build(dt)
+        elif dt != self._dt:
+            raise ValueError(f"dt changed from {self._dt} to {dt}: ahrs filters run at one fixed rate")
+        frames = self.frames
+        tb = np.asarray(frames.body, dtype=np.float64)
+        tn = np.asarray(frames.nav, dtype=np.float64)
+        g_p = np.ascontiguousarray(g @ tb.T)
+        a_p = np.ascontiguousarray(frames.accel_sign * (a @ tb.T))
+        n = g.shape[0]
+        q_p = np.empty((n, 4))
+        b_p = np.zeros((n, 3))
+        track_bias = self.peer == "mahony"
+        first = 0
+        if self._q_last is None:  # Q[0] = q0 in the peer's frames: C' = nav C body^T
+            q_init = initial_quaternion(a[0]) if self.q0 is None else self.q0
+            q_init = q_init / np.linalg.norm(q_init)
+            q0_p = dcm_to_quat(tn @ quat_to_dcm(q_init) @ tb.T)
+            if frames.peer_quaternion_is_nav_to_body:
+                q0_p = quat_conjugate(q0_p)
+            q_p[0] = q0_p
+            if track_bias:
+                b_p[0] = self._filter.b
+            first = 1
+        prev = q_p[0] if first else self._q_last
+        for k in range(first, n):  # ahrs' own _compute_all loop (same calls, same order)
+            q_p[k] = self._step(prev, g_p[k], a_p[k])
+            prev = q_p[k]
+            if track_bias:
+                b_p[k] = self._filter.b
+        self._q_last = q_p[n - 1].copy()
+        # back to ours: C_b^n = nav^T C' body
+        if frames.peer_quaternion_is_nav_to_body:
+            q_p = quat_conjugate(q_p)
+        c = np.einsum("ji,njk,kl->nil", tn, quat_to_dcm(q_p), tb)
+        return canonical(dcm_to_quat(c)), b_p @ tb  # bias: body' -> body, v = body^T v'
+
+
 def run_ahrs(
     peer: str,
     gyro: ArrayLike,
@@ -149,13 +257,8 @@ def run_ahrs(
         Body rate (rad/s) and specific force (m/s^2) in our body frame.
     dt : float
         Sample interval (s); ahrs gets ``frequency = 1 / dt``.
-    q0 : (4,) array_like, optional
-        Initial ``q_b^n`` (ours); default :func:`initial_quaternion` of ``accel[0]``.
-    params : mapping, optional
-        Extra keyword arguments of the ahrs constructor (``k_P``, ``k_I`` for Mahony, ``gain`` for
-        Madgwick, ``noises`` for the EKF, ...); defaults are ahrs'.
-    frames : FrameMap
-        The convention mapping; anything but :data:`AHRS_FRAMES` is for tests of wrong adapters.
+    q0, params, frames
+        See :class:`PeerFilter`.
 
     Returns
     -------
@@ -164,50 +267,7 @@ def run_ahrs(
     bias : (N, 3) ndarray
         Gyro bias estimate in our body frame (Mahony only; zeros otherwise).
     """
-    if peer not in PEERS:
-        raise ValueError(f"unknown peer {peer!r} (known: {', '.join(PEERS)})")
-    g, a, dt = _check_inputs(gyro, accel, dt)
-    af = _ahrs_filters()
-    tb = np.asarray(frames.body, dtype=np.float64)
-    tn = np.asarray(frames.nav, dtype=np.float64)
-    g_p = np.ascontiguousarray(g @ tb.T)
-    a_p = np.ascontiguousarray(frames.accel_sign * (a @ tb.T))
-    # initial quaternion in the peer's frames: C' = nav C body^T
-    q_init = initial_quaternion(a[0]) if q0 is None else np.asarray(q0, dtype=np.float64)
-    q_init = q_init / np.linalg.norm(q_init)
-    c0 = tn @ quat_to_dcm(q_init) @ tb.T
-    q0_p = dcm_to_quat(c0)
-    if frames.peer_quaternion_is_nav_to_body:
-        q0_p = quat_conjugate(q0_p)
-    kw = dict(params or {})
-    freq = 1.0 / dt
-    if peer == "mahony":
-        f = af.Mahony(frequency=freq, **kw)
-        step = f.updateIMU
-    elif peer == "madgwick":
-        f = af.Madgwick(frequency=freq, **kw)
-        step = f.updateIMU
-    else:
-        f = af.EKF(frequency=freq, frame=frames.ekf_frame, **kw)
-        step = f.update
-    n = g.shape[0]
-    q_p = np.empty((n, 4))
-    b_p = np.zeros((n, 3))
-    q_p[0] = q0_p
-    track_bias = peer == "mahony"
-    if track_bias:
-        b_p[0] = f.b
-    for k in range(1, n):  # ahrs' own _compute_all loop (same calls, same order)
-        q_p[k] = step(q_p[k - 1], g_p[k], a_p[k])
-        if track_bias:
-            b_p[k] = f.b
-    # back to ours: C_b^n = nav^T C' body
-    if frames.peer_quaternion_is_nav_to_body:
-        q_p = quat_conjugate(q_p)
-    c = np.einsum("ji,njk,kl->nil", tn, quat_to_dcm(q_p), tb)
-    q = canonical(dcm_to_quat(c))
-    bias = b_p @ tb  # body' -> body: v = body^T v'
-    return q, bias
+    return PeerFilter(peer, q0=q0, params=params, frames=frames).run_arrays(gyro, accel, dt)
 
 
 def run_peer(

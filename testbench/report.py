@@ -723,6 +723,49 @@ def _heading_note(scores: Mapping[str, Any], table: PaperTable | None) -> list[s
     return [text]
 
 
+def _leaderboard(scores: Mapping[str, Any], speeds: Mapping[str, float] | None) -> list[str]:
+    """Every estimator ranked by the mean of its roll and pitch RMSE (heading is not observable)."""
+    header = [
+        "rank",
+        "estimator",
+        "filter",
+        "gyro",
+        "roll RMSE (deg)",
+        "pitch RMSE (deg)",
+        "roll mean (deg)",
+        "pitch mean (deg)",
+        "max abs roll (deg)",
+        "max abs pitch (deg)",
+        "samples/s",
+    ]
+    att = scores.get("attitude", {})
+
+    def key(name: str) -> float:
+        r, p = att[name]["roll"]["rmse"], att[name]["pitch"]["rmse"]
+        return float("inf") if r is None or p is None else 0.5 * (r + p)
+
+    rows = []
+    for rank, name in enumerate(sorted(att, key=key), start=1):
+        e = att[name]
+        speed = (speeds or {}).get(name)
+        rows.append(
+            [
+                str(rank),
+                f"`{name}`",
+                e.get("filter", ""),
+                e.get("gyro_source", ""),
+                fmt(e["roll"]["rmse"]),
+                fmt(e["pitch"]["rmse"]),
+                fmt(e["roll"]["mean"]),
+                fmt(e["pitch"]["mean"]),
+                fmt(e["roll"]["max_abs"]),
+                fmt(e["pitch"]["max_abs"]),
+                f"{speed:,.0f}" if speed is not None and speed == speed else "n/a",
+            ]
+        )
+    return _table(header, rows)
+
+
 def render_report(
     experiments: Mapping[str, Mapping[str, Any]],
     reference: Reference,
@@ -730,10 +773,12 @@ def render_report(
     claims: Mapping[str, Sequence[Mapping[str, Any]]] | None = None,
     config_text: Mapping[str, str] | None = None,
     timings: Mapping[str, float] | None = None,
+    speeds: Mapping[str, Mapping[str, float]] | None = None,
 ) -> str:
     """The text of ``report.md`` for experiment name -> :func:`~testbench.metrics.score_run` dict.
 
-    ``claims`` (experiment -> :func:`check_claims` records) is computed when not given.
+    ``claims`` (experiment -> :func:`check_claims` records) is computed when not given; ``speeds``
+    (experiment -> denoiser/estimator -> samples/s) fills the leaderboard's speed column.
     """
     if claims is None:
         claims = {n: check_claims(s, reference.for_experiment(n)) for n, s in experiments.items()}
@@ -790,6 +835,20 @@ def render_report(
             lines += [f"- {o}" for o in obs]
         lines += [""]
         lines += _heading_note(scores, att_t)
+        lines += ["", "### Leaderboard: roll and pitch error on identical data", ""]
+        lines += [
+            "Every estimator of the run, ranked by the mean of its roll and pitch RMSE over the scored "
+            "window; samples/s is the wall time of the estimator's own stage in this run (its denoiser "
+            "not included; `mahony`, `madgwick`, `ekf` are ahrs 0.4.0 behind our conventions adapter).",
+            "",
+        ]
+        lines += _leaderboard(scores, (speeds or {}).get(name))
+        exp_speeds = (speeds or {}).get(name) or {}
+        den = [
+            f"`{k}` {v:,.0f}" for k, v in exp_speeds.items() if k in scores.get("gyro_rmse", {}) and v == v
+        ]
+        if den:
+            lines += ["", "Denoiser samples/s: " + ", ".join(den) + "."]
         lines += ["", "### All estimators: error statistics over the scored window", ""]
         lines += _stats_table(scores)
         lines += [""]
@@ -857,6 +916,7 @@ def write_report(
     *,
     config_text: Mapping[str, str] | None = None,
     timings: Mapping[str, float] | None = None,
+    speeds: Mapping[str, Mapping[str, float]] | None = None,
 ) -> tuple[Path, Path]:
     """Write ``report.md`` and ``metrics.json`` into ``out_dir`` (each atomically).
 
@@ -874,6 +934,8 @@ def write_report(
         Experiment name -> config text (TOML) printed at the end of its section.
     timings : mapping, optional
         Stage name -> seconds, printed in the report and stored in ``metrics.json``.
+    speeds : mapping, optional
+        Experiment -> denoiser/estimator name -> samples/s, for the leaderboard (report only).
 
     Returns
     -------
@@ -899,7 +961,9 @@ def write_report(
             scores = score_run(run)
         experiments[name] = scores
     claims = {n: check_claims(s, reference.for_experiment(n)) for n, s in experiments.items()}
-    text = render_report(experiments, reference, claims=claims, config_text=config_text, timings=timings)
+    text = render_report(
+        experiments, reference, claims=claims, config_text=config_text, timings=timings, speeds=speeds
+    )
     doc = build_metrics(experiments, reference, claims=claims, timings=timings)
     report_path, metrics_path = out / "report.md", out / "metrics.json"
     atomic_write(metrics_path, (json.dumps(doc, indent=2, allow_nan=False) + "\n").encode("utf-8"))

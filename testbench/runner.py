@@ -68,6 +68,7 @@ class ExperimentOutput:
     run: RunResult
     scores: dict[str, Any]
     mcap_path: Path
+    speeds: dict[str, float] = field(default_factory=dict)
 
 
 def simulate_to_file(
@@ -152,7 +153,7 @@ def stream_experiment(
     stop: StopFlag | None = None,
     chunk_samples: int = 2048,
     progress: Callable[[int, int], None] | None = None,
-) -> tuple[RunResult, bool]:
+) -> tuple[RunResult, bool, dict[str, float]]:
     """Simulate, estimate and write one experiment chunk by chunk into ``out``.
 
     Each chunk of ``chunk_samples`` IMU samples goes through the simulation, every denoiser and
@@ -163,8 +164,9 @@ def stream_experiment(
 
     Returns
     -------
-    RunResult, bool
-        What was produced, and whether the run completed.
+    RunResult, bool, dict
+        What was produced, whether the run completed, and each denoiser's and estimator's
+        samples/s (wall time of its own stage).
     """
     from testbench.scene import scene_update
 
@@ -202,7 +204,7 @@ def stream_experiment(
     run = RunResult.concatenate(parts)
     run.recording.metadata = run_metadata(config)
     run.recording.attachments = run_attachments(config, table)
-    return run, complete
+    return run, complete, bank.speeds()
 
 
 def _planned_outputs(suite: Suite, out_dir: Path) -> list[Path]:
@@ -242,7 +244,9 @@ def run_suite(
         for config in suite.experiments:
             path = out_dir / f"{config.name}.mcap"
             bar = progress(f"{config.name}") if progress else None
-            run, complete = stream_experiment(config, path, timings, force=force, stop=stop, progress=bar)
+            run, complete, speeds = stream_experiment(
+                config, path, timings, force=force, stop=stop, progress=bar
+            )
             if not complete:
                 assert stop.signum is not None
                 raise Interrupted(
@@ -252,14 +256,20 @@ def run_suite(
                 )
             with timings.stage("metrics"):
                 scores = score_run(run, config.estimation.warmup_s)
-            outputs.append(ExperimentOutput(config, run, scores, path))
+            outputs.append(ExperimentOutput(config, run, scores, path, speeds))
             stop.check()
         runs = {o.config.name: (o.run, o.scores) for o in outputs}
         if figures:
             with timings.stage("figures"):
                 write_figures(out_dir / "figures", {name: run for name, (run, _) in runs.items()})
         with timings.stage("report"):
-            write_report(out_dir, runs, suite.reference_path, timings=dict(timings.seconds))
+            write_report(
+                out_dir,
+                runs,
+                suite.reference_path,
+                timings=dict(timings.seconds),
+                speeds={o.config.name: o.speeds for o in outputs},
+            )
     return outputs, timings
 
 

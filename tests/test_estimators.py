@@ -45,7 +45,8 @@ def test_shipped_experiments_spell_out_the_defaults():
 @pytest.mark.parametrize(
     "sections, key",
     [
-        ({"estimators": {"cf": {"filter": "ekf"}}}, "estimators.cf.filter"),
+        ({"estimators": {"cf": {"filter": "ukf"}}}, "estimators.cf.filter"),
+        ({"estimators": {"m": {"filter": "mahony", "kp": 1.0}}}, "estimators.m.kp"),
         ({"estimators": {"cf": {"filter": "cf", "gyro": "wavelet"}}}, "estimators.cf.gyro"),
         ({"estimators": {"cf": {"filter": "cf", "kpp": 1}}}, "estimators.cf.kpp"),
         ({"estimators": {"cf": {"filter": "cf", "h": 0.2}}}, "estimators.cf.h"),
@@ -88,3 +89,29 @@ def test_run_estimators_is_deterministic_and_feeds_each_filter_its_stream():
     assert a.estimates["cf"].motion_class[1:].max() == -1  # the CF does not classify
     assert set(np.unique(a.estimates["acf"].motion_class[1:])) <= {0, 1, 2}
     assert np.all(np.isfinite(a.estimates["acf"].kp))
+
+
+def test_peer_estimators_run_in_the_bank_and_chunks_equal_one_shot():
+    """ahrs peers as estimator kinds: chunked feeding equals one batch call, bit for bit."""
+    from testbench.estimators import EstimatorBank
+    from testbench.recording import Recording
+
+    c = config_from_table(
+        {
+            "experiment": {"duration_s": 8.0, "seed": 2},
+            "motion": {"main": {"profile": "swing"}},
+            "denoisers": {},
+            "estimators": {p: {"filter": p} for p in ("mahony", "madgwick", "ekf")},
+        }
+    )
+    rec = simulate(c)
+    whole = EstimatorBank(c.estimation, gravity=c.gravity, rng=rng_for(c.seed, "rwrls")).process(rec, 0.05)
+    bank = EstimatorBank(c.estimation, gravity=c.gravity, rng=rng_for(c.seed, "rwrls"))
+    parts = [bank.process(Recording.slice(rec, a, a + 37), 0.05) for a in range(0, len(rec), 37)]
+    for name in ("mahony", "madgwick", "ekf"):
+        joined = np.concatenate([p.estimates[name].quaternion for p in parts])
+        np.testing.assert_array_equal(joined, whole.estimates[name].quaternion)
+        err = np.degrees(np.abs(whole.attitude_error(name)[40:, :2])).max()
+        assert err < 1.0, (name, err)  # tracks the swing (ahrs' default gains, one-sample lag)
+    speeds = bank.speeds()
+    assert all(v > 0 for v in speeds.values())
