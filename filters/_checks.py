@@ -53,7 +53,7 @@ def as_dt(dt: float | ArrayLike, n: int, *, allow_bad: bool = False) -> FloatArr
         if bad.any():
             k = int(np.argmax(bad))
             raise ValueError(
-                f"dt[{k}] = {d[k]!r} is not finite and > 0 (seconds; {int(bad.sum())} bad entries; "
+                f"dt[{k}] = {float(d[k])!r} is not finite and > 0 (seconds; {int(bad.sum())} bad entries; "
                 "non-monotonic or repeated timestamps give dt <= 0); pass on_bad_dt='hold' to hold "
                 "the state over such samples"
             )

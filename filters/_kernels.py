@@ -146,6 +146,7 @@ def realign(q0, q1, q2, q3, mx, my, mz):
     ez = mx * vy - my * vx
     s = math.sqrt(ex * ex + ey * ey + ez * ez)
     c = mx * vx + my * vy + mz * vz
+    half = 0.5 * math.atan2(s, c)
     if s < 1e-15:
         if c > 0.0:
             return q0, q1, q2, q3
@@ -157,7 +158,7 @@ def realign(q0, q1, q2, q3, mx, my, mz):
         else:
             ex, ey, ez = my, -mx, 0.0
         s = math.sqrt(ex * ex + ey * ey + ez * ez)
-    half = 0.5 * math.atan2(s, c)
+        half = 0.5 * math.pi
     k = math.sin(half) / s
     dw = math.cos(half)
     dx = k * ex
@@ -205,11 +206,11 @@ def pi_step(state, gx, gy, gz, ax, ay, az, dt, cfg):
     an = math.sqrt(ax * ax + ay * ay + az * az)
     alpha = abs(an / gravity - 1.0)  # NaN for a NaN sample, inf for an infinite norm
     accel_ok = True
+    arange = cfg[CFG_ACCEL_RANGE]
     if not (an < math.inf) or not (an > 0.0) or an < cfg[CFG_MIN_ACCEL]:
         flags |= FLAG_ACCEL_INVALID
         accel_ok = False
-    arange = cfg[CFG_ACCEL_RANGE]
-    if abs(ax) >= arange or abs(ay) >= arange or abs(az) >= arange:
+    elif abs(ax) >= arange or abs(ay) >= arange or abs(az) >= arange:
         flags |= FLAG_ACCEL_SATURATED
         accel_ok = False
     # ---- classify the gyro sample
