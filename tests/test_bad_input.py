@@ -120,9 +120,9 @@ CASES = [
     ("unknown preset (CLI)", None, ["--imu", "nope"], "imu.preset: unknown preset 'nope'"),
     (
         "unknown estimator filter",
-        ('filter = "cf"', 'filter = "ekf"'),
+        ('filter = "cf"', 'filter = "ukf"'),
         [],
-        "estimators.cf.filter: unknown filter 'ekf'",
+        "estimators.cf.filter: unknown filter 'ukf'",
     ),
     (
         "unknown denoiser kind",
