@@ -248,6 +248,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--reduce", choices=("max", "rms"), default="max", help="how per-axis values become one")
     p.add_argument("--force", action="store_true", help="replace an existing output")
     p.set_defaults(func=cmd_kalibr)
+    from testbench.bench import add_bench_parser
+    from testbench.sweep import add_sweep_parser
+
+    add_sweep_parser(sub)
+    add_bench_parser(sub)
     p = sub.add_parser("info", help="channels, counts, duration and metadata of an MCAP file")
     p.add_argument("file", nargs="?", help="MCAP file written by testbench")
     p.add_argument("--presets", action="store_true", help="list the IMU presets instead")
