@@ -172,8 +172,8 @@ def realign(q0, q1, q2, q3, mx, my, mz):
     return r0 * inv, r1 * inv, r2 * inv, r3 * inv
 
 
-@njit(cache=True)
-def pi_step(state, gx, gy, gz, ax, ay, az, dt, cfg):
+@njit(cache=True, inline="always")
+def _pi_step(state, gx, gy, gz, ax, ay, az, dt, cfg):
     """One sample of the quaternion PI (Mahony) complementary filter, in place on ``state``.
 
     ``state = [q (4), b (3), e (3), q_prior (4), initialised]``: posterior ``q_b^n``, gyro bias
@@ -349,13 +349,19 @@ def pi_step(state, gx, gy, gz, ax, ay, az, dt, cfg):
 
 
 @njit(cache=True)
+def pi_step(state, gx, gy, gz, ax, ay, az, dt, cfg):
+    """:func:`_pi_step` for one sample (the per-sample ``update()`` path; the same compiled maths)."""
+    return _pi_step(state, gx, gy, gz, ax, ay, az, dt, cfg)
+
+
+@njit(cache=True)
 def pi_loop(state, gyro, accel, dt, cfg, out_q, out_bias, out_err, out_kp, out_alpha, out_class, out_flags):
     """Run :func:`pi_step` over samples ``0..n-1`` of ``gyro``/``accel`` (``dt`` of length 1 or n)."""
     n = gyro.shape[0]
     scalar_dt = dt.shape[0] == 1
     for k in range(n):
         h_k = dt[0] if scalar_dt else dt[k]
-        kp, alpha, mclass, flags = pi_step(
+        kp, alpha, mclass, flags = _pi_step(
             state, gyro[k, 0], gyro[k, 1], gyro[k, 2], accel[k, 0], accel[k, 1], accel[k, 2], h_k, cfg
         )
         for j in range(4):
