@@ -85,6 +85,9 @@ MD_NAME = "sweep.md"
 #: Thread environment of local worker processes (the default of a Dask nanny).
 WORKER_ENV = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
 
+#: How long to keep trying to reach a Dask scheduler (s).
+CONNECT_TIMEOUT_S = 20.0
+
 #: Confidence level of the intervals in ``sweep.md``.
 CONFIDENCE = 0.95
 
@@ -440,6 +443,21 @@ def claim_verdicts(metrics: Mapping[str, Cell]) -> dict[str, str | None]:
 # --------------------------------------------------------------------------------------------------
 
 
+class RunFailed(TestbenchError):
+    """A run of the sweep failed; the message names the run (experiment, grid point, replica, seed).
+
+    ``exit_code`` is the cause's (2 for bad input, 1 otherwise). Unlike :class:`ConfigError` it
+    survives the pickling that carries a worker's exception back to the parent process.
+    """
+
+    def __init__(self, message: str, exit_code: int = 1) -> None:
+        super().__init__(message)
+        self.exit_code = exit_code
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (type(self), (str(self), self.exit_code))
+
+
 def flatten_scores(scores: Mapping[str, Any]) -> dict[str, float | None]:
     """The numeric scores of :func:`~testbench.metrics.score_run` as dotted CSV columns.
 
@@ -492,14 +510,21 @@ def run_task(task: Task) -> dict[str, Cell]:
 
     The row holds ``experiment``, ``grid_point``, ``replica``, ``seed``, ``grid.<key>`` (TOML
     literal of the value), the flattened scores (:func:`flatten_scores`) and the claim verdicts
-    (:func:`claim_verdicts`). It depends on the task only.
+    (:func:`claim_verdicts`). It depends on the task only. Any failure is raised as
+    :class:`RunFailed` naming the run.
     """
     from testbench.metrics import score_run
     from testbench.runner import Timings, compute_run
 
-    config = _build(json.loads(task.table_json), task.base_dir, task.experiment)
-    run, _ = compute_run(config, Timings())
-    scores = score_run(run, config.estimation.warmup_s)
+    label = f"run {task.experiment} grid point {task.grid_index} replica {task.replica} (seed {task.seed})"
+    try:
+        config = _build(json.loads(task.table_json), task.base_dir, task.experiment)
+        run, _ = compute_run(config, Timings())
+        scores = score_run(run, config.estimation.warmup_s)
+    except TestbenchError as exc:
+        raise RunFailed(f"{label}: {exc}", exc.exit_code) from exc
+    except Exception as exc:
+        raise RunFailed(f"{label}: {type(exc).__name__}: {exc}") from exc
     metrics = flatten_scores(scores)
     row: dict[str, Cell] = {
         "experiment": task.experiment,
@@ -536,7 +561,7 @@ def _dask_client(address: str) -> Any:
             "--scheduler needs dask.distributed: pip install 'mems-turntable-testbench[sweep]'"
         ) from None
     try:
-        return Client(address, timeout="20s")
+        return Client(address, timeout=f"{CONNECT_TIMEOUT_S:g}s")
     except (OSError, TimeoutError, ValueError) as exc:
         raise TestbenchError(f"cannot connect to the Dask scheduler {address!r}: {exc}") from None
 
@@ -578,6 +603,7 @@ def run_sweep(
     *,
     workers: int | None = None,
     scheduler: str | None = None,
+    executor: Executor | None = None,
     progress: Callable[[int, int], None] | None = None,
     force: bool = False,
     title: str = "sweep",
@@ -595,6 +621,9 @@ def run_sweep(
         Local worker processes (default: the machine's CPU count). Ignored with ``scheduler``.
     scheduler : str, optional
         Address of a Dask distributed scheduler (``tcp://host:8786``): run on its cluster.
+    executor : concurrent.futures.Executor, optional
+        Run on this executor instead (left open; e.g. one :func:`local_executor` reused by
+        several sweeps). Its workers must set :data:`WORKER_ENV` before numpy loads.
     progress : callable, optional
         ``progress(done, total)`` after each finished run.
     force : bool
@@ -620,7 +649,9 @@ def run_sweep(
         existing = [p for p in _planned(out) if p.exists()]
         if existing:
             raise TestbenchError(f"{existing[0]}: already exists (use --force to replace the sweep)")
-    if scheduler is None:
+    if executor is not None:
+        rows = execute(executor, tasks, progress)
+    elif scheduler is None:
         w = (os.cpu_count() or 1) if workers is None else workers
         if isinstance(w, bool) or not isinstance(w, int) or w < 1:
             raise TestbenchError(f"--workers must be an integer >= 1, got {workers!r}")
@@ -767,6 +798,24 @@ class ClaimShare:
         """True when the claim holds in more than half of the checked seeds."""
         return self.checked > 0 and 2 * self.holds > self.checked
 
+    @property
+    def outcome(self) -> str:
+        """``holds`` / ``fails`` / ``tie`` when one verdict has a majority of the checked seeds,
+        else ``mixed`` (``unchecked`` when no run could check it)."""
+        if self.checked == 0:
+            return "unchecked"
+        for name, count in (("holds", self.holds), ("fails", self.fails), ("tie", self.ties)):
+            if 2 * count > self.checked:
+                return name
+        return "mixed"
+
+    def brief(self) -> str:
+        """``RLS < raw (gyro RMSE) on x (holds in 100 %)``, ties and fails shown when present."""
+        parts = [f"holds in {_pct(self.share)}"]
+        if self.ties and self.checked:
+            parts.append(f"ties in {_pct(self.ties / self.checked)}")
+        return f"{self.claim.statement} on {self.key} ({', '.join(parts)})"
+
 
 def wilson_interval(k: int, n: int, confidence: float = CONFIDENCE) -> tuple[float, float]:
     """Wilson score interval of a binomial share ``k / n`` (NaN when ``n == 0``)."""
@@ -889,7 +938,8 @@ def render_markdown(rows: Sequence[Mapping[str, Cell]], *, title: str = "sweep",
         f'than {100 * TIE_REL:g} % (within that it is a tie, not a hold). "Share" is the share of '
         f"seeds where the claim holds, with its {conf} Wilson interval; a claim is marked as holding "
         'when it holds in more than half of the seeds. "a - b" is the mean paired difference over '
-        "the seeds with its confidence interval. Heading is listed but not judged: without a "
+        'the seeds with its confidence interval; "in most seeds" is the verdict (holds, fails, '
+        "tie) of more than half of the seeds, else mixed. Heading is listed but not judged: without a "
         "magnetometer it is unobservable and its error is gyro drift.",
         f"- Roles: RLS = `{DEFAULT_ROLES['rls']}`, RW-RLS = `{DEFAULT_ROLES['rwrls']}`, raw = `{RAW}`, "
         f"CF = `{DEFAULT_ROLES['cf']}`, ACF = `{DEFAULT_ROLES['acf']}` (the paper's RW-RLS -> ACF).",
@@ -901,8 +951,8 @@ def render_markdown(rows: Sequence[Mapping[str, Cell]], *, title: str = "sweep",
     for (name, gp), g in groups:
         grid = {c: g[0].get(c) for c in grid_cols}
         judged = [s for s in shares[name, gp] if s.judged]
-        held = [f"{s.claim.statement} on {s.key} ({_pct(s.share)})" for s in judged if s.most]
-        not_held = [f"{s.claim.statement} on {s.key} ({_pct(s.share)})" for s in judged if not s.most]
+        held = [s.brief() for s in judged if s.most]
+        not_held = [s.brief() for s in judged if not s.most]
         lines.append(f"- **{_group_title(name, grid)}**")
         lines.append(f"  - holds in most seeds: {'; '.join(held) if held else 'none'}")
         lines.append(f"  - does not hold in most seeds: {'; '.join(not_held) if not_held else 'none'}")
@@ -912,7 +962,8 @@ def render_markdown(rows: Sequence[Mapping[str, Cell]], *, title: str = "sweep",
         lines += [f"## {_group_title(name, grid)}", "", f"{len(g)} runs.", "", "### Claims of the paper", ""]
         table = []
         for s in shares[name, gp]:
-            mark = ("holds" if s.most else "does not hold") + ("" if s.judged else " (not judged)")
+            mark = {"holds": "**holds**", "fails": "fails", "tie": "tie (no gain)"}.get(s.outcome, s.outcome)
+            mark += "" if s.judged else " (not judged)"
             table.append(
                 [
                     s.claim.statement,
@@ -999,7 +1050,7 @@ def add_sweep_parser(subparsers: Any) -> argparse.ArgumentParser:
     )
     p.add_argument("--duration", type=float, metavar="S", help="override experiment.duration_s (s)")
     p.add_argument("--seed", type=int, help="base seed of every experiment (replica i: seed + i)")
-    p.add_argument("--imu", help="override imu.preset (e.g. ideal, paper-3dm-e10a)")
+    p.add_argument("--imu", help="override imu.preset (ideal, paper-3dm-e10a, mpu-6050) or a Kalibr imu.yaml")
     p.add_argument(
         "--grid",
         action="append",

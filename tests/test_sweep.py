@@ -60,10 +60,17 @@ def paper_tasks() -> list[Task]:
 
 
 @pytest.fixture(scope="module")
-def sweep_two_workers(tmp_path_factory, paper_tasks) -> Path:
+def pool():
+    """Two local worker processes, shared by the tests of this module (spawning costs seconds)."""
+    with local_executor(2) as ex:
+        yield ex
+
+
+@pytest.fixture(scope="module")
+def sweep_two_workers(tmp_path_factory, paper_tasks, pool) -> Path:
     out = tmp_path_factory.mktemp("sweep2")
     seen: list[tuple[int, int]] = []
-    run_sweep(paper_tasks, out, workers=2, progress=lambda d, t: seen.append((d, t)), title="paper")
+    run_sweep(paper_tasks, out, executor=pool, progress=lambda d, t: seen.append((d, t)), title="paper")
     assert seen[0] == (0, len(paper_tasks)) and seen[-1] == (len(paper_tasks), len(paper_tasks))
     assert [d for d, _ in seen] == list(range(len(paper_tasks) + 1))
     return out
@@ -181,7 +188,7 @@ def test_replica_zero_is_the_configured_run_and_rows_depend_on_the_task_only(pap
 
 # ---------------------------------------------------------------------------------------- engines
 def test_worker_processes_run_single_threaded_blas():
-    with local_executor(1) as ex:
+    with local_executor(1) as ex:  # a fresh worker: the initializer ran before anything loaded numpy
         info = ex.submit(worker_info).result()
     assert info["pid"] != os.getpid()
     assert info["env"] == WORKER_ENV
@@ -195,16 +202,35 @@ def test_one_and_two_workers_write_identical_files(tmp_path, paper_tasks, sweep_
         assert filecmp.cmp(one / name, sweep_two_workers / name, shallow=False), name
 
 
-def test_refuses_to_overwrite_without_force(tmp_path):
+def test_refuses_to_overwrite_without_force(tmp_path, pool):
     (tmp_path / CSV_NAME).write_text("old\n")
     tasks = plan(load_suite(SWING, duration_s=DURATION), 1)
     with pytest.raises(BenchError, match="--force"):
-        run_sweep(tasks, tmp_path, workers=1)
+        run_sweep(tasks, tmp_path, executor=pool)
     assert (tmp_path / CSV_NAME).read_text() == "old\n"
     assert not (tmp_path / MD_NAME).exists()
-    run_sweep(tasks, tmp_path, workers=1, force=True)
+    run_sweep(tasks, tmp_path, executor=pool, force=True)
     assert len(read_csv(tmp_path / CSV_NAME)) == 1
     assert {p.name for p in tmp_path.iterdir()} == {CSV_NAME, MD_NAME}  # no temp files left
+
+
+def test_a_failing_run_names_itself_and_writes_nothing(tmp_path, pool):
+    import dataclasses
+    import pickle
+
+    from testbench.sweep import RunFailed
+
+    tasks = plan(load_suite(SWING, duration_s=DURATION), 2)
+    table = json.loads(tasks[1].table_json)
+    table["imu"]["preset"] = "no-such-imu"
+    bad = [tasks[0], dataclasses.replace(tasks[1], table_json=json.dumps(table))]
+    with pytest.raises(
+        RunFailed, match=r"run swing grid point 0 replica 1 \(seed 20190703\): imu.preset"
+    ) as exc:
+        run_sweep(bad, tmp_path, executor=pool)
+    assert exc.value.exit_code == 2  # a config problem stays "bad input"
+    assert str(pickle.loads(pickle.dumps(exc.value))) == str(exc.value)
+    assert list(tmp_path.iterdir()) == []
 
 
 @pytest.mark.slow
@@ -220,8 +246,9 @@ def test_dask_local_cluster_writes_the_identical_csv(tmp_path, paper_tasks, swee
     assert (tmp_path / MD_NAME).read_bytes() == (sweep_two_workers / MD_NAME).read_bytes()
 
 
-def test_unreachable_scheduler_is_a_clear_error(tmp_path):
+def test_unreachable_scheduler_is_a_clear_error(tmp_path, monkeypatch):
     pytest.importorskip("distributed")
+    monkeypatch.setattr("testbench.sweep.CONNECT_TIMEOUT_S", 1.0)
     tasks = plan(load_suite(SWING, duration_s=DURATION), 1)
     with pytest.raises(BenchError, match="Dask scheduler"):
         run_sweep(tasks, tmp_path, scheduler="tcp://127.0.0.1:9")
@@ -341,6 +368,14 @@ def test_claim_verdicts_and_shares_on_constructed_rows():
     s = shares["rwrls_lt_rls", "x"]
     assert (s.holds, s.checked) == (2, 3) and s.most  # the run without RW-RLS is not counted
     assert shares["acf_lt_cf", "roll"].diff.mean == pytest.approx(0.1 - 0.4)
+    assert shares["rls_lt_raw", "x"].outcome == "holds"
+    assert shares["acf_rmse_lt_cf", "roll"].outcome == "unchecked"
+    tied = [
+        {**base, **m, **claim_verdicts(m)} for m in [{"gyro_rmse.raw.y": 1.0, "gyro_rmse.rls.y": 0.999}] * 3
+    ]
+    s = next(s for s in claim_shares(tied) if s.claim.id == "rls_lt_raw" and s.key == "y")
+    assert (s.share, s.outcome, s.most) == (0.0, "tie", False)
+    assert "ties in 100 %" in s.brief()
 
 
 def test_markdown_reports_statistics_and_claims(sweep_two_workers):
