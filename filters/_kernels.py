@@ -6,9 +6,14 @@ it; the per-sample ``update()`` methods call the step through numba's dispatcher
 same order (no ``fastmath``) and agree bit for bit.
 
 The few convention formulas inlined here for speed (quaternion product, the third row of
-``C_b^n``) are checked against :mod:`filters.conventions` by ``tests/test_filters_kernels.py``.
+``C_b^n``, the tilt quaternion) are checked against :mod:`filters.conventions` by
+``tests/test_filters_complementary.py`` (``test_kernel_equals_numpy_reference``) and
+``tests/test_filters_hostile.py``.
 
-Nothing in this module validates its inputs: the public classes do that.
+Shapes and parameters are not validated here (the public classes do that); hostile sample
+*values* (NaN/Inf, overflow, bad ``dt``) are handled here, in the steps, so that batch and
+per-sample paths treat them identically. Every kernel is serial (no ``parallel=True``, no
+``prange``): results cannot depend on ``NUMBA_NUM_THREADS``.
 """
 
 from __future__ import annotations

@@ -33,7 +33,9 @@ less noisy bias estimate; ki stays configurable.
 Sample timing: the first sample after construction or :meth:`reset` only initialises the state
 (roll and pitch from its accelerometer reading, heading 0, or the given ``initial_quaternion`` =
 attitude at that sample's time); every later sample ``k`` propagates with ``gyro[k]`` over
-``dt[k]`` and corrects with ``accel[k]``.
+``dt[k]`` and corrects with ``accel[k]``. Without ``initial_quaternion``, samples whose
+accelerometer cannot give a tilt (NaN/Inf, free fall, saturated) are waited out
+(:attr:`Flag.UNINITIALISED`, identity output) -- see "Hostile input" in :mod:`filters`.
 """
 
 from __future__ import annotations
@@ -166,18 +168,19 @@ class AttitudeResult:
     error : ndarray (N, 3)
         Correction error ``e = a/|a| x v`` of each sample (zero where the accelerometer was not used).
     kp : ndarray (N,)
-        Proportional gain used at each sample (NaN at an initialisation sample).
+        Proportional gain used at each sample (NaN at an (un)initialised sample, 0 where no
+        accelerometer correction was applied).
     alpha : ndarray (N,)
-        ``| |a|/g - 1 |`` of each sample, eq. (10) (g).
+        ``| |a|/g - 1 |`` of each sample, eq. (10) (g); NaN for a NaN accelerometer sample, inf for
+        an infinite norm.
     motion_class : ndarray (N,) int8
         0 static/uniform, 1 low acceleration, 2 high acceleration or unusable accelerometer (ACF);
         -1 for the fixed-gain CF, at an initialisation sample and at a held (bad ``dt``) sample.
     flags : ndarray (N,) uint16
         :class:`Flag` bits of each sample (0 = nominal).
 
-    ``quaternion``, ``bias`` and ``error`` are always finite and ``quaternion`` is unit to rounding;
-    ``kp`` is NaN only at (un)initialising samples, ``alpha`` only where the accelerometer sample
-    itself is NaN.
+    ``quaternion``, ``bias`` and ``error`` are always finite and ``quaternion`` is unit to rounding,
+    whatever the input.
     """
 
     quaternion: FloatArray
