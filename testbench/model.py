@@ -257,7 +257,7 @@ def tf_frames(model: mujoco.MjModel) -> list[FrameSpec]:
             axis = _unit(model.jnt_axis[_id(model, mujoco.mjtObj.mjOBJ_JOINT, joint)])
         specs.append(FrameSpec(pname, cname, _tuple3(pos), _tuple4(quat), joint, axis))
     pos, quat = _relative_pose(model, platform, imu_body, None)
-    pos, quat = _compose(pos, quat, model.site_pos[site], model.site_quat[site])
+    pos, quat = compose_pose(pos, quat, model.site_pos[site], model.site_quat[site])
     specs.append(FrameSpec("platform", "imu", _tuple3(pos), _tuple4(quat)))
     return specs
 
@@ -392,20 +392,21 @@ def _sensor_slices(model: mujoco.MjModel) -> dict[str, slice]:
     return out
 
 
-def _quat_rotate(q: NDArray[np.float64], v: NDArray[np.float64]) -> NDArray[np.float64]:
+def rotate_vector(q: NDArray[np.float64], v: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``v`` rotated by the unit quaternion ``q`` (scalar first), via MuJoCo's ``mju_rotVecQuat``."""
     res = np.zeros(3)
     mujoco.mju_rotVecQuat(res, np.asarray(v, dtype=np.float64), np.asarray(q, dtype=np.float64))
     return res
 
 
-def _compose(
+def compose_pose(
     p1: NDArray[np.float64], q1: NDArray[np.float64], p2: NDArray[np.float64], q2: NDArray[np.float64]
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """``(p1, q1) * (p2, q2)``: pose 2 given in frame 1, expressed in frame 1's parent."""
     q = np.zeros(4)
     mujoco.mju_mulQuat(q, np.asarray(q1, dtype=np.float64), np.asarray(q2, dtype=np.float64))
     mujoco.mju_normalize4(q)
-    return np.asarray(p1, dtype=np.float64) + _quat_rotate(q1, p2), q
+    return np.asarray(p1, dtype=np.float64) + rotate_vector(q1, p2), q
 
 
 def _relative_pose(
@@ -426,7 +427,7 @@ def _relative_pose(
                 )
             if np.linalg.norm(model.jnt_pos[j]) > _TOL or abs(model.qpos0[model.jnt_qposadr[j]]) > _TOL:
                 raise ModelError(f"hinge {jname!r} must sit at its body's origin with ref 0")
-        pos, quat = _compose(model.body_pos[b], model.body_quat[b], pos, quat)
+        pos, quat = compose_pose(model.body_pos[b], model.body_quat[b], pos, quat)
         b = int(model.body_parentid[b])
     if joint is not None and model.body_jntnum[body] != 1:
         raise ModelError(f"body {_body_name(model, body)!r} must carry exactly hinge {joint!r}")
@@ -447,9 +448,9 @@ def _lever_arm(model: mujoco.MjModel) -> NDArray[np.float64]:
     p_op, q_op = _relative_pose(model, _joint_body(model, "main"), platform, "pitch")
     q_po = np.zeros(4)
     mujoco.mju_negQuat(q_po, q_op)
-    o_main = -_quat_rotate(q_po, p_op)
+    o_main = -rotate_vector(q_po, p_op)
     main_axis = model.jnt_axis[_id(model, mujoco.mjtObj.mjOBJ_JOINT, "main")]
-    a_main = _quat_rotate(q_po, np.asarray(_unit(main_axis)))
+    a_main = rotate_vector(q_po, np.asarray(_unit(main_axis)))
     # Closest points of the two lines; they must meet for a lever arm "from the axes" to be defined.
     w = np.cross(a_main, a_pitch)
     if np.linalg.norm(w) < 1e-6:
@@ -461,7 +462,7 @@ def _lever_arm(model: mujoco.MjModel) -> NDArray[np.float64]:
         raise ModelError(f"hinge axes 'main' and 'pitch' do not intersect (miss by {miss:.3g} m)")
     imu_body = int(model.site_bodyid[site])
     pos, quat = _relative_pose(model, platform, imu_body, None)
-    site_pos, _ = _compose(pos, quat, model.site_pos[site], model.site_quat[site])
+    site_pos, _ = compose_pose(pos, quat, model.site_pos[site], model.site_quat[site])
     return site_pos - 0.5 * (p_main + p_pitch)
 
 

@@ -38,9 +38,9 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from filters.conventions import quat_conjugate, quat_multiply
+from filters.conventions import quat_conjugate
 from testbench.mcap_io import split_ns
-from testbench.model import Turntable
+from testbench.model import Turntable, compose_pose, rotate_vector
 from testbench.tf import FrameSpec
 
 #: MuJoCo's default geom colour; a geom with this ``rgba`` and a material shows the material's colour.
@@ -115,25 +115,11 @@ def body_frames(
     return out
 
 
-def _rotate(q: NDArray[np.float64], v: NDArray[np.float64]) -> NDArray[np.float64]:
-    res = np.zeros(3)
-    mujoco.mju_rotVecQuat(res, np.asarray(v, dtype=np.float64), np.asarray(q, dtype=np.float64))
-    return res
-
-
-def _compose(
-    p1: NDArray[np.float64], q1: NDArray[np.float64], p2: NDArray[np.float64], q2: NDArray[np.float64]
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Pose 2 (given in frame 1) expressed in frame 1's parent."""
-    q = quat_multiply(q1, q2)
-    return p1 + _rotate(q1, p2), q / np.linalg.norm(q)
-
-
 def _inverse(
     p: NDArray[np.float64], q: NDArray[np.float64]
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     qi = quat_conjugate(q)
-    return -_rotate(qi, p), qi
+    return -rotate_vector(qi, p), qi
 
 
 def geom_pose_in_frame(
@@ -159,7 +145,7 @@ def geom_pose_in_frame(
             raise SceneError(
                 f"geom {model.geom(geom).name!r}: body {model.body(b).name!r} has a joint but no tf frame"
             )
-        pos, quat = _compose(
+        pos, quat = compose_pose(
             np.asarray(model.body_pos[b], dtype=np.float64),
             np.asarray(model.body_quat[b], dtype=np.float64),
             pos,
@@ -168,7 +154,7 @@ def geom_pose_in_frame(
         b = int(model.body_parentid[b])
     frame_id, f_pos, f_quat = frames_of_bodies[b]
     inv_pos, inv_quat = _inverse(f_pos, f_quat)
-    pos, quat = _compose(inv_pos, inv_quat, pos, quat)
+    pos, quat = compose_pose(inv_pos, inv_quat, pos, quat)
     return frame_id, pos, quat
 
 
@@ -261,7 +247,7 @@ def scene_update(
                 )
                 if kind == _G.mjGEOM_CAPSULE:
                     for sign in (1.0, -1.0):
-                        cap_pos, _ = _compose(pos, quat, np.array([0.0, 0.0, sign * h]), quat)
+                        cap_pos, _ = compose_pose(pos, quat, np.array([0.0, 0.0, sign * h]), quat)
                         spheres.append(
                             {"pose": _pose(cap_pos, quat), "size": _vec([2.0 * r] * 3), "color": color}
                         )
