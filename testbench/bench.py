@@ -739,8 +739,17 @@ def memory_benchmarks(
     dict
         ``baseline`` (a child that only imports the modules): ``{wall_s, peak_rss_mib}``; ``runs``: one
         ``{duration_s, output_rate_hz, samples, physics_steps, file_bytes, wall_s, peak_rss_mib,
-        user_s, sys_s, us_per_step}`` per run; ``growth_mib`` (peak of the longest 20 Hz run minus the
-        shortest) and ``bounded`` (that growth is under 10 % of the shortest run's peak, or 32 MiB).
+        user_s, sys_s, us_per_step}`` per run; ``growth_mib`` (peak of the longest 20 Hz run minus
+        that of the next shorter one, e.g. 24 h minus 1 h), ``growth_from_shortest_mib`` (longest
+        minus shortest) and ``bounded`` (``growth_mib`` under 10 % of the shorter run's peak, or 32 MiB).
+
+    Notes
+    -----
+    A run's peak is set by whichever is larger: the up-front motion check
+    (:func:`testbench.sim.check_motion`, evaluated in blocks of up to 1 M physics rows) or one
+    streamed chunk. Runs shorter than one block (430 s at 1 kHz) therefore peak lower than long ones,
+    and the peak stops growing once the block is full: ``growth_mib`` compares the two longest runs
+    so that this step does not read as growth with duration.
     """
     from testbench.config import load_config
 
@@ -776,12 +785,14 @@ def memory_benchmarks(
         )
         out.unlink(missing_ok=True)
     at_20 = [r for r in runs if r["output_rate_hz"] == 20.0]
-    growth = at_20[-1]["peak_rss_mib"] - at_20[0]["peak_rss_mib"]
+    shorter = at_20[-2] if len(at_20) > 1 else at_20[0]
+    growth = at_20[-1]["peak_rss_mib"] - shorter["peak_rss_mib"]
     return {
         "baseline": {"wall_s": baseline["wall_s"], "peak_rss_mib": baseline["peak_rss_mib"]},
         "runs": runs,
         "growth_mib": growth,
-        "bounded": bool(growth < max(32.0, 0.1 * at_20[0]["peak_rss_mib"])),
+        "growth_from_shortest_mib": at_20[-1]["peak_rss_mib"] - at_20[0]["peak_rss_mib"],
+        "bounded": bool(growth < max(32.0, 0.1 * shorter["peak_rss_mib"])),
     }
 
 
@@ -1010,7 +1021,14 @@ def format_bench(result: dict[str, Any]) -> str:
         )
     out += _table(["D", "Hz", "samples", "file MiB", "peak RSS MiB", "wall s", "us/step", "real time"], rows)
     verdict = "bounded (does not grow with duration)" if mem["bounded"] else "GROWS with duration"
-    out.append(f"peak RSS growth, shortest to longest 20 Hz run: {mem['growth_mib']:+.0f} MiB: {verdict}")
+    at_20 = [r for r in mem["runs"] if r["output_rate_hz"] == 20.0]
+    if len(at_20) > 1:
+        pair = f"{_duration(at_20[-2]['duration_s'])} -> {_duration(at_20[-1]['duration_s'])}"
+        out.append(
+            f"peak RSS {pair} at 20 Hz: {mem['growth_mib']:+.0f} MiB ({verdict}); "
+            f"{_duration(at_20[0]['duration_s'])} -> {_duration(at_20[-1]['duration_s'])}: "
+            f"{mem['growth_from_shortest_mib']:+.0f} MiB"
+        )
     return "\n".join(out)
 
 

@@ -111,7 +111,8 @@ def test_memory(result: dict[str, Any]) -> None:
             assert _positive(r[key]), key
         # The simulate child imports at least what the import-only child does.
         assert r["peak_rss_mib"] > 0.5 * mem["baseline"]["peak_rss_mib"]
-    assert isinstance(mem["bounded"], bool) and isinstance(mem["growth_mib"], float)
+    assert isinstance(mem["bounded"], bool)
+    assert isinstance(mem["growth_mib"], float) and isinstance(mem["growth_from_shortest_mib"], float)
 
 
 def test_json_round_trip(result: dict[str, Any]) -> None:
