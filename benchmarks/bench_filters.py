@@ -170,7 +170,9 @@ def format_table(rows: list[dict]) -> str:
         low = r["ahrs_ratio_target"] and r["ahrs_ratio"] is not None
         if low and r["ahrs_ratio"] < r["ahrs_ratio_target"]:
             ratio += "!"
-        lines.append(f"{r['name']:<28}{r['samples_per_s']:>14.4g}{tgt:>12}{ok:>5}{ratio:>10}{r['n_samples']:>11}")
+        lines.append(
+            f"{r['name']:<28}{r['samples_per_s']:>14.4g}{tgt:>12}{ok:>5}{ratio:>10}{r['n_samples']:>11}"
+        )
     return "\n".join(lines)
 
 

@@ -129,7 +129,9 @@ def test_rerun_reproduces_the_messages_bit_for_bit(paper_run, tmp_path):
 
 
 def test_run_refuses_to_overwrite_without_force(paper_run, capsys):
-    code = main(["run", str(ROOT / "experiments" / "paper.toml"), "--out", str(paper_run), "--duration", DURATION])
+    code = main(
+        ["run", str(ROOT / "experiments" / "paper.toml"), "--out", str(paper_run), "--duration", DURATION]
+    )
     assert code == 2
     assert "--force" in capsys.readouterr().err
 
