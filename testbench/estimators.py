@@ -293,6 +293,7 @@ class EstimatorBank:
                 kp=np.nan_to_num(att.kp, nan=0.0),
                 alpha=att.alpha,
                 motion_class=np.asarray(att.motion_class, dtype=np.int8),
+                flags=np.asarray(att.flags, dtype=np.uint16) if hasattr(att, "flags") else None,
             )
         self.samples += len(recording) if timed else 0
         return result

@@ -255,7 +255,9 @@ def _estimate_tf_template(name: str) -> bytes:
 def _filter_state_template(filter_kind: str, gyro_source: str) -> bytes:
     head = json.dumps({"filter": filter_kind, "gyro_source": gyro_source}, separators=(",", ":"))[1:-1]
     return (
-        _TS + _escape(head) + b',"kp":%r,"alpha_g":%r,"motion_class":%d,"gyro_bias":{"x":%r,"y":%r,"z":%r}}'
+        _TS
+        + _escape(head)
+        + b',"kp":%r,"alpha_g":%r,"motion_class":%d,"gyro_bias":{"x":%r,"y":%r,"z":%r},"flags":%d}'
     )
 
 
@@ -690,6 +692,7 @@ class McapRunWriter:
                 np.asarray(track.alpha[sl], dtype=np.float64)[:, None],
                 np.asarray(track.motion_class[sl], dtype=np.float64)[:, None],
                 np.asarray(track.bias[sl], dtype=np.float64),
+                np.asarray(track.flags[sl], dtype=np.float64)[:, None],
             )
             state.append(_encode_rows(template, stamp, *cols))
         gyro = [
@@ -836,6 +839,9 @@ def check_run(run: RunResult, samples: slice = slice(None)) -> None:
         mc = np.asarray(track.motion_class)
         if mc.dtype.kind not in "iu":
             raise ValueError(f"estimates[{name!r}].motion_class must be an integer array, got {mc.dtype}")
+        fl = np.asarray(track.flags)
+        if fl.shape != (n,) or fl.dtype.kind not in "iu":
+            raise ValueError(f"estimates[{name!r}].flags must be an ({n},) integer array")
 
 
 def _check_name(kind: str, name: str) -> None:
@@ -1459,6 +1465,11 @@ def read_run(
         mc = col(s_topic, s_msgs, "motion_class")
         if np.any(mc != np.round(mc)) or np.any(np.abs(mc) > 127):
             raise _fail(p, f"channel {s_topic}: field motion_class is not a small integer in every message")
+        flags = col(s_topic, s_msgs, "flags")
+        if np.any(flags != np.round(flags)) or np.any(flags < 0) or np.any(flags > 65535):
+            raise _fail(
+                p, f"channel {s_topic}: field flags is not a 16-bit unsigned integer in every message"
+            )
         source = _strings(p, s_topic, s_msgs, "gyro_source") or RAW
         if source != RAW and source not in denoised:
             raise _fail(
@@ -1474,6 +1485,7 @@ def read_run(
             kp=col(s_topic, s_msgs, "kp"),
             alpha=col(s_topic, s_msgs, "alpha_g"),
             motion_class=mc.astype(np.int8),
+            flags=flags.astype(np.uint16),
         )
     settings: dict[str, str] = {}
     for record in scan.metadata:

@@ -29,7 +29,7 @@ Channel payloads (field names are a public contract)
 ``testbench.GyroRate`` (``/gyro/<denoiser>``)
     ``{timestamp, angular_velocity:{x,y,z}}`` (rad/s)
 ``testbench.FilterState`` (``/filter/<estimator>/state``)
-    ``{timestamp, filter, gyro_source, kp, alpha_g, motion_class, gyro_bias:{x,y,z}}``: the per-sample
+    ``{timestamp, filter, gyro_source, kp, alpha_g, motion_class, gyro_bias:{x,y,z}, flags}``: the per-sample
     diagnostics of :class:`testbench.results.EstimateTrack` (the constant ``ki`` is in the
     ``testbench.estimation`` metadata record)
 """
@@ -202,6 +202,13 @@ def _custom_schemas() -> dict[str, dict[str, Any]]:
                 maximum=2,
             ),
             gyro_bias=vector3("Gyro bias estimate (integral state) in b", "rad/s"),
+            flags=integer(
+                "filters.Flag bits of this sample: 1 gyro invalid, 2 gyro saturated, 4 accel invalid, "
+                "8 accel saturated, 16 accel rejected, 32 gap, 64 re-initialised, 128 dt invalid, "
+                "256 uninitialised (see filters/__init__.py)",
+                minimum=0,
+                maximum=65535,
+            ),
         ),
     }
 

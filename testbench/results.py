@@ -43,6 +43,9 @@ class EstimateTrack:
         eq. (10) ``| |a|/g - 1 |`` (g) of each sample.
     motion_class : (N,) int8
         0 static/uniform, 1 low, 2 high acceleration (ACF); -1 for the CF and at initialisation.
+    flags : (N,) uint16
+        :class:`filters.Flag` bits of each sample (hostile input: invalid gyro or accelerometer,
+        saturation, gaps, re-initialisation); zero for the ahrs peers.
     """
 
     name: str
@@ -53,6 +56,11 @@ class EstimateTrack:
     kp: FloatArray
     alpha: FloatArray
     motion_class: NDArray[np.int8]
+    flags: NDArray[np.uint16] | None = None
+
+    def __post_init__(self) -> None:
+        if self.flags is None:
+            self.flags = np.zeros(len(self.quaternion), dtype=np.uint16)
 
     @cached_property
     def euler(self) -> FloatArray:
@@ -98,7 +106,7 @@ class RunResult:
                 gyro_source=track.gyro_source,
                 **{
                     f: np.concatenate([getattr(t, f) for t in tracks])
-                    for f in ("quaternion", "bias", "kp", "alpha", "motion_class")
+                    for f in ("quaternion", "bias", "kp", "alpha", "motion_class", "flags")
                 },
             )
         return cls(recording=rec, denoised=denoised, estimates=estimates, settings=dict(first.settings))

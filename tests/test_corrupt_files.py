@@ -86,7 +86,7 @@ def _missing_channel(good: Path, d: Path) -> Path:
 
 DAMAGE = {
     "truncated": (_truncated, "truncated"),
-    "bit-flipped": (_bit_flipped, "CRC"),
+    "bit-flipped": (_bit_flipped, ("CRC mismatch", "Data corruption detected")),  # CRC or zstd check
     "not MCAP": (_not_mcap, "not an MCAP file"),
     "empty": (_empty, "not an MCAP file"),
     "wrong schema": (_wrong_schema, "schema 'sensor_msgs.Imu'"),
@@ -94,10 +94,11 @@ DAMAGE = {
 }
 
 
-def _one_line_error(capsys, fragment: str) -> str:
+def _one_line_error(capsys, fragment: str | tuple[str, ...]) -> str:
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1, err
-    assert err[0].startswith("testbench: error: ") and fragment in err[0], err[0]
+    options = (fragment,) if isinstance(fragment, str) else fragment
+    assert err[0].startswith("testbench: error: ") and any(f in err[0] for f in options), err[0]
     return err[0]
 
 

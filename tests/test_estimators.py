@@ -115,3 +115,24 @@ def test_peer_estimators_run_in_the_bank_and_chunks_equal_one_shot():
         assert err < 1.0, (name, err)  # tracks the swing (ahrs' default gains, one-sample lag)
     speeds = bank.speeds()
     assert all(v > 0 for v in speeds.values())
+
+
+def test_hostile_samples_are_flagged_per_estimator():
+    """A NaN accelerometer sample and a free-fall sample are flagged, and the attitude stays finite."""
+    import dataclasses
+
+    from filters import Flag
+
+    c = cfg()
+    rec = simulate(c)
+    accel = rec.accel.copy()
+    accel[10] = np.nan
+    accel[20] = 0.0
+    bad = dataclasses.replace(rec, accel=accel)
+    res = run_estimators(c.estimation, bad, gravity=c.gravity, rng=rng_for(c.seed, "rwrls"))
+    for name in ("cf", "acf", "rwrls_acf"):
+        flags = res.estimates[name].flags
+        assert flags[10] & Flag.ACCEL_INVALID and flags[20] & Flag.ACCEL_INVALID
+        assert not np.any(flags[30:] & Flag.ACCEL_INVALID)
+        q = res.estimates[name].quaternion
+        assert np.all(np.isfinite(q)) and np.allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-12)

@@ -807,9 +807,10 @@ def test_attitude_estimate_payload_and_heading_wrap(tmp_path: Path) -> None:
         "alpha_g",
         "motion_class",
         "gyro_bias",
+        "flags",
     ]
     assert state[5]["filter"] == "acf" and state[5]["gyro_source"] == "rls"
-    assert isinstance(state[5]["motion_class"], int)
+    assert isinstance(state[5]["motion_class"], int) and isinstance(state[5]["flags"], int)
     _, gyro = mi.read_channel(path, "/gyro/rls")
     assert gyro[0] == {
         "timestamp": {"sec": 1, "nsec": 999_999_999},
