@@ -24,7 +24,7 @@ testbench adds is visible:
 ``paper_run``
     Wall time by stage of :func:`testbench.runner.run_suite` on ``experiments/paper.toml``.
 ``memory``
-    Peak RSS and wall time of ``testbench simulate static --duration D`` for D = 430 s, 1 h and 24 h
+    Peak RSS and wall time of ``testbench simulate static --duration D`` for D = 430 s, 30 min, 1 h, 24 h
     (the 24 h run also at a 100 Hz output rate), each in a fresh process started by a small
     launcher that reaps it with ``os.wait4`` (that process's own ``ru_maxrss``; see
     :func:`measure_child`), plus the RSS of a process that only imports the modules. The streaming
@@ -112,7 +112,8 @@ FULL = BenchSizes(
     est_update_calls=100_000,
     est_ahrs_samples=20_000,
     paper_duration_s=None,
-    memory_durations_s=(430.0, 3600.0),
+    # 1800 s: past the motion check's 1 M-row block, so 1800 s -> 1 h compares like with like.
+    memory_durations_s=(430.0, 1800.0, 3600.0),
     memory_long_s=86_400.0,
     repeats=3,
 )
