@@ -152,7 +152,11 @@ def _parse_value(token: str) -> Any:
 
 
 def toml_literal(value: Any) -> str:
-    """``value`` as a TOML literal (grid cells of the CSV and grid labels in ``sweep.md``)."""
+    """A grid value as the CSV's ``grid.<key>`` cells and ``sweep.md`` write it.
+
+    Numbers in their TOML/shortest ``repr`` form, booleans ``true``/``false``, strings as they
+    are (unquoted), arrays and tables as JSON.
+    """
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, float):
@@ -289,6 +293,9 @@ def plan(
 
     Every (experiment, grid point) config is built and validated here, before any run, so a bad
     grid key or value fails fast with the :class:`ConfigError` of the config layer (naming the key).
+    A grid point applies to every experiment of the suite: a key one experiment does not accept
+    (``motion.main.amplitude_deg`` on the static table) fails the plan; sweep that experiment's own
+    file to grid such a key.
 
     Parameters
     ----------

@@ -239,7 +239,7 @@ def test_dask_local_cluster_writes_the_identical_csv(tmp_path, paper_tasks, swee
         import distributed  # noqa: F401  (CI must install it: the test must run there, not skip)
     distributed = pytest.importorskip("distributed")
     with distributed.LocalCluster(
-        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0"
     ) as cluster:
         run_sweep(paper_tasks, tmp_path, scheduler=cluster.scheduler_address, title="paper")
     assert (tmp_path / CSV_NAME).read_bytes() == (sweep_two_workers / CSV_NAME).read_bytes()
