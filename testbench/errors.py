@@ -17,6 +17,9 @@ class ConfigError(TestbenchError):
         self.problem = problem
         super().__init__(f"{key}: {problem}" if key else problem)
 
+    def __reduce__(self) -> tuple[type, tuple[str, str]]:  # picklable across worker processes
+        return (type(self), (self.key, self.problem))
+
 
 class ProfileError(ConfigError):
     """A motion profile the turntable cannot follow (joint range, servo rate or acceleration)."""
