@@ -82,7 +82,7 @@ def _reference(
     return t, angle, rate, accel
 
 
-def check_motion(config: ExperimentConfig, table: Turntable, n_physics: int, block: int = 1_000_000) -> None:
+def check_motion(config: ExperimentConfig, table: Turntable, n_physics: int, block: int = 100_000) -> None:
     """Refuse a motion the table cannot follow, before anything runs (checked on the physics grid)."""
     limits = joint_limits(table)
     lo = np.full((3, 2), np.inf)
