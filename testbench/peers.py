@@ -183,7 +183,8 @@ class PeerFilter:
         self._dt = dt
 
     def run(self, gyro: ArrayLike, accel: ArrayLike, dt: float) -> EstimateTrack:
-        """Estimate the next chunk; returns an :class:`EstimateTrack` in our conventions."""
+        """Estimate the next chunk: an :class:`EstimateTrack` in our conventions (``kp``, ``alpha``
+        zero, ``motion_class`` -1: the peers have no adaptive rules)."""
         q, bias = self.run_arrays(gyro, accel, dt)
         n = q.shape[0]
         return EstimateTrack(
@@ -285,18 +286,9 @@ def run_peer(
     ``name`` defaults to ``peer`` (``mahony``, ``madgwick``, ``ekf``); see :func:`run_ahrs` for the
     other parameters.
     """
-    q, bias = run_ahrs(peer, gyro, accel, dt, q0=q0, params=params)
-    n = q.shape[0]
-    return EstimateTrack(
-        name=name or peer,
-        filter=peer,
-        gyro_source=RAW,
-        quaternion=q,
-        bias=bias,
-        kp=np.zeros(n),
-        alpha=np.zeros(n),
-        motion_class=np.full(n, -1, dtype=np.int8),
-    )
+    track = PeerFilter(peer, q0=q0, params=params).run(gyro, accel, dt)
+    track.name = name or peer
+    return track
 
 
 def run_peers(
