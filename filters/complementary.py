@@ -517,26 +517,8 @@ class AdaptiveComplementaryFilter(_PIComplementaryFilter):
     initial_quaternion, initial_bias : see :class:`ComplementaryFilter`.
     freeze_integral_when_rejected : bool, default True
         Freeze the bias integral in class 2 (see above).
-    min_accel_g : float, default 0.1
-        Free-fall threshold: an accelerometer sample with ``|a| < min_accel_g * g`` gives no
-        correction (:attr:`Flag.ACCEL_INVALID`) and cannot initialise the attitude.
-    accel_range : float, optional
-        Accelerometer full scale (m/s^2): a sample with any ``|a_i| >= accel_range`` is saturated and
-        gives no correction (:attr:`Flag.ACCEL_SATURATED`). Default: not checked.
-    gyro_range : float, optional
-        Gyro full scale (rad/s): an axis with ``|w_i| >= gyro_range`` is saturated; the sample is
-        clipped to the range (a lower bound of the true rate) for the prediction and the bias
-        integral is frozen (:attr:`Flag.GYRO_SATURATED`). Default: not checked.
-    max_dt : float or None, default 1.0
-        Gap threshold (s). A step ``dt > max_dt`` is a gap (:attr:`Flag.GAP`): the attitude is
-        propagated with the exact exponential map over ``dt`` (exact for a constant rate), no PI
-        correction and no bias update; then, if the accelerometer is usable and ``alpha <= h``,
-        the tilt is re-aligned to it by the smallest rotation (heading kept as far as possible,
-        :attr:`Flag.REINITIALISED`). ``None``: never a gap.
-    on_bad_dt : {"raise", "hold"}, default "raise"
-        ``dt <= 0`` or non-finite (e.g. repeated or non-monotonic timestamps): ``"raise"`` gives
-        ``ValueError`` (naming the first bad index in :meth:`run`); ``"hold"`` leaves the state
-        unchanged at that sample (:attr:`Flag.DT_INVALID`).
+    min_accel_g, accel_range, gyro_range, max_dt, on_bad_dt
+        Hostile-input handling: see :class:`ComplementaryFilter`.
 
     Notes
     -----
