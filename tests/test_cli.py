@@ -119,30 +119,14 @@ def test_info_on_a_file_that_is_not_mcap(tmp_path):
 
 
 @pytest.mark.parametrize("sig, code", [(2, 130), (15, 143)])
-def test_interrupted_simulate_keeps_a_valid_incomplete_file(tmp_path, sig, code):
+def test_interrupted_simulate_keeps_a_valid_incomplete_file(tmp_path, sig, code, interrupt_cli):
     """Ctrl-C / SIGTERM half-way: the MCAP is closed properly with what was produced, marked incomplete."""
-    import time
-
     from testbench.mcap_io import file_summary
 
     out = tmp_path / "long.mcap"
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "testbench.cli", "simulate", "static", "--out", str(out), "--duration", "2e4"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=tmp_path,
-    )  # fmt: skip
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline:  # wait until a few chunks are in the temporary file
-        partial = [p for p in tmp_path.iterdir() if p.name.endswith(".partial")]
-        if partial and partial[0].stat().st_size > 400_000:
-            break
-        time.sleep(0.05)
-    else:
-        proc.kill()
-        pytest.fail("simulation produced no data in time")
-    proc.send_signal(sig)
-    _, err = proc.communicate(timeout=120)
-    assert proc.returncode == code, err
+    args = ["simulate", "static", "--out", str(out), "--duration", "2e4"]
+    returncode, err = interrupt_cli(args, tmp_path, 400_000, sig, tmp_path)
+    assert returncode == code, err
     assert len(err.strip().splitlines()) == 1 and "incomplete" in err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["long.mcap"]  # no temp file left
     summary = file_summary(out)

@@ -155,32 +155,15 @@ def test_run_file_passes_the_independent_reader(paper_run):
         assert "/scene" in summary["topics"] and "/attitude/rwrls_acf" in summary["topics"]
 
 
-def test_interrupted_run_keeps_valid_incomplete_mcap_and_writes_no_report(tmp_path):
-    import os
+def test_interrupted_run_keeps_valid_incomplete_mcap_and_writes_no_report(tmp_path, interrupt_cli):
     import signal
-    import sys
-    import time
 
     from testbench.mcap_io import file_summary, read_run
 
     out = tmp_path / "run"
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "testbench.cli", "run", "swing", "--out", str(out), "--duration", "2e4"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=tmp_path,
-    )  # fmt: skip
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline:
-        partial = [p for p in out.iterdir() if p.name.endswith(".partial")] if out.is_dir() else []
-        if partial and partial[0].stat().st_size > 1_000_000:
-            break
-        time.sleep(0.05)
-    else:
-        proc.kill()
-        pytest.fail("run produced no data in time")
-    proc.send_signal(signal.SIGTERM)
-    _, err = proc.communicate(timeout=120)
-    assert proc.returncode == 143, err
+    args = ["run", "swing", "--out", str(out), "--duration", "2e4"]
+    returncode, err = interrupt_cli(args, out, 1_000_000, signal.SIGTERM, tmp_path)
+    assert returncode == 143, err
     assert "incomplete" in err and len(err.strip().splitlines()) == 1
     assert sorted(p.name for p in out.iterdir()) == ["swing.mcap"]
     assert file_summary(out / "swing.mcap")["complete"] is False

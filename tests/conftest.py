@@ -1,0 +1,42 @@
+"""Shared test helpers."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _interrupt_cli(args: list[str], watch: Path, min_bytes: int, sig: int, cwd: Path) -> tuple[int, str]:
+    """Start ``testbench ARGS``, wait until its temporary MCAP in ``watch`` holds ``min_bytes``,
+    send ``sig``; return the exit code and stderr."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "testbench.cli", *args],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=cwd,
+    )  # fmt: skip
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:  # wait until a few chunks are in the temporary file
+        partial = [p for p in watch.iterdir() if p.name.endswith(".partial")] if watch.is_dir() else []
+        if partial and partial[0].stat().st_size > min_bytes:
+            break
+        time.sleep(0.05)
+    else:
+        proc.kill()
+        pytest.fail(f"testbench {' '.join(args)} produced no data in time")
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=120)
+    return proc.returncode, err
+
+
+@pytest.fixture
+def interrupt_cli() -> Callable[[list[str], Path, int, int, Path], tuple[int, str]]:
+    """``interrupt_cli(args, watch_dir, min_bytes, signal, cwd) -> (exit code, stderr)``."""
+    return _interrupt_cli
