@@ -21,7 +21,7 @@ from testbench.config import ExperimentConfig, Suite, config_from_table
 from testbench.errors import TestbenchError, TruncatedMcapError
 from testbench.estimators import EstimatorBank, run_estimators
 from testbench.interrupts import Interrupted, StopFlag, deferred_signals
-from testbench.mcap_io import ESTIMATION_METADATA, RUN_METADATA, McapRunWriter, read_run, write_run_file
+from testbench.mcap_io import ESTIMATION_METADATA, RUN_METADATA, McapRunWriter, read_run
 from testbench.metrics import score_run
 from testbench.model import Turntable
 from testbench.paths import experiments_dir
@@ -327,10 +327,11 @@ def config_of_file(mcap_path: Path) -> ExperimentConfig:
 
 
 def rerun_file(mcap_path: Path, out_path: Path, *, force: bool = False) -> Path:
-    """``testbench rerun``: re-simulate from the config and seed embedded in ``mcap_path``."""
-    from testbench.scene import scene_update
+    """``testbench rerun``: re-simulate from the config and seed embedded in ``mcap_path``.
 
+    The new file is written the way ``testbench run`` writes it (:func:`stream_experiment`).
+    """
     config = config_of_file(mcap_path)
-    timings = Timings()
-    run, table = compute_run(config, timings)
-    return write_run_file(out_path, run, table.frames(), scene_update(table), force=force)
+    preflight(config)
+    stream_experiment(config, out_path, Timings(), force=force)
+    return out_path
