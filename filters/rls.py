@@ -207,22 +207,18 @@ class RLSDenoiser:
         d = self._check_rows(data)
         out = np.empty_like(d)
         n = d.shape[0]
-        if not self._random_weighted:
-            _kernels.rls_loop(
-                d, self._w, self._p, self._x, self._ewin, self._counters, self._ylast, self._w0, self._p0,
-                np.empty((n, 0)), self._lam, self._trace_max, False, out,
-            )  # fmt: skip
-            return out
-        for s in range(0, n, _CHUNK):
+        for s in range(0, n, _CHUNK):  # blocks bound the memory of RW-RLS's pre-drawn weights
             e = min(n, s + _CHUNK)
             _kernels.rls_loop(
                 d[s:e], self._w, self._p, self._x, self._ewin, self._counters, self._ylast, self._w0,
-                self._p0, self._draw_block(e - s), self._lam, self._trace_max, True, out[s:e],
+                self._p0, self._draw_block(e - s), self._lam, self._trace_max, self._random_weighted,
+                out[s:e],
             )  # fmt: skip
         return out
 
-    def _draw_block(self, n: int) -> np.ndarray:  # pragma: no cover - RW-RLS only
-        raise NotImplementedError
+    def _draw_block(self, n: int) -> np.ndarray:
+        """Random weights for the next ``n`` samples: none for plain RLS."""
+        return np.empty((n, 0))
 
     def __repr__(self) -> str:
         return (
