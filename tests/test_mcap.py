@@ -8,8 +8,6 @@ except under ``CI=true`` where they fail.
 from __future__ import annotations
 
 import json
-import os
-import shutil
 import struct
 import subprocess
 from pathlib import Path
@@ -19,6 +17,7 @@ import mujoco
 import numpy as np
 import pytest
 from mcap.reader import make_reader
+from mcap_check import JS_DIR, node_or_skip, run_verifier, skip_or_fail  # tests/mcap_check.py
 from scipy.spatial.transform import Rotation
 
 from filters.conventions import euler_to_quat, quat_multiply
@@ -32,15 +31,7 @@ from testbench.results import EstimateTrack, RunResult
 from testbench.scene import scene_update
 from testbench.tf import FrameSpec
 
-JS_DIR = Path(__file__).resolve().parent / "js"
 N = 300
-
-
-def skip_or_fail(reason: str) -> None:
-    """Skip with ``reason``; under ``CI=true`` fail instead (CI must run every check)."""
-    if os.environ.get("CI", "").lower() in ("true", "1", "yes"):
-        pytest.fail(f"CI requires this check: {reason}")
-    pytest.skip(reason)
 
 
 def need_jsonschema() -> Any:
@@ -511,33 +502,6 @@ def test_missing_field(tmp_path: Path, written: Path) -> None:
 
 # --------------------------------------------------------------------------------------------------
 # The independent TypeScript reader.
-
-
-def node_or_skip() -> str:
-    node = shutil.which("node")
-    reason = None
-    if node is None:
-        reason = "node is not installed"
-    elif not (JS_DIR / "node_modules" / "@mcap" / "core").is_dir():
-        reason = f"{JS_DIR}/node_modules is missing: run `npm ci --prefix tests/js`"
-    if reason is not None:
-        skip_or_fail(reason)
-    assert node is not None
-    return node
-
-
-def run_verifier(path: Path) -> tuple[int, dict[str, Any]]:
-    node = node_or_skip()
-    proc = subprocess.run(
-        [node, str(JS_DIR / "verify_mcap.mjs"), str(path)], capture_output=True, text=True, timeout=60
-    )
-    try:
-        report = json.loads(proc.stdout)
-    except json.JSONDecodeError:
-        pytest.fail(
-            f"verifier printed no JSON (rc {proc.returncode}): {proc.stdout[-500:]} {proc.stderr[-1500:]}"
-        )
-    return proc.returncode, report
 
 
 def test_node_verifier_accepts_written_file(written: Path) -> None:

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import shutil
-import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -137,20 +135,11 @@ def test_run_refuses_to_overwrite_without_force(paper_run, capsys):
 
 
 def test_run_file_passes_the_independent_reader(paper_run):
-    node = shutil.which("node")
-    verifier = ROOT / "tests" / "js" / "verify_mcap.mjs"
-    if node is None or not (ROOT / "tests" / "js" / "node_modules").is_dir():
-        import os
+    from mcap_check import run_verifier
 
-        if os.environ.get("CI") == "true":
-            pytest.fail("CI needs node and `npm ci --prefix tests/js`")
-        pytest.skip("node or tests/js/node_modules missing (run `npm ci --prefix tests/js`)")
     for name in ("static", "swing"):
-        r = subprocess.run(
-            [node, str(verifier), str(paper_run / f"{name}.mcap")], capture_output=True, text=True
-        )
-        assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-2000:]
-        summary = json.loads(r.stdout)
+        code, summary = run_verifier(paper_run / f"{name}.mcap")
+        assert code == 0, summary
         assert summary["ok"] is True
         assert "/scene" in summary["topics"] and "/attitude/rwrls_acf" in summary["topics"]
 
