@@ -129,7 +129,10 @@ def seed_rows(key: str, truth: Any, tasks: list[Task]) -> list[dict[str, Cell]]:
             config = _config(task)
             memory = MemorySink()
             recording = measure(trace, config.imu, config.physics_rate_hz, config.seed)
-            run_experiment(config, [memory], table=table, recording=recording)
+            # one chunk: the output does not depend on the chunk size, and this saves the per-chunk calls
+            run_experiment(
+                config, [memory], table=table, recording=recording, chunk_samples=max(1, len(recording))
+            )
             rows.append(row_of(task, config, memory.result()))
         except RunFailed:
             raise

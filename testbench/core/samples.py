@@ -131,8 +131,16 @@ class Recording:
 
     @property
     def euler(self) -> NDArray[np.float64]:
-        """True ``[roll, pitch, heading]`` (rad) from :attr:`quaternion` (paper eq. (7))."""
-        return quat_to_euler(self.quaternion)
+        """True ``[roll, pitch, heading]`` (rad) from :attr:`quaternion` (paper eq. (7)).
+
+        Computed once per quaternion array (scoring reads it many times) and returned read-only.
+        """
+        cached = self.__dict__.get("_euler")
+        if cached is None or cached[0] is not self.quaternion:
+            e = quat_to_euler(self.quaternion)
+            e.setflags(write=False)
+            cached = self.__dict__["_euler"] = (self.quaternion, e)
+        return cached[1]
 
     @property
     def dt(self) -> float:

@@ -58,9 +58,19 @@ Decisions
     ``f_int``; :func:`chain_impulse_response`). Per output sample ``sigma = N sqrt(f_int sum h^2)``
     (:meth:`SensorModel.white_sigma`); the Allan deviation at taus well beyond the filter's memory
     still reads ``N`` at tau = 1 s (the filter passes the low frequencies with gain 1). The
-    filter's noise state starts stationary (the part has been running): by linearity the state of
-    a burn-in of :func:`_decay_length` white samples, filtered from rest, is added to the
-    signal's steady state.
+    filter's noise state starts stationary (the part has been running).
+- **How the chain is computed** (the same law, far fewer draws): the low-pass is linear and acts
+  per axis, so the output is the filtered *truth* through the linear map plus the filtered
+  *noise*. The truth is filtered once per record and channel (``x``, and ``dT x`` / ``f`` where
+  the temperature scale / g-sensitivity are on) and the drawn linear map applied after the filter
+  (:meth:`_SensorChain.mix`); the filtered truth does not depend on the seed, so a Monte Carlo over
+  seeds on one simulated truth filters it once (``signal_cache``). The internal white noise is
+  drawn as its filtered value *at the grid samples the outputs read*, from the exact joint law of
+  the filter state and output between two reads (:mod:`testbench.simulation.chain_noise`: ``n_s +
+  1`` draws per output sample and axis instead of ``f_int / f_out``), the first from the
+  stationary law. Every moment -- variance, autocorrelation, PSD, Allan deviation -- is that of
+  filtering the noise sample by sample (tests/test_chain_noise.py, tests/test_imu_chain.py); the
+  realisation for a given seed is not (the draws are consumed differently).
 
   In both readings ``N`` is the one-sided density (Allan deviation ``N`` at tau = 1 s). The bias
   terms (turn-on, bias instability, random walk, temperature) are added at the output rate in
@@ -114,6 +124,7 @@ sequentially, so
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields
@@ -125,6 +136,7 @@ from scipy import signal
 
 from filters.conventions import nav_to_body
 from testbench.core.errors import ConfigError
+from testbench.simulation.chain_noise import CHAIN_DECAY, ChainNoise, decay_length
 
 FloatArray = NDArray[np.float64]
 Vec3 = tuple[float, float, float]
@@ -515,21 +527,15 @@ def gauss_markov_terms(
 # The part's output chain and its geometry
 # --------------------------------------------------------------------------------------------------
 
-#: Length of an impulse response (and of the stationary start of the chain's filter state): until
-#: the slowest pole has decayed to this fraction of its initial amplitude.
-CHAIN_DECAY = 1e-12
-
 
 def lowpass_sos(bandwidth_hz: float, order: int, fs_hz: float) -> FloatArray:
     """The anti-alias / digital low-pass: ``scipy.signal.butter(order, bandwidth_hz, fs=fs_hz)`` as SOS."""
+    return _lowpass_sos(float(bandwidth_hz), int(order), float(fs_hz)).copy()
+
+
+@functools.lru_cache(maxsize=64)
+def _lowpass_sos(bandwidth_hz: float, order: int, fs_hz: float) -> FloatArray:
     return signal.butter(order, bandwidth_hz, btype="low", fs=fs_hz, output="sos")
-
-
-def _decay_length(sos: FloatArray) -> int:
-    """Samples until the slowest pole of ``sos`` has decayed to :data:`CHAIN_DECAY`."""
-    _, poles, _ = signal.sos2zpk(sos)
-    r = float(np.max(np.abs(poles)))
-    return int(math.ceil(math.log(CHAIN_DECAY) / math.log(r))) + 2 * sos.shape[0]
 
 
 def chain_impulse_response(sensor: SensorModel) -> FloatArray:
@@ -543,7 +549,7 @@ def chain_impulse_response(sensor: SensorModel) -> FloatArray:
     if sensor.bandwidth_hz is None:
         return np.ones(1)
     sos = lowpass_sos(sensor.bandwidth_hz, sensor.filter_order, sensor.internal_rate_hz)
-    impulse = np.zeros(_decay_length(sos))
+    impulse = np.zeros(decay_length(sos))
     impulse[0] = 1.0
     return signal.sosfilt(sos, impulse)
 
@@ -712,10 +718,34 @@ class _SensorChain:
                 )
             self.sos = lowpass_sos(model.bandwidth_hz, model.filter_order, grid_rate)
         self.latency = round(model.latency_s * grid_rate)
-        self.delay_buf: FloatArray | None = None  # the last `latency` filtered grid samples
+        # per signal channel (x, dT x, f): filter state and the last `latency` filtered grid samples
+        self.zi: dict[str, FloatArray] = {}
+        self.delay_buf: dict[str, FloatArray] = {}
+        # the internal white noise, filtered, drawn exactly at the grid samples the outputs read
+        self.noise = ChainNoise(self.sos, self.rng_white) if self.white_internal is not None else None
         self.has_bias = any(
             x is not None for x in (self.const_bias, self.temp_bias, self.gm_taus, self.rw_step)
         )
+
+    def mix(self, filtered: dict[str, FloatArray]) -> FloatArray:
+        """The linear terms applied to the filtered channels of :meth:`ImuSimulator._signal_channels`.
+
+        ``y_i = sum_j M_ij X_j + k_T,i sum_j M_ij (dT x)_j + sum_j G_ij F_j``: the module docstring's
+        ``diag(1 + k_T dT) M x' + G f``, filtered (linear, per axis), with the products written out
+        element by element (a fixed summation order, the same bits whatever the chunk length).
+        """
+
+        def apply(m: FloatArray | None, v: FloatArray) -> FloatArray:
+            if m is None:
+                return v
+            return v[:, 0:1] * m[:, 0] + v[:, 1:2] * m[:, 1] + v[:, 2:3] * m[:, 2]
+
+        y = apply(self.linear, filtered["x"])
+        if "tx" in filtered:
+            y = y + apply(self.linear, filtered["tx"]) * self.temp_scale
+        if "f" in filtered:
+            y = y + apply(self.gsens, filtered["f"])
+        return y
 
     # physics-rate deterministic part, on whichever samples are passed
     def deterministic(self, x: FloatArray, f: FloatArray | None, dtemp: FloatArray | None) -> FloatArray:
@@ -826,6 +856,7 @@ class ImuSimulator:
         accel_true: ArrayLike,
         quaternion: ArrayLike | None = None,
         temperature: ArrayLike | None = None,
+        signal_cache: dict[Any, Any] | None = None,
     ) -> ImuOutput:
         """Process the next chunk of physics-rate samples.
 
@@ -839,6 +870,11 @@ class ImuSimulator:
             True attitude ``q_b^n`` (scalar first); required when ``model.earth_rate``.
         temperature : float or (M,) array_like, optional
             Sensor temperature (deg C); default: the model's profile.
+        signal_cache : dict, optional
+            Only for one call on a whole record (the first call, and no further ones): the filtered
+            truth of each chain (which does not depend on the seed) is taken from it, or computed
+            and stored in it, so several seeds measuring the same truth filter it once. The output
+            is bit for bit the same with or without it. Pass the same ``temperature`` to every user.
 
         Returns
         -------
@@ -871,8 +907,32 @@ class ImuSimulator:
             return ImuOutput(empty, empty.copy(), idx0, np.zeros(0), empty.copy(), empty.copy())
         dtemp = self._dtemp(start, n, temperature)
 
-        gyro_y = self._physics_to_output(self.gyro, g, a, q, dtemp, start, local, earth=self.model.earth_rate)
-        accel_y = self._physics_to_output(self.accel, a, None, None, dtemp, start, local, earth=False)
+        if signal_cache is not None and start != 0:
+            raise ValueError("signal_cache is only for one call on a whole record")
+        gyro_y = self._physics_to_output(
+            self.gyro,
+            g,
+            a,
+            q,
+            dtemp,
+            start,
+            local,
+            earth=self.model.earth_rate,
+            label="gyro",
+            signal_cache=signal_cache,
+        )
+        accel_y = self._physics_to_output(
+            self.accel,
+            a,
+            None,
+            None,
+            dtemp,
+            start,
+            local,
+            earth=False,
+            label="accel",
+            signal_cache=signal_cache,
+        )
 
         dtemp_out = dtemp[local] if dtemp is not None else None
         gb = self.gyro.bias(local.size, dtemp_out)
@@ -902,12 +962,19 @@ class ImuSimulator:
         local: NDArray[np.int64],
         *,
         earth: bool,
+        label: str,
+        signal_cache: dict[Any, Any] | None,
     ) -> FloatArray:
         """Deterministic terms, internal sampling and noise, low-pass, latency and decimation of a chunk.
 
         The filter runs on the grid of physics samples whose global index is a multiple of
         ``ch.step`` (every sample without an internal rate); ``pos`` are the output instants'
-        positions on this chunk's grid.
+        positions on this chunk's grid. The truth goes through the filter and the latency per
+        signal channel (:meth:`_signal_channels`); the linear map is applied after it
+        (:meth:`_SensorChain.mix`) and the internal white noise is added as its filtered value at the
+        samples read (:class:`~testbench.simulation.chain_noise.ChainNoise`, the exact law of
+        filtering it sample by sample). ``signal_cache`` keeps the filtered truth of a one-call record
+        (see :meth:`ImuSimulator.process`).
         """
         lat = self.model.latitude_deg * math.pi / 180.0
         w_ie_n = EARTH_RATE * np.array([0.0, math.cos(lat), math.sin(lat)])
@@ -921,29 +988,81 @@ class ImuSimulator:
             first = (-start) % ch.step
             sel = np.arange(first, x.shape[0], ch.step, dtype=np.int64)
             pos = (local - first) // ch.step
-        y = self._det(ch, x, f, q, dtemp, sel, w_ie_n, earth)
-        if y.shape[0] == 0:  # no internal sample in this chunk (hence no output sample)
-            return y
-        if ch.sos is not None and ch.zi is None:
-            # steady state of the first (noise-free) sample: no start transient of the signal
-            ch.zi = signal.sosfilt_zi(ch.sos)[:, :, None] * y[0][None, None, :]
-            if ch.white_internal is not None:
-                # and a stationary noise state (the part has been running): by linearity, add the
-                # state that a burn-in of white noise leaves in the filter started at rest
-                burn = ch.rng_white.standard_normal((_decay_length(ch.sos), 3)) * ch.white_internal
-                _, z_noise = signal.sosfilt(ch.sos, burn, axis=0, zi=np.zeros_like(ch.zi))
-                ch.zi = ch.zi + z_noise
-        if ch.white_internal is not None:
-            y = y + ch.rng_white.standard_normal(y.shape) * ch.white_internal
+        if x[sel].shape[0] == 0:  # no internal sample in this chunk (hence no output sample)
+            return np.zeros((0, 3))
+        key = (label, self._signal_signature(ch, earth, dtemp is not None))
+        filtered = None if signal_cache is None else signal_cache.get(key)
+        if filtered is None:
+            channels = self._signal_channels(ch, x, f, q, dtemp, sel, w_ie_n, earth)
+            filtered = {name: self._filter_channel(ch, name, c, pos) for name, c in channels.items()}
+            if signal_cache is not None:
+                signal_cache[key] = filtered
+        y = ch.mix(filtered)
+        if ch.noise is not None:
+            # the grid sample each output reads (before the first one, the first: see latency)
+            read = np.maximum((start + local) // ch.step - ch.latency, 0)
+            y = y + ch.noise.sample(read) * ch.white_internal
+        return y
+
+    def _signal_signature(self, ch: _SensorChain, earth: bool, has_dtemp: bool) -> tuple[Any, ...]:
+        """What the seed-independent (filtered truth) part of a chain depends on, besides the truth."""
+        m = self.model
+        temp = (m.temperature_c, m.temperature_rate_c_per_s, m.temperature_ref_c) if has_dtemp else None
+        return (
+            self.physics_rate_hz,
+            self.decimation,
+            None if ch.sos is None else ch.sos.tobytes(),
+            ch.step,
+            ch.latency,
+            m.latitude_deg if earth else None,
+            temp if ch.temp_scale is not None else None,
+            ch.gsens is not None,
+        )
+
+    @staticmethod
+    def _signal_channels(
+        ch: _SensorChain,
+        x: FloatArray,
+        f: FloatArray | None,
+        q: FloatArray | None,
+        dtemp: FloatArray | None,
+        sel: slice | NDArray[np.int64],
+        w_ie_n: FloatArray,
+        earth: bool,
+    ) -> dict[str, FloatArray]:
+        """The truth signals the chain filters, at the grid samples: ``x`` (plus Earth rate), and
+        ``dT x`` (temperature scale) and ``f`` (g-sensitivity) where those terms are on.
+
+        The drawn geometry and the fixed linear map are applied after the filter (:meth:`_SensorChain.mix`):
+        the filter is linear and acts per axis, so filtering ``M x`` equals ``M`` times the filtered
+        ``x``; the filtered truth then does not depend on the seed and is computed once per truth.
+        """
+        xs = x[sel]
+        if earth:
+            xs = xs + nav_to_body(q[sel], w_ie_n)
+        out = {"x": xs}
+        if ch.temp_scale is not None and dtemp is not None:
+            out["tx"] = xs * dtemp[sel][:, None]
+        if ch.gsens is not None and f is not None:
+            out["f"] = f[sel]
+        return out
+
+    @staticmethod
+    def _filter_channel(ch: _SensorChain, name: str, c: FloatArray, pos: NDArray[np.int64]) -> FloatArray:
+        """Low-pass (state from the first sample's steady state), latency and the output instants."""
         if ch.sos is not None:
-            y, ch.zi = signal.sosfilt(ch.sos, y, axis=0, zi=ch.zi)
+            zi = ch.zi.get(name)
+            if zi is None:  # steady state of the first sample: no start transient of the signal
+                zi = signal.sosfilt_zi(ch.sos)[:, :, None] * c[0][None, None, :]
+            c, ch.zi[name] = signal.sosfilt(ch.sos, c, axis=0, zi=zi)
         if ch.latency:
-            if ch.delay_buf is None:  # before the first sample the output holds the first sample
-                ch.delay_buf = np.repeat(y[:1], ch.latency, axis=0)
-            ext = np.concatenate([ch.delay_buf, y])  # ext[i] is grid position (i - L) of this chunk
-            ch.delay_buf = ext[-ch.latency :]
+            buf = ch.delay_buf.get(name)
+            if buf is None:  # before the first sample the output holds the first sample
+                buf = np.repeat(c[:1], ch.latency, axis=0)
+            ext = np.concatenate([buf, c])  # ext[i] is grid position (i - L) of this chunk
+            ch.delay_buf[name] = ext[-ch.latency :]
             return ext[pos]  # output at grid position p reads p - L, i.e. ext[p]
-        return y[pos]
+        return c[pos]
 
     @staticmethod
     def _det(

@@ -31,7 +31,7 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Protocol
+from typing import Any, Protocol
 
 import mujoco
 import mujoco.rollout
@@ -364,9 +364,17 @@ def stream_simulation(
         yield _measure_chunk(imu, trace, start, config.physics_rate_hz)
 
 
-def _measure_chunk(imu: ImuSimulator, trace: PhysicsTrace, start: int, physics_rate_hz: float) -> Recording:
+def _measure_chunk(
+    imu: ImuSimulator,
+    trace: PhysicsTrace,
+    start: int,
+    physics_rate_hz: float,
+    signal_cache: dict[Any, Any] | None = None,
+) -> Recording:
     """The IMU's output samples within one physics chunk starting at physics sample ``start``."""
-    out = imu.process(trace.body_rate, trace.specific_force, quaternion=trace.quaternion)
+    out = imu.process(
+        trace.body_rate, trace.specific_force, quaternion=trace.quaternion, signal_cache=signal_cache
+    )
     local = out.sample_index - start
     return Recording(
         time_ns=np.round(out.sample_index.astype(np.float64) * (1e9 / physics_rate_hz)).astype(np.int64),
@@ -403,9 +411,15 @@ def simulate_truth(
 
 
 def measure(trace: PhysicsTrace, imu: ImuModel, physics_rate_hz: float, seed: int) -> Recording:
-    """One seed's IMU output on a shared :func:`simulate_truth` trace (no metadata or attachments)."""
+    """One seed's IMU output on a shared :func:`simulate_truth` trace (no metadata or attachments).
+
+    The filtered truth of each sensor chain does not depend on the seed; it is computed on the first
+    call and kept with the trace (``trace._signal_cache``, keyed by everything it depends on), so
+    every further seed pays only for its own draws. Bit for bit what :func:`simulate` gives.
+    """
     sim = ImuSimulator(imu, physics_rate_hz, rng_for(seed, "imu"))
-    return _measure_chunk(sim, trace, 0, physics_rate_hz)
+    cache = trace.__dict__.setdefault("_signal_cache", {})
+    return _measure_chunk(sim, trace, 0, physics_rate_hz, signal_cache=cache)
 
 
 def simulate(
