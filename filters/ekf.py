@@ -59,23 +59,41 @@ P_SIGMA_G, P_SIGMA_B, P_SIGMA_A, P_GRAVITY, P_GATE, P_REJECT = range(6)
 
 
 @njit(cache=True, inline="always")
-def _skew(v0, v1, v2):
-    out = np.zeros((3, 3))
-    out[0, 1] = -v2
-    out[0, 2] = v1
-    out[1, 0] = v2
-    out[1, 2] = -v0
-    out[2, 0] = -v1
-    out[2, 1] = v0
-    return out
+def _sandwich(a, p, out, tmp):  # pragma: no cover - compiled
+    """``out = a @ p @ a.T`` for 6x6 ``a`` and ``p`` (scratch ``tmp``), written out as loops."""
+    for i in range(6):
+        for j in range(6):
+            acc = 0.0
+            for k in range(6):
+                acc += a[i, k] * p[k, j]
+            tmp[i, j] = acc
+    for i in range(6):
+        for j in range(6):
+            acc = 0.0
+            for k in range(6):
+                acc += tmp[i, k] * a[j, k]
+            out[i, j] = acc
 
 
 @njit(cache=True)
 def _ekf_loop(gyro, accel, dts, state, cov, params, out_q, out_b, out_used, out_tilt):  # pragma: no cover
-    """Predict/update over the rows (see the module docstring); updates ``state`` and ``cov`` in place."""
+    """Predict/update over the rows (see the module docstring); updates ``state`` and ``cov`` in place.
+
+    Every product is written out as loops over preallocated scratch (no per-sample allocation and
+    no BLAS call on 3x3/6x6 blocks); ``H = [[h]x, 0]`` and ``Phi = [[R, -I dt], [0, I]]`` enter
+    through their non-zero blocks. tests/test_filters_ekf.py checks it against the matrix form.
+    """
     sg, sb, sa, grav, gate, reject = params[0], params[1], params[2], params[3], params[4], params[5]
-    eye3 = np.eye(3)
-    eye6 = np.eye(6)
+    phi = np.zeros((6, 6))
+    tmp = np.zeros((6, 6))
+    new = np.zeros((6, 6))
+    hp = np.zeros((3, 6))  # H P
+    gain = np.zeros((6, 3))
+    ikh = np.zeros((6, 6))
+    hs = np.zeros((3, 3))  # [h]x
+    sm = np.zeros((3, 3))
+    si = np.zeros((3, 3))
+    dx = np.zeros(6)
     for i in range(gyro.shape[0]):
         used = False
         ax, ay, az = accel[i, 0], accel[i, 1], accel[i, 2]
@@ -96,15 +114,35 @@ def _ekf_loop(gyro, accel, dts, state, cov, params, out_q, out_b, out_used, out_
                 state[0], state[1], state[2], state[3] = exp_step(
                     state[0], state[1], state[2], state[3], wx, wy, wz, dt
                 )
-                phi = eye6.copy()
+                # Phi = [[exp(-[w dt]x), -I dt], [0, I]] (Rodrigues)
+                kx, ky, kz = wx * dt, wy * dt, wz * dt
                 theta = math.sqrt(wx * wx + wy * wy + wz * wz) * dt
-                k = _skew(wx * dt, wy * dt, wz * dt)
-                if theta > 1e-12:  # Rodrigues: exp(-[w dt]x)
-                    phi[:3, :3] = (
-                        eye3 - math.sin(theta) / theta * k + (1.0 - math.cos(theta)) / theta**2 * (k @ k)
-                    )
-                phi[:3, 3:] = -dt * eye3
-                cov[:, :] = phi @ cov @ phi.T
+                if theta > 1e-12:
+                    c1 = math.sin(theta) / theta
+                    c2 = (1.0 - math.cos(theta)) / theta**2
+                else:
+                    c1 = 0.0
+                    c2 = 0.0
+                # exp(-[k]x) = I - c1 [k]x + c2 [k]x^2, [k]x^2 = k k^T - |k|^2 I
+                kk = kx * kx + ky * ky + kz * kz
+                phi[0, 0] = 1.0 + c2 * (kx * kx - kk)
+                phi[0, 1] = c1 * kz + c2 * kx * ky
+                phi[0, 2] = -c1 * ky + c2 * kx * kz
+                phi[1, 0] = -c1 * kz + c2 * ky * kx
+                phi[1, 1] = 1.0 + c2 * (ky * ky - kk)
+                phi[1, 2] = c1 * kx + c2 * ky * kz
+                phi[2, 0] = c1 * ky + c2 * kz * kx
+                phi[2, 1] = -c1 * kx + c2 * kz * ky
+                phi[2, 2] = 1.0 + c2 * (kz * kz - kk)
+                for j in range(3):
+                    for m in range(3):
+                        phi[j, 3 + m] = -dt if j == m else 0.0
+                        phi[3 + j, m] = 0.0
+                        phi[3 + j, 3 + m] = 1.0 if j == m else 0.0
+                _sandwich(phi, cov, new, tmp)
+                for j in range(6):
+                    for m in range(6):
+                        cov[j, m] = new[j, m]
                 for j in range(3):
                     cov[j, j] += sg * sg * dt
                     cov[3 + j, 3 + j] += sb * sb * dt
@@ -116,16 +154,54 @@ def _ekf_loop(gyro, accel, dts, state, cov, params, out_q, out_b, out_used, out_
                     h0 = grav * 2.0 * (q1 * q3 - q0 * q2)
                     h1 = grav * 2.0 * (q2 * q3 + q0 * q1)
                     h2 = grav * (q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3)
-                    hm = np.zeros((3, 6))
-                    hm[:, :3] = _skew(h0, h1, h2)
+                    hs[0, 0], hs[0, 1], hs[0, 2] = 0.0, -h2, h1
+                    hs[1, 0], hs[1, 1], hs[1, 2] = h2, 0.0, -h0
+                    hs[2, 0], hs[2, 1], hs[2, 2] = -h1, h0, 0.0
                     r = sa * sa * (1.0 + (alpha / gate) ** 2)
-                    s = hm @ cov @ hm.T + r * eye3
-                    gain = np.linalg.solve(s, hm @ cov).T
-                    innov = np.array([ax - h0, ay - h1, az - h2])
-                    dx = gain @ innov
-                    ikh = eye6 - gain @ hm
-                    cov[:, :] = ikh @ cov @ ikh.T + r * (gain @ gain.T)
-                    cov[:, :] = 0.5 * (cov + cov.T)
+                    # H P (H = [[h]x, 0]) and S = H P H^T + R
+                    for j in range(3):
+                        for m in range(6):
+                            hp[j, m] = hs[j, 0] * cov[0, m] + hs[j, 1] * cov[1, m] + hs[j, 2] * cov[2, m]
+                    for j in range(3):
+                        for m in range(3):
+                            sm[j, m] = hp[j, 0] * hs[m, 0] + hp[j, 1] * hs[m, 1] + hp[j, 2] * hs[m, 2]
+                        sm[j, j] += r
+                    # S^-1 (symmetric positive definite 3x3: adjugate / determinant)
+                    si[0, 0] = sm[1, 1] * sm[2, 2] - sm[1, 2] * sm[2, 1]
+                    si[0, 1] = sm[0, 2] * sm[2, 1] - sm[0, 1] * sm[2, 2]
+                    si[0, 2] = sm[0, 1] * sm[1, 2] - sm[0, 2] * sm[1, 1]
+                    si[1, 0] = sm[1, 2] * sm[2, 0] - sm[1, 0] * sm[2, 2]
+                    si[1, 1] = sm[0, 0] * sm[2, 2] - sm[0, 2] * sm[2, 0]
+                    si[1, 2] = sm[0, 2] * sm[1, 0] - sm[0, 0] * sm[1, 2]
+                    si[2, 0] = sm[1, 0] * sm[2, 1] - sm[1, 1] * sm[2, 0]
+                    si[2, 1] = sm[0, 1] * sm[2, 0] - sm[0, 0] * sm[2, 1]
+                    si[2, 2] = sm[0, 0] * sm[1, 1] - sm[0, 1] * sm[1, 0]
+                    det = sm[0, 0] * si[0, 0] + sm[0, 1] * si[1, 0] + sm[0, 2] * si[2, 0]
+                    # K = P H^T S^-1 = (H P)^T S^-1
+                    for j in range(6):
+                        for m in range(3):
+                            gain[j, m] = (
+                                hp[0, j] * si[0, m] + hp[1, j] * si[1, m] + hp[2, j] * si[2, m]
+                            ) / det
+                    e0, e1, e2 = ax - h0, ay - h1, az - h2
+                    for j in range(6):
+                        dx[j] = gain[j, 0] * e0 + gain[j, 1] * e1 + gain[j, 2] * e2
+                    # Joseph form: (I - K H) P (I - K H)^T + r K K^T, then symmetrised
+                    for j in range(6):
+                        for m in range(6):
+                            kh = 0.0
+                            if m < 3:
+                                kh = gain[j, 0] * hs[0, m] + gain[j, 1] * hs[1, m] + gain[j, 2] * hs[2, m]
+                            ikh[j, m] = (1.0 if j == m else 0.0) - kh
+                    _sandwich(ikh, cov, new, tmp)
+                    for j in range(6):
+                        for m in range(6):
+                            new[j, m] += r * (
+                                gain[j, 0] * gain[m, 0] + gain[j, 1] * gain[m, 1] + gain[j, 2] * gain[m, 2]
+                            )
+                    for j in range(6):
+                        for m in range(6):
+                            cov[j, m] = 0.5 * (new[j, m] + new[m, j])
                     state[0], state[1], state[2], state[3] = exp_step(
                         state[0], state[1], state[2], state[3], dx[0], dx[1], dx[2], 1.0
                     )
@@ -136,8 +212,10 @@ def _ekf_loop(gyro, accel, dts, state, cov, params, out_q, out_b, out_used, out_
         if state[S_INIT] == 0.0:
             out_q[i, 0], out_q[i, 1], out_q[i, 2], out_q[i, 3] = 1.0, 0.0, 0.0, 0.0
         else:
-            out_q[i, :] = state[S_Q]
-        out_b[i, :] = state[S_B]
+            for j in range(4):
+                out_q[i, j] = state[j]
+        for j in range(3):
+            out_b[i, j] = state[4 + j]
         out_used[i] = used
         out_tilt[i, 0] = math.sqrt(cov[0, 0])
         out_tilt[i, 1] = math.sqrt(cov[1, 1])

@@ -82,3 +82,87 @@ def test_bad_dt_names_the_sample() -> None:
         _ekf().run(np.zeros((4, 3)), np.tile([0, 0, 9.8], (4, 1)), [0.05, 0.05, 0.0, 0.05])
     with pytest.raises(ValueError, match="accel_noise_std"):
         GravityAidedEKF(1e-3, -1.0)
+
+
+def _matrix_form_loop(gyro, accel, dt, state, cov, params):
+    """The filter in plain matrix form (numpy products, ``np.linalg.solve``): the reference the
+    compiled loop's written-out products are checked against."""
+    import math
+
+    from filters._kernels import exp_step
+
+    sg, sb, sa, grav, gate, reject = params
+    out_q, out_b, out_used, out_tilt = [], [], [], []
+
+    def skew(v):
+        return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+    for i in range(gyro.shape[0]):
+        used = False
+        a = accel[i]
+        if state[7] == 0.0:
+            norm = float(np.linalg.norm(a))
+            if norm >= 0.1 * grav:
+                pitch, roll = math.asin(min(1.0, max(-1.0, a[1] / norm))), math.atan2(-a[0], a[2])
+                cx, sx, cy, sy = (
+                    math.cos(pitch / 2),
+                    math.sin(pitch / 2),
+                    math.cos(roll / 2),
+                    math.sin(roll / 2),
+                )
+                state[:4] = [cx * cy, sx * cy, cx * sy, sx * sy]
+                state[7] = 1.0
+        else:
+            w = gyro[i] - state[4:7]
+            state[:4] = exp_step(*state[:4], *w, dt)
+            phi = np.eye(6)
+            theta = float(np.linalg.norm(w)) * dt
+            k = skew(w * dt)
+            if theta > 1e-12:
+                phi[:3, :3] = (
+                    np.eye(3) - math.sin(theta) / theta * k + (1 - math.cos(theta)) / theta**2 * (k @ k)
+                )
+            phi[:3, 3:] = -dt * np.eye(3)
+            cov = phi @ cov @ phi.T + np.diag([sg * sg * dt] * 3 + [sb * sb * dt] * 3)
+            alpha = abs(float(np.linalg.norm(a)) - grav) / grav
+            if alpha <= reject:
+                q0, q1, q2, q3 = state[:4]
+                h = grav * np.array(
+                    [2 * (q1 * q3 - q0 * q2), 2 * (q2 * q3 + q0 * q1), q0**2 - q1**2 - q2**2 + q3**2]
+                )
+                hm = np.zeros((3, 6))
+                hm[:, :3] = skew(h)
+                r = sa * sa * (1.0 + (alpha / gate) ** 2)
+                gain = np.linalg.solve(hm @ cov @ hm.T + r * np.eye(3), hm @ cov).T
+                dx = gain @ (a - h)
+                ikh = np.eye(6) - gain @ hm
+                cov = ikh @ cov @ ikh.T + r * (gain @ gain.T)
+                cov = 0.5 * (cov + cov.T)
+                state[:4] = exp_step(*state[:4], *dx[:3], 1.0)
+                state[4:7] += dx[3:]
+                used = True
+        out_q.append(state[:4].copy() if state[7] else np.array([1.0, 0, 0, 0]))
+        out_b.append(state[4:7].copy())
+        out_used.append(used)
+        out_tilt.append(np.sqrt([cov[0, 0], cov[1, 1]]))
+    return np.array(out_q), np.array(out_b), np.array(out_used), np.array(out_tilt)
+
+
+@pytest.mark.parametrize("gyro_bias", [(0.0, 0.0, 0.0), (0.02, -0.03, 0.01)])
+def test_compiled_loop_equals_the_matrix_form(gyro_bias) -> None:
+    """The written-out products of the compiled loop equal the plain matrix form to rounding, on a
+    noisy swing with accelerometer rejection (a 0.5 g push) and large gyro biases."""
+    rng = np.random.default_rng(11)
+    _, gyro, accel = _swing(1500, rng, gyro_bias=gyro_bias)
+    accel[700:720] *= 1.5  # rejected (alpha 0.5 g > 0.3 g)
+    accel[800:820] *= 1.1  # de-weighted, used
+    ekf = _ekf()
+    res = ekf.run(gyro, accel, DT)
+    ref = GravityAidedEKF(SIGMA_G / np.sqrt(1.0 / DT), SIGMA_A)
+    q, b, used, tilt = _matrix_form_loop(gyro, accel, DT, ref._state.copy(), ref._cov.copy(), ref._params)
+    assert (res.accel_used == used).all() and not used[705] and used[805]
+    # rounding only: heading is unobservable, so its last-bit differences random-walk (a few 1e-12
+    # after 1,500 samples); any wrong term of the products moves the estimate by orders more
+    np.testing.assert_allclose(res.quaternion, q, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(res.bias, b, rtol=0, atol=1e-11)
+    np.testing.assert_allclose(res.tilt_std, tilt, rtol=1e-9, atol=0)
