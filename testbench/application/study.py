@@ -14,7 +14,10 @@ output from that truth (:func:`~testbench.simulation.simulator.measure`) with th
 ``experiment seed + replica``, so replica 0 is exactly the data ``testbench run`` scores for that
 preset. The presets are used as shipped (an ``[imu]`` override of the experiment does not apply to
 the study), and ``--imu`` does not change them. The variants, claims and tables are
-:mod:`testbench.evaluation.readings_study` and :mod:`testbench.evaluation.readings_report`.
+:mod:`testbench.evaluation.readings_study` and :mod:`testbench.evaluation.readings_report`; the study
+runs through :func:`~testbench.evaluation.readings_shared.run_study_shared`, which computes each
+filter output the variants share once (the same result, bit for bit, as the definition
+:func:`~testbench.evaluation.readings_study.run_study`).
 """
 
 from __future__ import annotations
@@ -26,7 +29,8 @@ import numpy as np
 from testbench.application.config import ExperimentConfig, StudySettings
 from testbench.application.progress import ProgressCallback
 from testbench.core.interrupts import StopFlag
-from testbench.evaluation.readings_study import SeedData, StudyResult, run_study
+from testbench.evaluation.readings_shared import run_study_shared
+from testbench.evaluation.readings_study import SeedData, StudyResult
 from testbench.simulation.imu_presets import get_preset
 from testbench.simulation.model import Turntable
 from testbench.simulation.simulator import PhysicsTrace, measure, simulate_truth
@@ -97,4 +101,4 @@ def run_readings_study(
 ) -> StudyResult:
     """Data for every preset and replica, then every variant through the paper's claims."""
     data = build_study_data(settings, experiments, stop=stop, progress=progress, truth_of=truth_of)
-    return run_study(data)
+    return run_study_shared(data)

@@ -160,7 +160,8 @@ class SeedData:
     accel_bias_sigma: FloatArray = field(default_factory=lambda: np.zeros(3))  # m/s^2, datasheet
 
 
-def _scored(rec: Recording, warmup_s: float) -> NDArray[np.bool_]:
+def scored_mask(rec: Recording, warmup_s: float) -> NDArray[np.bool_]:
+    """The samples a variant scores after the warm-up (``from_start`` variants score all of them)."""
     return rec.time >= rec.time[0] + warmup_s
 
 
@@ -180,7 +181,8 @@ class _Runs:
     alpha_p99: float  # 99th percentile of eq. (10) alpha (g) over the run
 
 
-def _rwrls(v: Variant, seed: int) -> RandomWeightedRLSDenoiser:
+def rwrls_denoiser(v: Variant, seed: int) -> RandomWeightedRLSDenoiser:
+    """The RW-RLS of variant ``v`` with the weights of run seed ``seed`` (its ``rwrls`` stream)."""
     with warnings.catch_warnings():
         # the study runs settings known to diverge on purpose (its variant says so); its table shows
         # the flagged share instead of a warning per seed
@@ -188,15 +190,26 @@ def _rwrls(v: Variant, seed: int) -> RandomWeightedRLSDenoiser:
         return RandomWeightedRLSDenoiser(seed=rng_for(seed, "rwrls"), **{**v.rls, **v.rwrls})
 
 
+def cf_options(v: Variant) -> dict[str, Any]:
+    """Keywords of variant ``v``'s :class:`~filters.ComplementaryFilter`."""
+    start = {"initial_quaternion": IDENTITY} if v.from_start else {}
+    return {**start, **v.cf}
+
+
+def acf_options(v: Variant, data: SeedData) -> dict[str, Any]:
+    """Keywords (after the accelerometer sigma) of variant ``v``'s ACF on ``data``'s preset."""
+    start = {"initial_quaternion": IDENTITY} if v.from_start else {}
+    return {**start, **{k: (data.accel_bias_sigma if x == IMU_ACCEL_BIAS else x) for k, x in v.acf.items()}}
+
+
 def _run_variant(v: Variant, rec: Recording, data: SeedData, exp: str) -> _Runs:
     dt = rec.dt
     rls = RLSDenoiser(**v.rls).run(rec.gyro)
-    rw = _rwrls(v, data.seeds[exp])
+    rw = rwrls_denoiser(v, data.seeds[exp])
     rwrls = rw.run(rec.gyro)
     diverged = float(np.mean(rw.last_flags & int(Flag.DENOISER_DIVERGED) != 0))
-    start = {"initial_quaternion": IDENTITY} if v.from_start else {}
-    cf = ComplementaryFilter(**{**start, **v.cf}).run(rec.gyro, rec.accel, dt)
-    acf_kw = {**start, **{k: (data.accel_bias_sigma if x == IMU_ACCEL_BIAS else x) for k, x in v.acf.items()}}
+    cf = ComplementaryFilter(**cf_options(v)).run(rec.gyro, rec.accel, dt)
+    acf_kw = acf_options(v, data)
     acf = AdaptiveComplementaryFilter(data.accel_noise_std, **acf_kw).run(rwrls, rec.accel, dt)
     acf_raw = AdaptiveComplementaryFilter(data.accel_noise_std, **acf_kw).run(rec.gyro, rec.accel, dt)
     mc = np.asarray(acf_raw.motion_class)
@@ -255,7 +268,7 @@ def _evaluate_seed(v: Variant, data: SeedData, refs: Mapping[str, FloatArray] | 
         refs = reference_attitudes(data)
     for exp, rec in (("static", data.static), ("swing", data.swing)):
         runs = _run_variant(v, rec, data, exp)
-        mask = np.ones(len(rec), dtype=bool) if v.from_start else _scored(rec, data.warmup_s)
+        mask = np.ones(len(rec), dtype=bool) if v.from_start else scored_mask(rec, data.warmup_s)
         truth = rec.body_rate
         raw_e = gyro_rmse(rec.gyro, truth, mask)
         rls_e = gyro_rmse(runs.rls, truth, mask)
@@ -286,7 +299,7 @@ def _evaluate_seed(v: Variant, data: SeedData, refs: Mapping[str, FloatArray] | 
                 out[f"{name}.error_growth|static|none|-"] = float(np.mean(growth))
             for name, make in (
                 ("rls", lambda: RLSDenoiser(**v.rls)),
-                ("rwrls", lambda: _rwrls(v, data.seeds["static"])),
+                ("rwrls", lambda: rwrls_denoiser(v, data.seeds["static"])),
             ):
                 const = constant_rate_ratio(make, err, CONSTANT_RATE)
                 for i, ax in enumerate(AXES):
@@ -355,7 +368,10 @@ def run_study(
     variants: Sequence[Variant] = VARIANTS,
     progress: Callable[[int, int], None] | None = None,
 ) -> StudyResult:
-    """Evaluate every variant on every preset's seeds.
+    """Evaluate every variant on every preset's seeds: the study's definition, every filter from scratch.
+
+    :func:`testbench.evaluation.readings_shared.run_study_shared` gives the same result, bit for bit,
+    computing what the variants share once (``testbench run`` uses it).
 
     Parameters
     ----------
