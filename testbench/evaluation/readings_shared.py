@@ -226,11 +226,18 @@ class SeedRuns:
         return key, self._get(key, compute)
 
     def abs_mean_error(self, exp: str, key: Hashable, euler: FloatArray, ref: str, from_start: bool) -> Any:
-        """``|mean euler_error(euler, ref)|`` over the scored samples, per angle."""
+        """``|mean euler_error(euler, ref)|`` over the scored samples, per angle (roll and pitch).
+
+        Only the scored rows of roll and pitch are wrapped: the same elementwise values as the
+        definition's full (N, 3) error, and the mean over rows adds each column in the same order.
+        """
 
         def compute() -> Any:
             ref_euler = self.true_euler(exp) if ref == "truth" else self.refs[exp]
-            return np.abs(np.mean(euler_error(euler, ref_euler)[self.mask(exp, from_start)], axis=0))
+            mask = self.mask(exp, from_start)
+            n = len(ANGLES)
+            scored_ref = self._get(("scored_ref", exp, ref, from_start), lambda: ref_euler[mask, :n])
+            return np.abs(np.mean(euler_error(euler[mask, :n], scored_ref), axis=0))
 
         return self._get(("absmean", key, ref, from_start), compute)
 
