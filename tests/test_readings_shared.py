@@ -164,3 +164,17 @@ def test_shipped_study_on_short_simulated_runs_equals_the_definition() -> None:
     settings = StudySettings(2, suite.study.presets, suite.study.static, suite.study.swing)
     data = build_study_data(settings, {c.name: (c, load_model_for(c)) for c in suite.experiments})
     _assert_identical(run_study(data), run_study_shared(data))
+
+
+@pytest.mark.slow
+def test_shipped_study_at_full_length_equals_the_definition() -> None:
+    """``make reproduce``'s study as shipped (5 seeds x 2 presets, full duration): both paths agree."""
+    from testbench.application.config import load_suite
+    from testbench.application.study import build_study_data
+    from testbench.core.paths import experiments_dir
+    from testbench.simulation.simulator import load_model_for
+
+    suite = load_suite(experiments_dir() / "paper.toml")
+    assert suite.study is not None
+    data = build_study_data(suite.study, {c.name: (c, load_model_for(c)) for c in suite.experiments})
+    _assert_identical(run_study(data), run_study_shared(data))
