@@ -63,6 +63,20 @@ x-io Fusion (``imufusion`` 1.3.3, filter ``"fusion"``; read from Fusion's C sour
   ``gain`` with rejection disabled and heading held at 0 (it is the peer's behaviour; the default
   20 s warm-up excludes it from the scores). Fusion computes in single precision.
 
+Implementation (``implementation=``, default ``"compiled"``)
+---------------------------------------------------------------------------------------------------
+By default the ahrs peers run as a **compiled re-implementation** of ahrs 0.4.0's update methods
+(:mod:`testbench.evaluation.peer_kernels`, numba): the same batch loop, the same operations in the
+same order, the filter's constructor parameters read back from a real ahrs object (so every
+keyword ahrs accepts, and its validation, apply). tests/test_peer_kernels.py checks it against the
+ahrs objects: Mahony and Madgwick bit for bit (quaternion and bias, every sample), the EKF to
+<= 1e-12 (its 4x4 BLAS products and LAPACK inverse round differently). ``implementation="ahrs"``
+calls the ahrs objects one sample at a time as before (about 100x slower; for tests and
+``testbench bench``). A state the kernels do not model (a non-float Mahony ``b0``, an EKF ``P``
+that is not 4x4) falls back to the ahrs path (:attr:`PeerFilter.implementation` says which ran).
+For ``"fusion"`` both call imufusion; ``"compiled"`` converts a whole chunk's units at once and
+``"ahrs"`` keeps the per-sample adapter (same output, bit for bit).
+
 Outputs are :class:`testbench.core.results.EstimateTrack` with ``filter`` = ``"mahony"`` /
 ``"madgwick"`` / ``"ekf"`` / ``"fusion"``, ``gyro_source = "raw"``, ``kp`` and ``alpha`` zero,
 ``motion_class`` -1; ``bias`` is Mahony's integral-term gyro bias estimate after each sample (ahrs
@@ -90,6 +104,7 @@ from filters.conventions import (
 )
 from testbench.core.errors import TestbenchError
 from testbench.core.results import RAW, EstimateTrack
+from testbench.evaluation import peer_kernels
 
 FloatArray = NDArray[np.float64]
 
@@ -99,6 +114,10 @@ AHRS_PEERS: tuple[str, ...] = ("mahony", "madgwick", "ekf")
 FUSION = "fusion"
 #: Peer names (``EstimateTrack.filter`` values), in leaderboard order.
 PEERS: tuple[str, ...] = (*AHRS_PEERS, FUSION)
+#: ``implementation`` values of :class:`PeerFilter`: the compiled kernels (default) or ahrs' objects.
+COMPILED = "compiled"
+AHRS_OBJECTS = "ahrs"
+IMPLEMENTATIONS: tuple[str, ...] = (COMPILED, AHRS_OBJECTS)
 #: Fusion's settings (``imufusion.AhrsSettings`` keywords but ``sample_rate`` and ``convention``):
 #: x-io's values "appropriate for most applications" (Fusion README), magnetometer and angular-rate
 #: recovery off. ``params`` of :class:`PeerFilter` override them.
@@ -167,6 +186,17 @@ class _FusionStep:
         self.ahrs.update_no_magnetometer(np.degrees(gyro), accel / STANDARD_GRAVITY)
         return np.asarray(self.ahrs.get_quaternion(), dtype=np.float64)
 
+    def run_into(self, gyro: FloatArray, accel: FloatArray, q_out: FloatArray, first: int) -> None:
+        """``q_out[k]`` for ``k >= first``: the per-sample calls with the chunk's units converted at
+        once (elementwise, so the same values as :meth:`__call__`) and no per-call conversions."""
+        gyro_deg = np.degrees(gyro)
+        accel_g = accel / STANDARD_GRAVITY
+        update = self.ahrs.update_no_magnetometer
+        get_q = self.ahrs.get_quaternion
+        for k in range(first, gyro.shape[0]):
+            update(gyro_deg[k], accel_g[k])
+            q_out[k] = get_q()
+
 
 @dataclass(frozen=True)
 class FrameMap:
@@ -229,6 +259,15 @@ class PeerFilter:
         (:data:`FUSION_SETTINGS` keys).
     frames : FrameMap
         The convention mapping; anything but :data:`AHRS_FRAMES` is for tests of wrong adapters.
+    implementation : {"compiled", "ahrs"}
+        ``"compiled"`` (default): :mod:`testbench.evaluation.peer_kernels`, tested equal to ahrs (see
+        the module docstring); ``"ahrs"``: ahrs' own objects, one Python call per sample.
+
+    Attributes
+    ----------
+    implementation : str
+        The implementation that runs (``"ahrs"`` when a compiled run was asked for a state the
+        kernels do not model; known after the first chunk).
     """
 
     def __init__(
@@ -238,9 +277,14 @@ class PeerFilter:
         q0: ArrayLike | None = None,
         params: Mapping[str, Any] | None = None,
         frames: FrameMap = AHRS_FRAMES,
+        implementation: str = COMPILED,
     ) -> None:
         if peer not in PEERS:
             raise ValueError(f"unknown peer {peer!r} (known: {', '.join(PEERS)})")
+        if implementation not in IMPLEMENTATIONS:
+            known = ", ".join(IMPLEMENTATIONS)
+            raise ValueError(f"unknown implementation {implementation!r} (known: {known})")
+        self.implementation = implementation
         self.peer = peer
         self.frames = frames
         self.params = dict(params or {})
@@ -249,6 +293,7 @@ class PeerFilter:
         self._step: Any = None
         self._dt: float | None = None
         self._q_last: FloatArray | None = None  # peer frames
+        self._state: FloatArray | None = None  # compiled: Mahony's b (3,) or the EKF's P (4, 4)
 
     def _build(self, dt: float) -> None:
         self._dt = dt
@@ -266,6 +311,39 @@ class PeerFilter:
         else:
             self._filter = af.EKF(frequency=freq, frame=self.frames.ekf_frame, **self.params)
             self._step = self._filter.update
+        if self.implementation == COMPILED:
+            self._state = self._compiled_state()
+            if self._state is None:
+                self.implementation = AHRS_OBJECTS
+
+    def _compiled_state(self) -> FloatArray | None:
+        """The kernel's mutable state, from the ahrs object (None: not modelled, use the object)."""
+        f = self._filter
+        if self.peer == "mahony":
+            b = np.asarray(f.b)
+            return b.copy() if b.dtype == np.float64 and b.shape == (3,) else None
+        if self.peer == "madgwick":
+            return np.zeros(0)
+        p = np.asarray(f.P)
+        ok = p.dtype == np.float64 and p.shape == (4, 4) and f.mag is None
+        return np.ascontiguousarray(p, dtype=np.float64).copy() if ok else None
+
+    def _run_compiled(self, g: FloatArray, a: FloatArray, q: FloatArray, b: FloatArray, first: int) -> None:
+        """``q[k]`` (and Mahony's ``b[k]``) for ``k >= first`` with the compiled kernels; the
+        parameters are the ahrs object's own attributes (what its update method reads)."""
+        f = self._filter
+        prev = q[0] if first else self._q_last
+        two = peer_kernels.POW_TWO
+        if self.peer == "mahony":
+            peer_kernels.mahony_imu(
+                prev, g, a, self._state, float(f.k_P), float(f.k_I), float(f.Dt), two, q, b, first
+            )
+        elif self.peer == "madgwick":
+            peer_kernels.madgwick_imu(prev, g, a, float(f.gain), float(f.Dt), two, q, first)
+        else:
+            a_ref = np.asarray(f.a_ref, dtype=np.float64)
+            noise = (float(f.g_noise), float(f.noises[1]))  # var_gyr, var_acc (R = var_acc I_3)
+            peer_kernels.ekf_imu(prev, g, a, self._state, *noise, a_ref, float(f.Dt), two, q, first)
 
     def run(self, gyro: ArrayLike, accel: ArrayLike, dt: float) -> EstimateTrack:
         """Estimate the next chunk: an :class:`EstimateTrack` in our conventions (``kp``, ``alpha``
@@ -310,14 +388,19 @@ class PeerFilter:
             if self.peer == FUSION:
                 self._step.start(q0_p)
             if track_bias:
-                b_p[0] = self._filter.b
+                b_p[0] = self._filter.b if self._state is None else self._state
             first = 1
-        prev = q_p[0] if first else self._q_last
-        for k in range(first, n):  # ahrs' own _compute_all loop (same calls, same order)
-            q_p[k] = self._step(prev, g_p[k], a_p[k])
-            prev = q_p[k]
-            if track_bias:
-                b_p[k] = self._filter.b
+        if self.peer == FUSION and self.implementation == COMPILED:
+            self._step.run_into(g_p, a_p, q_p, first)
+        elif self.implementation == COMPILED:
+            self._run_compiled(g_p, a_p, q_p, b_p, first)
+        else:
+            prev = q_p[0] if first else self._q_last
+            for k in range(first, n):  # ahrs' own _compute_all loop (same calls, same order)
+                q_p[k] = self._step(prev, g_p[k], a_p[k])
+                prev = q_p[k]
+                if track_bias:
+                    b_p[k] = self._filter.b
         self._q_last = q_p[n - 1].copy()
         # back to ours: C_b^n = nav^T C' body
         if frames.peer_quaternion_is_nav_to_body:
@@ -335,6 +418,7 @@ def run_ahrs(
     q0: ArrayLike | None = None,
     params: Mapping[str, Any] | None = None,
     frames: FrameMap = AHRS_FRAMES,
+    implementation: str = COMPILED,
 ) -> tuple[FloatArray, FloatArray]:
     """The one adapter: run ``peer`` on our data and return our ``q_b^n`` and its bias track.
 
@@ -345,7 +429,7 @@ def run_ahrs(
         Body rate (rad/s) and specific force (m/s^2) in our body frame.
     dt : float
         Sample interval (s); ahrs gets ``frequency = 1 / dt``.
-    q0, params, frames
+    q0, params, frames, implementation
         See :class:`PeerFilter`.
 
     Returns
@@ -355,7 +439,9 @@ def run_ahrs(
     bias : (N, 3) ndarray
         Gyro bias estimate in our body frame (Mahony only; zeros otherwise).
     """
-    return PeerFilter(peer, q0=q0, params=params, frames=frames).run_arrays(gyro, accel, dt)
+    return PeerFilter(peer, q0=q0, params=params, frames=frames, implementation=implementation).run_arrays(
+        gyro, accel, dt
+    )
 
 
 def run_peer(
@@ -367,13 +453,14 @@ def run_peer(
     q0: ArrayLike | None = None,
     params: Mapping[str, Any] | None = None,
     name: str | None = None,
+    implementation: str = COMPILED,
 ) -> EstimateTrack:
     """Run one peer on our ``(gyro, accel, dt)`` and return its :class:`EstimateTrack`.
 
     ``name`` defaults to ``peer`` (``mahony``, ``madgwick``, ``ekf``, ``fusion``); see
     :func:`run_ahrs` for the other parameters.
     """
-    track = PeerFilter(peer, q0=q0, params=params).run(gyro, accel, dt)
+    track = PeerFilter(peer, q0=q0, params=params, implementation=implementation).run(gyro, accel, dt)
     track.name = name or peer
     return track
 
@@ -400,12 +487,14 @@ def peer_speed(
     peers: Sequence[str] = PEERS,
     n_samples: int = 4000,
     repeats: int = 3,
+    implementation: str = COMPILED,
 ) -> dict[str, float]:
     """Samples per second of each peer through :func:`run_peer` (best of ``repeats`` runs).
 
     Without data, a noise-free 20 deg / 5 deg/s swing about body y of ``n_samples`` samples at
     ``dt`` is used (every peer on the same data). For a leaderboard; the figure includes the
-    adapter's frame conversion (negligible next to ahrs' per-sample Python loop).
+    adapter's frame conversion and, for ``implementation="compiled"``, the ahrs constructor that
+    supplies the parameters (the first call also compiles or loads the numba kernels).
     """
     if gyro is None or accel is None:
         gyro, accel = _swing_data(n_samples, dt)
@@ -415,7 +504,7 @@ def peer_speed(
         best = float("inf")
         for _ in range(max(1, repeats)):
             t0 = time.perf_counter()
-            run_peer(p, g, a, dt)
+            run_peer(p, g, a, dt, implementation=implementation)
             best = min(best, time.perf_counter() - t0)
         out[p] = g.shape[0] / best
     return out
@@ -441,11 +530,15 @@ def _swing_data(n: int, dt: float) -> tuple[FloatArray, FloatArray]:
 
 __all__ = [
     "AHRS_FRAMES",
+    "AHRS_OBJECTS",
     "AHRS_PEERS",
+    "COMPILED",
     "FUSION",
     "FUSION_SETTINGS",
+    "IMPLEMENTATIONS",
     "PEERS",
     "FrameMap",
+    "PeerFilter",
     "PeersUnavailable",
     "initial_quaternion",
     "peer_speed",
