@@ -92,12 +92,14 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.spatial.transform import Rotation
 
 from filters.conventions import (
     STANDARD_GRAVITY,
     canonical,
     dcm_to_quat,
     euler_to_quat,
+    from_rotation,
     quat_conjugate,
     quat_to_dcm,
     tilt_from_accel,
@@ -193,9 +195,13 @@ class _FusionStep:
         accel_g = accel / STANDARD_GRAVITY
         update = self.ahrs.update_no_magnetometer
         get_q = self.ahrs.get_quaternion
-        for k in range(first, gyro.shape[0]):
-            update(gyro_deg[k], accel_g[k])
-            q_out[k] = get_q()
+        out: list[Any] = []
+        keep = out.append
+        for g_k, a_k in zip(list(gyro_deg[first:]), list(accel_g[first:]), strict=True):
+            update(g_k, a_k)
+            keep(get_q())  # float32 (4,): widened exactly, as np.asarray(..., dtype=np.float64)
+        if out:
+            q_out[first:] = out
 
 
 @dataclass(frozen=True)
@@ -215,6 +221,8 @@ class FrameMap:
     ekf_frame: str = "NED"
     peer_quaternion_is_nav_to_body: bool = False
 
+
+_EYE3 = np.eye(3)
 
 #: The mapping found for ahrs 0.4.0 (see the module docstring): identity, EKF ``frame='NED'``.
 AHRS_FRAMES = FrameMap()
@@ -405,8 +413,14 @@ class PeerFilter:
         # back to ours: C_b^n = nav^T C' body
         if frames.peer_quaternion_is_nav_to_body:
             q_p = quat_conjugate(q_p)
-        c = np.einsum("ji,njk,kl->nil", tn, quat_to_dcm(q_p), tb)
-        return canonical(dcm_to_quat(c)), b_p @ tb  # bias: body' -> body, v = body^T v'
+        c = quat_to_dcm(q_p)
+        if np.array_equal(tn, _EYE3) and np.array_equal(tb, _EYE3):
+            # identity frames: the einsum below would return c itself, and c (from unit quaternions)
+            # passes dcm_to_quat's determinant and orthogonality checks: skip both (same bytes)
+            q_ours = from_rotation(Rotation.from_matrix(c, assume_valid=True))
+        else:
+            q_ours = dcm_to_quat(np.einsum("ji,njk,kl->nil", tn, c, tb))
+        return canonical(q_ours), b_p @ tb  # bias: body' -> body, v = body^T v'
 
 
 def run_ahrs(
