@@ -44,6 +44,39 @@ def _ahrs_rate(gyro: np.ndarray, accel: np.ndarray, n: int) -> float | None:
     return n / best_of(lambda: Mahony(gyr=g, acc=a, frequency=20.0), 1)
 
 
+def _peer_rows(gyro: np.ndarray, accel: np.ndarray, dt: float, repeats: int) -> list[dict[str, Any]]:
+    """Each peer through :func:`testbench.evaluation.peers.peer_speed`, ahrs' objects (one call per
+    sample, one run) and the compiled kernels (best of ``repeats`` after a warm-up), same data."""
+    from testbench.evaluation.peers import PEERS, PeersUnavailable, peer_speed, run_peer
+
+    try:
+        for p in PEERS:  # load the numba kernels / build imufusion before timing
+            run_peer(p, gyro[:10], accel[:10], dt)
+    except PeersUnavailable:  # the 'peers' extra is optional
+        return []
+    slow = peer_speed(gyro, accel, dt, repeats=1, implementation="ahrs")
+    fast = peer_speed(gyro, accel, dt, repeats=repeats, implementation="compiled")
+    rows = []
+    for p in PEERS:
+        for impl, rate in (("ahrs", slow[p]), ("compiled", fast[p])):
+            label = f"{p} {impl}" + ("" if impl == "ahrs" else f" (x{fast[p] / slow[p]:.0f})")
+            rows.append(
+                {
+                    "name": label,
+                    "kind": "peer",
+                    "samples_per_s": rate,
+                    "target": None,
+                    "meets_target": None,
+                    "ahrs_ratio": None,
+                    "ahrs_ratio_target": None,
+                    "n_samples": int(gyro.shape[0]),
+                    "implementation": impl,
+                    "speedup": rate / slow[p],
+                }
+            )
+    return rows
+
+
 def estimator_benchmarks(
     n_samples: int = 1_000_000, *, repeats: int = 3, update_calls: int = 100_000, ahrs_samples: int = 20_000
 ) -> list[dict[str, Any]]:
@@ -56,13 +89,17 @@ def estimator_benchmarks(
     - ``ahrs <version> Mahony (batch)``: ``ahrs.filters.Mahony(gyr, acc, frequency=20)`` on the first
       ``ahrs_samples`` samples (it runs ~2e4 samples/s); ``ahrs_ratio`` of a batch row is its rate
       divided by this one. ahrs uses its own gains: the cost per sample does not depend on them.
+    - ``<peer> ahrs`` / ``<peer> compiled (xN)`` (kind ``"peer"``): each peer of
+      :mod:`testbench.evaluation.peers` on the first ``ahrs_samples`` samples through the whole
+      adapter, with ahrs' objects (``implementation="ahrs"``) and with the compiled kernels (the
+      default); ``speedup`` (the ``xN``) is compiled / ahrs objects. Omitted without the peers extra.
 
     Returns
     -------
     list of dict
         Keys ``name``, ``kind`` (``"batch"``, ``"update"`` or ``"reference"``), ``samples_per_s``,
         ``target``, ``meets_target``, ``ahrs_ratio`` (batch only; None without ahrs),
-        ``ahrs_ratio_target``, ``n_samples``.
+        ``ahrs_ratio_target``, ``n_samples`` (peer rows also ``implementation`` and ``speedup``).
     """
     import filters
 
@@ -145,6 +182,7 @@ def estimator_benchmarks(
                 "n_samples": int(n_ahrs),
             }
         )
+    rows += _peer_rows(gyro[:n_ahrs], accel[:n_ahrs], dt, repeats)
     return rows
 
 
