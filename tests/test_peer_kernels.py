@@ -2,15 +2,14 @@
 ahrs 0.4.0's own objects (``implementation="ahrs"``, one Python call per sample) and against ahrs'
 batch mode (``Mahony(gyr=, acc=, q0=).Q``, an independent loop).
 
-Equality level (what the assertions below hold):
-
-- **Mahony and Madgwick: bit for bit** -- every quaternion and every bias sample
-  (``np.array_equal``), on recorded paper-IMU data, random rotations and rates, zero-gyro and
-  zero-accelerometer samples, chunked feeding and non-default parameters. (This pins NumPy's
-  OpenBLAS ``ddot`` / ``dgemv`` summation order and libm's ``pow``, see peer_kernels' docstring.)
-- **EKF: max abs quaternion difference <= 1e-12 on every sample** (its 4x4 BLAS products and the
-  LAPACK inverse round differently; measured about 3e-16); bias zero in both.
-- **Fusion** (imufusion in both): the chunk-converted loop equals the per-sample adapter bit for bit.
+Equality level (what the assertions below hold): **bit for bit** -- every quaternion and every
+bias sample (``np.array_equal``) of Mahony, Madgwick and the EKF, on recorded paper-IMU data,
+random rotations and rates, zero-gyro and zero-accelerometer samples, chunked feeding and
+non-default parameters; the EKF's covariance too. This pins NumPy's OpenBLAS summation orders
+(``ddot``, ``dgemv``, ``dgemm``, ``dgesv``) and libm's ``pow`` (see peer_kernels' docstring): on a
+BLAS build that sums differently the bit-for-bit assertions would fail while the kernels stay
+within rounding (``EKF_FLOOR``). Fusion (imufusion in both): the chunk-converted loop equals the
+per-sample adapter bit for bit.
 """
 
 from __future__ import annotations
@@ -31,7 +30,7 @@ from testbench.evaluation.peers import AHRS_PEERS, PEERS, FrameMap, PeerFilter, 
 from testbench.simulation.simulator import measure, simulate_truth  # noqa: E402
 
 DT = 0.05
-EKF_TOL = 1e-12
+EKF_FLOOR = 1e-12  # rounding-level agreement, asserted as well (it holds whatever the BLAS)
 G = cv.STANDARD_GRAVITY
 
 
@@ -76,12 +75,11 @@ def data(name: str) -> tuple[np.ndarray, np.ndarray]:
 def assert_same(peer: str, got: tuple[np.ndarray, np.ndarray], ref: tuple[np.ndarray, np.ndarray]) -> None:
     (q, b), (q_ref, b_ref) = got, ref
     assert q.shape == q_ref.shape and b.shape == b_ref.shape
-    if peer == "ekf":
-        assert np.abs(q - q_ref).max() <= EKF_TOL
-        assert not b.any() and not b_ref.any()
-    else:  # bit for bit
-        assert np.array_equal(q, q_ref), np.abs(q - q_ref).max()
-        assert np.array_equal(b, b_ref), np.abs(b - b_ref).max()
+    assert np.abs(q - q_ref).max() <= EKF_FLOOR
+    assert np.array_equal(q, q_ref), (peer, np.abs(q - q_ref).max())  # bit for bit
+    assert np.array_equal(b, b_ref), (peer, np.abs(b - b_ref).max())
+    if peer != "mahony":
+        assert not b.any()
 
 
 @pytest.mark.parametrize("name", DATA)
@@ -117,11 +115,24 @@ def test_kernels_equal_ahrs_batch_mode(peer: str) -> None:
         ref = ahrs.filters.EKF(gyr=gyro, acc=accel, frequency=1 / DT, q0=q0)
         p = np.identity(4)
         peer_kernels.ekf_imu(q[0], gyro, accel, p, 0.3**2, 0.5**2, np.array([0.0, 0.0, 1.0]), DT, two, q, 1)
-        np.testing.assert_allclose(p, ref.P, rtol=0, atol=1e-12)
-    if peer == "ekf":
-        assert np.abs(q - ref.Q).max() <= EKF_TOL
-    else:
-        assert np.array_equal(q, ref.Q)
+        assert np.array_equal(p, ref.P)
+    assert np.array_equal(q, ref.Q)
+
+
+def test_inv3_is_numpys_inv() -> None:
+    """The EKF's 3x3 inverse against ``np.linalg.inv``, bit for bit, on random matrices that take
+    every pivoting path of the LU (not only the near-diagonal S of the EKF)."""
+    rng = np.random.default_rng(7)
+    lu, piv, out = np.empty((3, 3)), np.zeros(3, dtype=np.int64), np.empty((3, 3))
+    pivots = set()
+    for _ in range(3000):
+        s = rng.standard_normal((3, 3)) * rng.uniform(0.01, 100.0)
+        peer_kernels.inv3(s, lu, piv, out)
+        pivots.add(tuple(piv))
+        assert np.array_equal(out, np.linalg.inv(s))
+    assert len(pivots) == 6  # all row orders
+    with pytest.raises(ValueError, match="Singular"):
+        peer_kernels.inv3(np.ones((3, 3)), lu, piv, out)
 
 
 def test_zero_gyro_trap_and_zero_accel_are_ahrs() -> None:
@@ -149,8 +160,8 @@ def test_comparison_detects_a_one_ulp_change() -> None:
         run_ahrs("madgwick", gyro, accel, DT, params={"gain": 0.033 + 1e-17})[0], ref_m[0]
     )
     ref_e = run_ahrs("ekf", gyro, accel, DT, implementation="ahrs")
-    off_e = run_ahrs("ekf", gyro, accel, DT, params={"noises": [0.3**2, 0.5**2 * (1 + 1e-6), 0.8**2]})
-    assert np.abs(off_e[0] - ref_e[0]).max() > 100 * EKF_TOL
+    off_e = run_ahrs("ekf", gyro, accel, DT, params={"noises": [0.3**2, 0.5**2 + 1e-16, 0.8**2]})  # 2 ulp
+    assert not np.array_equal(off_e[0], ref_e[0])
 
 
 @pytest.mark.parametrize("peer", PEERS)

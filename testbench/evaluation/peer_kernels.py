@@ -23,9 +23,13 @@ ahrs/common/quaternion.py), keeping its operation order and its quirks:
   component (found by exhaustive comparison against NumPy on this OpenBLAS; tests/test_peer_kernels.py
   checks the result bit for bit).
 
-Mahony and Madgwick therefore reproduce ahrs bit for bit. The EKF's 4x4 matrix products (OpenBLAS
-``dgemm``/``dsyrk``) and the LAPACK ``inv`` of ``S`` sum in an order not reproduced here: the EKF
-kernel agrees with ahrs to rounding (tested: max abs quaternion difference <= 1e-12 on every sample).
+- The EKF's small matrix products are OpenBLAS ``dgemm``: a sequential fma over the inner index
+  (:func:`_matmul`); its matrix-vector products are ``dgemv`` (orders in :func:`ekf_imu`) and its
+  ``np.linalg.inv(S)`` is LAPACK ``dgesv`` as OpenBLAS implements it (:func:`inv3`).
+
+All three therefore reproduce ahrs bit for bit on this NumPy / OpenBLAS build (numpy's
+scipy-openblas 0.3.x, Haswell kernels; tests/test_peer_kernels.py asserts it and, as a floor that
+holds whatever the BLAS, a max abs difference <= 1e-12).
 """
 
 from __future__ import annotations
@@ -106,8 +110,13 @@ def mahony_imu(q_prev, gyr, acc, b, k_p, k_i, dt, two, q_out, b_out, start):  # 
             w, x, y, z = w + d0 * dt, x + d1 * dt, y + d2 * dt, z + d3 * dt
             nq = _norm4(w, x, y, z)
             p0, p1, p2, p3 = w / nq, x / nq, y / nq, z / nq
-        q_out[k, 0], q_out[k, 1], q_out[k, 2], q_out[k, 3] = p0, p1, p2, p3
-        b_out[k, 0], b_out[k, 1], b_out[k, 2] = b[0], b[1], b[2]
+        q_out[k, 0] = p0
+        q_out[k, 1] = p1
+        q_out[k, 2] = p2
+        q_out[k, 3] = p3
+        b_out[k, 0] = b[0]
+        b_out[k, 1] = b[1]
+        b_out[k, 2] = b[2]
 
 
 @njit(cache=True)
@@ -155,7 +164,99 @@ def madgwick_imu(q_prev, gyr, acc, gain, dt, two, q_out, start):  # type: ignore
             w, x, y, z = w / nq, x / nq, y / nq, z / nq
             nq = _norm4(w, x, y, z)
             p0, p1, p2, p3 = w / nq, x / nq, y / nq, z / nq
-        q_out[k, 0], q_out[k, 1], q_out[k, 2], q_out[k, 3] = p0, p1, p2, p3
+        q_out[k, 0] = p0
+        q_out[k, 1] = p1
+        q_out[k, 2] = p2
+        q_out[k, 3] = p3
+
+
+@njit(cache=True)
+def _matmul(a, b, out):  # type: ignore[no-untyped-def]
+    """``out = a @ b`` as OpenBLAS ``dgemm`` sums these small products: a sequential fma over ``k``."""
+    for i in range(a.shape[0]):
+        for j in range(b.shape[1]):
+            acc = a[i, 0] * b[0, j]
+            for m in range(1, a.shape[1]):
+                acc = _fma(a[i, m], b[m, j], acc)
+            out[i, j] = acc
+
+
+@njit(cache=True)
+def _matmul_bt(a, b, out):  # type: ignore[no-untyped-def]
+    """``out = a @ b.T`` (same order as :func:`_matmul`)."""
+    for i in range(a.shape[0]):
+        for j in range(b.shape[0]):
+            acc = a[i, 0] * b[j, 0]
+            for m in range(1, a.shape[1]):
+                acc = _fma(a[i, m], b[j, m], acc)
+            out[i, j] = acc
+
+
+@njit(cache=True)
+def inv3(s, lu, piv, out):  # type: ignore[no-untyped-def]
+    """``out = np.linalg.inv(s)`` for a 3x3 ``s``, as NumPy's OpenBLAS computes it: ``dgesv(s, I)``,
+    i.e. ``dgetf2`` (left-looking LU with partial pivoting, the column scaled by the pivot's
+    reciprocal; ``ddot`` / ``dgemv`` as sequential fma) and ``dgetrs`` (the row swaps, then the
+    unit-lower and upper ``dtrsm`` kernels: two rows solved together and the third after a
+    ``dgemm`` update, the diagonal applied as its reciprocal). ``lu`` (3, 3) and ``piv`` (3,) int
+    are scratch. (Operation order read from OpenBLAS' getf2/getrs/trsm kernels and confirmed bit for
+    bit against NumPy by tests/test_peer_kernels.py, pivoting included.) A zero pivot raises
+    ``ValueError("Singular matrix")`` (NumPy: ``LinAlgError``)."""
+    for i in range(3):
+        for j in range(3):
+            lu[i, j] = s[i, j]
+    for j in range(3):
+        for i in range(j):  # the earlier row swaps, on column j
+            pi = piv[i]
+            if pi != i:
+                lu[i, j], lu[pi, j] = lu[pi, j], lu[i, j]
+        for i in range(1, j):  # unit-lower trsv on column j (ddot: sequential fma from 0)
+            acc = 0.0
+            for m in range(i):
+                acc = _fma(lu[i, m], lu[m, j], acc)
+            lu[i, j] = lu[i, j] - acc
+        if j > 0:  # dgemv: lu[j:, j] -= lu[j:, :j] @ lu[:j, j]
+            for i in range(j, 3):
+                acc = 0.0
+                for m in range(j):
+                    acc = _fma(lu[i, m], lu[m, j], acc)
+                lu[i, j] = lu[i, j] - acc
+        jp = j
+        for i in range(j + 1, 3):  # idamax: the first largest magnitude
+            if abs(lu[i, j]) > abs(lu[jp, j]):
+                jp = i
+        piv[j] = jp
+        if lu[jp, j] == 0.0:
+            raise ValueError("Singular matrix")
+        r = 1.0 / lu[jp, j]
+        if jp != j:
+            for m in range(j + 1):
+                lu[j, m], lu[jp, m] = lu[jp, m], lu[j, m]
+        for i in range(j + 1, 3):
+            lu[i, j] = lu[i, j] * r
+    r0, r1, r2 = 1.0 / lu[0, 0], 1.0 / lu[1, 1], 1.0 / lu[2, 2]
+    for col in range(3):
+        c0 = 1.0 if col == 0 else 0.0
+        c1 = 1.0 if col == 1 else 0.0
+        c2 = 1.0 if col == 2 else 0.0
+        if piv[0] == 1:  # dlaswp on the identity
+            c0, c1 = c1, c0
+        elif piv[0] == 2:
+            c0, c2 = c2, c0
+        if piv[1] == 2:
+            c1, c2 = c2, c1
+        # unit lower: rows 0-1 solved together, row 2 after a dgemm update
+        c1 = _fma(-c0, lu[1, 0], c1)
+        c2 = c2 - _fma(lu[2, 1], c1, lu[2, 0] * c0)
+        # upper, from the bottom: row 2, a dgemm update of rows 0-1, then rows 1 and 0
+        x2 = c2 * r2
+        c0 = c0 - lu[0, 2] * x2
+        c1 = c1 - lu[1, 2] * x2
+        x1 = c1 * r1
+        c0 = _fma(-x1, lu[0, 1], c0)
+        out[0, col] = c0 * r0
+        out[1, col] = x1
+        out[2, col] = x2
 
 
 @njit(cache=True)
@@ -163,66 +264,83 @@ def ekf_imu(q_prev, gyr, acc, p_cov, g_noise, a_noise, a_ref, dt, two, q_out, st
     """ahrs 0.4.0 ``EKF.update`` without magnetometer for ``k = start .. n-1``; ``p_cov`` (4, 4) in place.
 
     ``a_ref`` is the EKF's gravity reference (``(0, 0, 1)`` for ``frame='NED'``); ``g_noise`` and
-    ``a_noise`` its ``var_gyr`` and ``var_acc`` (``R = a_noise I_3``).
+    ``a_noise`` its ``var_gyr`` and ``var_acc`` (``R = a_noise I_3``). Every matrix product is in
+    ahrs' association order with OpenBLAS' summation order (:func:`_matmul`; ``A @ x`` of a
+    C-ordered 4x4 is ``(p0 + p2) + (p1 + p3)``, of a 4x3 ``fma(a2, x2, fma(a0, x0, a1 x1))``, of a
+    transposed 3x3 ``fma(a0, x0, a1 x1) + a2 x2``) and ``inv`` is :func:`inv3`. Arrays are written
+    element by element (no slice or tuple targets: numba compiles those several times slower).
     """
     q = q_prev.copy()
     f_mat = np.empty((4, 4))
     w_mat = np.empty((4, 3))
+    gw = np.empty((4, 3))
+    fp = np.empty((4, 4))
     p_t = np.empty((4, 4))
-    tmp = np.empty((4, 4))
     h_mat = np.empty((3, 4))
-    ph = np.empty((4, 3))
+    hp = np.empty((3, 4))
     s = np.empty((3, 3))
+    lu = np.empty((3, 3))
+    piv = np.zeros(3, dtype=np.int64)
     s_inv = np.empty((3, 3))
+    ph = np.empty((4, 3))
     k_gain = np.empty((4, 3))
+    kh = np.empty((4, 4))
     q_t = np.empty(4)
-    y = np.empty(3)
-    v = np.empty(3)
+    r0, r1, r2 = a_ref[0], a_ref[1], a_ref[2]
     for k in range(start, gyr.shape[0]):
         a0, a1, a2 = acc[k, 0], acc[k, 1], acc[k, 2]
         a_norm = _norm3(a0, a1, a2)
         if a_norm == 0.0:  # ahrs: return q (P unchanged)
-            q_out[k, :] = q
+            for i in range(4):
+                q_out[k, i] = q[i]
             continue
         z0, z1, z2 = a0 / a_norm, a1 / a_norm, a2 / a_norm
-        g0, g1, g2 = gyr[k, 0], gyr[k, 1], gyr[k, 2]
-        # ----- prediction: q_t = (I + dt/2 Omega(g)) q ; F = I + Omega(dt/2 g)
         h = 0.5 * dt
-        x0, x1, x2 = h * g0, h * g1, h * g2
-        f_mat[0, 0], f_mat[0, 1], f_mat[0, 2], f_mat[0, 3] = 1.0, -x0, -x1, -x2
-        f_mat[1, 0], f_mat[1, 1], f_mat[1, 2], f_mat[1, 3] = x0, 1.0, x2, -x1
-        f_mat[2, 0], f_mat[2, 1], f_mat[2, 2], f_mat[2, 3] = x1, -x2, 1.0, x0
-        f_mat[3, 0], f_mat[3, 1], f_mat[3, 2], f_mat[3, 3] = x2, x1, -x0, 1.0
+        x0, x1, x2 = h * gyr[k, 0], h * gyr[k, 1], h * gyr[k, 2]
+        # ----- prediction: q_t = (I + dt/2 Omega(g)) @ q ; F = I + Omega(dt/2 g) (the same matrix)
+        f_mat[0, 0] = 1.0
+        f_mat[0, 1] = -x0
+        f_mat[0, 2] = -x1
+        f_mat[0, 3] = -x2
+        f_mat[1, 0] = x0
+        f_mat[1, 1] = 1.0
+        f_mat[1, 2] = x2
+        f_mat[1, 3] = -x1
+        f_mat[2, 0] = x1
+        f_mat[2, 1] = -x2
+        f_mat[2, 2] = 1.0
+        f_mat[2, 3] = x0
+        f_mat[3, 0] = x2
+        f_mat[3, 1] = x1
+        f_mat[3, 2] = -x0
+        f_mat[3, 3] = 1.0
         for i in range(4):
-            acc_i = 0.0
-            for j in range(4):
-                acc_i += f_mat[i, j] * q[j]
-            q_t[i] = acc_i
-        # W = dt/2 [[-q_v^T], [q_w I + [q_v]x]] ; Q_t = g_noise W W^T
-        w_mat[0, 0], w_mat[0, 1], w_mat[0, 2] = -q[1], -q[2], -q[3]
-        w_mat[1, 0], w_mat[1, 1], w_mat[1, 2] = q[0], -q[3], q[2]
-        w_mat[2, 0], w_mat[2, 1], w_mat[2, 2] = q[3], q[0], -q[1]
-        w_mat[3, 0], w_mat[3, 1], w_mat[3, 2] = -q[2], q[1], q[0]
+            q_t[i] = (f_mat[i, 0] * q[0] + f_mat[i, 2] * q[2]) + (f_mat[i, 1] * q[1] + f_mat[i, 3] * q[3])
+        # W = dt/2 [[-q_v^T], [q_w I + [q_v]x]] ; Q_t = (g_noise * W) @ W.T
+        w_mat[0, 0] = -q[1]
+        w_mat[0, 1] = -q[2]
+        w_mat[0, 2] = -q[3]
+        w_mat[1, 0] = q[0]
+        w_mat[1, 1] = -q[3]
+        w_mat[1, 2] = q[2]
+        w_mat[2, 0] = q[3]
+        w_mat[2, 1] = q[0]
+        w_mat[2, 2] = -q[1]
+        w_mat[3, 0] = -q[2]
+        w_mat[3, 1] = q[1]
+        w_mat[3, 2] = q[0]
         for i in range(4):
             for j in range(3):
                 w_mat[i, j] = h * w_mat[i, j]
-        # P_t = F P F^T + Q_t
+                gw[i, j] = g_noise * w_mat[i, j]
+        # P_t = (F @ P) @ F.T + Q_t
+        _matmul(f_mat, p_cov, fp)
+        _matmul_bt(fp, f_mat, p_t)
+        _matmul_bt(gw, w_mat, kh)  # Q_t (kh is scratch here)
         for i in range(4):
             for j in range(4):
-                acc_ij = 0.0
-                for m in range(4):
-                    acc_ij += f_mat[i, m] * p_cov[m, j]
-                tmp[i, j] = acc_ij
-        for i in range(4):
-            for j in range(4):
-                acc_ij = 0.0
-                for m in range(4):
-                    acc_ij += tmp[i, m] * f_mat[j, m]
-                ww = 0.0
-                for m in range(3):
-                    ww += (g_noise * w_mat[i, m]) * w_mat[j, m]  # (g_noise * W) @ W.T
-                p_t[i, j] = acc_ij + ww
-        # ----- correction: y = h(q_t) = C(q_t / |q_t|)^T a_ref
+                p_t[i, j] = p_t[i, j] + kh[i, j]
+        # ----- correction: y = h(q_t) = C(q_t / |q_t|).T @ a_ref
         nq = _norm4(q_t[0], q_t[1], q_t[2], q_t[3])
         w, x, yq, zq = q_t[0] / nq, q_t[1] / nq, q_t[2] / nq, q_t[3] / nq
         c00 = 1.0 - 2.0 * (math.pow(yq, two) + math.pow(zq, two))
@@ -234,12 +352,11 @@ def ekf_imu(q_prev, gyr, acc, p_cov, g_noise, a_noise, a_ref, dt, two, q_out, st
         c20 = 2.0 * (x * zq - w * yq)
         c21 = 2.0 * (w * x + yq * zq)
         c22 = 1.0 - 2.0 * (math.pow(x, two) + math.pow(yq, two))
-        r0, r1, r2 = a_ref[0], a_ref[1], a_ref[2]
-        y[0] = c00 * r0 + c10 * r1 + c20 * r2
-        y[1] = c01 * r0 + c11 * r1 + c21 * r2
-        y[2] = c02 * r0 + c12 * r1 + c22 * r2
-        v[0], v[1], v[2] = z0 - y[0], z1 - y[1], z2 - y[2]
-        # H = dhdq(q_t) (unnormalised q_t), 'normal' mode without magnetometer
+        y0 = _fma(c00, r0, c10 * r1) + c20 * r2
+        y1 = _fma(c01, r0, c11 * r1) + c21 * r2
+        y2 = _fma(c02, r0, c12 * r1) + c22 * r2
+        v0, v1, v2 = z0 - y0, z1 - y1, z2 - y2
+        # H = dhdq(q_t) (the unnormalised q_t), 'normal' mode, no magnetometer
         qw, qx, qy, qz = q_t[0], q_t[1], q_t[2], q_t[3]
         h_mat[0, 0] = 2.0 * (r0 * qw + r1 * qz - r2 * qy)
         h_mat[0, 1] = 2.0 * (r0 * qx + r1 * qy + r2 * qz)
@@ -253,60 +370,29 @@ def ekf_imu(q_prev, gyr, acc, p_cov, g_noise, a_noise, a_ref, dt, two, q_out, st
         h_mat[2, 1] = 2.0 * (r0 * qz - r1 * qw - r2 * qx)
         h_mat[2, 2] = 2.0 * (r0 * qw + r1 * qz - r2 * qy)
         h_mat[2, 3] = 2.0 * (r0 * qx + r1 * qy + r2 * qz)
-        # S = H P_t H^T + R ; PH = P_t H^T
-        for i in range(4):
-            for j in range(3):
-                acc_ij = 0.0
-                for m in range(4):
-                    acc_ij += p_t[i, m] * h_mat[j, m]
-                ph[i, j] = acc_ij
+        # S = (H @ P_t) @ H.T + R ; K = (P_t @ H.T) @ inv(S)
+        _matmul(h_mat, p_t, hp)
+        _matmul_bt(hp, h_mat, s)
         for i in range(3):
             for j in range(3):
-                acc_ij = 0.0
-                for m in range(4):
-                    acc_ij += h_mat[i, m] * ph[m, j]
-                s[i, j] = acc_ij + (a_noise if i == j else 0.0)
-        # inv(S) by the adjugate (S is 3x3)
-        k00 = s[1, 1] * s[2, 2] - s[1, 2] * s[2, 1]
-        k01 = s[0, 2] * s[2, 1] - s[0, 1] * s[2, 2]
-        k02 = s[0, 1] * s[1, 2] - s[0, 2] * s[1, 1]
-        k10 = s[1, 2] * s[2, 0] - s[1, 0] * s[2, 2]
-        k11 = s[0, 0] * s[2, 2] - s[0, 2] * s[2, 0]
-        k12 = s[0, 2] * s[1, 0] - s[0, 0] * s[1, 2]
-        k20 = s[1, 0] * s[2, 1] - s[1, 1] * s[2, 0]
-        k21 = s[0, 1] * s[2, 0] - s[0, 0] * s[2, 1]
-        k22 = s[0, 0] * s[1, 1] - s[0, 1] * s[1, 0]
-        det = s[0, 0] * k00 + s[0, 1] * k10 + s[0, 2] * k20
-        s_inv[0, 0], s_inv[0, 1], s_inv[0, 2] = k00 / det, k01 / det, k02 / det
-        s_inv[1, 0], s_inv[1, 1], s_inv[1, 2] = k10 / det, k11 / det, k12 / det
-        s_inv[2, 0], s_inv[2, 1], s_inv[2, 2] = k20 / det, k21 / det, k22 / det
-        # K = P_t H^T S^-1
-        for i in range(4):
-            for j in range(3):
-                acc_ij = 0.0
-                for m in range(3):
-                    acc_ij += ph[i, m] * s_inv[m, j]
-                k_gain[i, j] = acc_ij
-        # P = (I - K H) P_t
+                s[i, j] = s[i, j] + (a_noise if i == j else 0.0)
+        inv3(s, lu, piv, s_inv)
+        _matmul_bt(p_t, h_mat, ph)
+        _matmul(ph, s_inv, k_gain)
+        # P = (I - K @ H) @ P_t
+        _matmul(k_gain, h_mat, kh)
         for i in range(4):
             for j in range(4):
-                acc_ij = 1.0 if i == j else 0.0
-                for m in range(3):
-                    acc_ij -= k_gain[i, m] * h_mat[m, j]
-                tmp[i, j] = acc_ij
+                kh[i, j] = (1.0 if i == j else 0.0) - kh[i, j]
+        _matmul(kh, p_t, p_cov)
+        # q = q_t + K @ v, normalised
         for i in range(4):
-            for j in range(4):
-                acc_ij = 0.0
-                for m in range(4):
-                    acc_ij += tmp[i, m] * p_t[m, j]
-                p_cov[i, j] = acc_ij
-        # q = q_t + K v, normalised
-        for i in range(4):
-            q[i] = q_t[i] + (k_gain[i, 0] * v[0] + k_gain[i, 1] * v[1] + k_gain[i, 2] * v[2])
+            q[i] = q_t[i] + _fma(k_gain[i, 2], v2, _fma(k_gain[i, 0], v0, k_gain[i, 1] * v1))
         nq = _norm4(q[0], q[1], q[2], q[3])
         for i in range(4):
             q[i] = q[i] / nq
-        q_out[k, :] = q
+        for i in range(4):
+            q_out[k, i] = q[i]
 
 
-__all__ = ["POW_TWO", "ekf_imu", "madgwick_imu", "mahony_imu"]
+__all__ = ["POW_TWO", "ekf_imu", "inv3", "madgwick_imu", "mahony_imu"]

@@ -69,8 +69,8 @@ By default the ahrs peers run as a **compiled re-implementation** of ahrs 0.4.0'
 (:mod:`testbench.evaluation.peer_kernels`, numba): the same batch loop, the same operations in the
 same order, the filter's constructor parameters read back from a real ahrs object (so every
 keyword ahrs accepts, and its validation, apply). tests/test_peer_kernels.py checks it against the
-ahrs objects: Mahony and Madgwick bit for bit (quaternion and bias, every sample), the EKF to
-<= 1e-12 (its 4x4 BLAS products and LAPACK inverse round differently). ``implementation="ahrs"``
+ahrs objects, bit for bit (quaternion, Mahony's bias and the EKF's covariance, every sample: the
+kernels follow NumPy's OpenBLAS summation orders, see the kernels' docstring). ``implementation="ahrs"``
 calls the ahrs objects one sample at a time as before (about 100x slower; for tests and
 ``testbench bench``). A state the kernels do not model (a non-float Mahony ``b0``, an EKF ``P``
 that is not 4x4) falls back to the ahrs path (:attr:`PeerFilter.implementation` says which ran).
