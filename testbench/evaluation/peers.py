@@ -317,7 +317,11 @@ class PeerFilter:
             self._filter = af.Madgwick(frequency=freq, **self.params)
             self._step = self._filter.updateIMU
         else:
-            self._filter = af.EKF(frequency=freq, frame=self.frames.ekf_frame, **self.params)
+            params = self.params
+            if self.implementation == COMPILED and "magnetic_ref" not in params:
+                # unused without a magnetometer; the default would evaluate the WMM (~3 ms a filter)
+                params = {"magnetic_ref": 0.0, **params}
+            self._filter = af.EKF(frequency=freq, frame=self.frames.ekf_frame, **params)
             self._step = self._filter.update
         if self.implementation == COMPILED:
             self._state = self._compiled_state()
