@@ -113,7 +113,13 @@ def _json(x: float) -> float | None:
     return x if np.isfinite(x) else None
 
 
-def class_scores(run: RunResult, scored: ArrayLike, acf_role: str | None = None) -> dict[str, Any]:
+def class_scores(
+    run: RunResult,
+    scored: ArrayLike,
+    acf_role: str | None = None,
+    *,
+    errors_deg: Mapping[str, ArrayLike] | None = None,
+) -> dict[str, Any]:
     """Per-class roll and pitch error statistics of every estimator, JSON-ready.
 
     Parameters
@@ -123,6 +129,9 @@ def class_scores(run: RunResult, scored: ArrayLike, acf_role: str | None = None)
         The scored window (warm-up excluded), as in :func:`~testbench.evaluation.metrics.score_run`.
     acf_role : str, optional
         Name of the reference ACF (its ``beta`` and ``h`` set the classes).
+    errors_deg : mapping, optional
+        Each estimator's ``degrees(run.attitude_error(name))``, already formed by the caller (the
+        same values; computed here where missing).
 
     Returns
     -------
@@ -139,7 +148,8 @@ def class_scores(run: RunResult, scored: ArrayLike, acf_role: str | None = None)
     truth = run.recording.euler
     per_est: dict[str, dict[str, Any]] = {}
     for name, track in run.estimates.items():
-        err = np.degrees(euler_error(track.euler, truth))[mask]
+        given = None if errors_deg is None else errors_deg.get(name)
+        err = (np.degrees(euler_error(track.euler, truth)) if given is None else np.asarray(given))[mask]
         entry: dict[str, Any] = {}
         for code, label in enumerate(CLASS_NAMES):
             sel = cls == code

@@ -79,8 +79,13 @@ def attitude_stats(
     Errors are ``estimate - truth`` with each angle wrapped to [-180, 180) deg (heading wrap).
     Samples with ``time < time[0] + warmup_s`` are excluded from mean, RMSE, max and std.
     """
+    return attitude_stats_of_error(time, np.degrees(euler_error(estimate_euler, truth_euler)), warmup_s)
+
+
+def attitude_stats_of_error(time: ArrayLike, err: ArrayLike, warmup_s: float) -> dict[str, AngleStats]:
+    """:func:`attitude_stats` of an error track already formed (``(N, 3)``, deg, wrapped)."""
     t = np.asarray(time, dtype=np.float64)
-    err = np.degrees(euler_error(estimate_euler, truth_euler))
+    err = np.asarray(err, dtype=np.float64)
     scored = t >= t[0] + warmup_s
     if not np.any(scored):
         raise ValueError(f"warm-up of {warmup_s:g} s leaves no samples to score")
@@ -224,9 +229,11 @@ def score_run(
 
     onboard = next((n for n, tr in run.estimates.items() if tr.filter == "onboard"), None)
     attitude: dict[str, dict[str, Any]] = {}
+    errors_deg: dict[str, NDArray[np.float64]] = {}  # formed once, read by the class scores too
     for name, track in run.estimates.items():
-        stats = attitude_stats(t, track.euler, rec.euler, warmup_s)
-        err_heading = np.degrees(run.attitude_error(name)[:, 2])
+        errors_deg[name] = np.degrees(run.attitude_error(name))
+        stats = attitude_stats_of_error(t, errors_deg[name], warmup_s)
+        err_heading = errors_deg[name][:, 2]
         mc = np.asarray(track.motion_class)[scored]
         entry: dict[str, Any] = {
             "filter": track.filter,
@@ -290,6 +297,6 @@ def score_run(
         "roles": {"raw": RAW, **role},
         "gyro_rmse": gyro,
         "attitude": attitude,
-        "motion_classes": class_scores(run, scored, role["acf"]),
+        "motion_classes": class_scores(run, scored, role["acf"], errors_deg=errors_deg),
         "ratios": {"gyro_rmse": gyro_ratios, "attitude": att_ratios},
     }

@@ -235,7 +235,9 @@ class ChainNoise:
 
     def __init__(self, sos: FloatArray | None, rng: np.random.Generator) -> None:
         key = None if sos is None else np.asarray(sos, dtype=np.float64).tobytes()
-        self._factors = _FACTORS.setdefault(key, _Factors(sos))  # the same filter, the same matrices
+        if key not in _FACTORS:  # the same filter, the same matrices
+            _FACTORS[key] = _Factors(sos)
+        self._factors = _FACTORS[key]
         self.ss = self._factors.ss
         self.ns = self.ss[0].shape[0]
         self.rng = rng
