@@ -115,6 +115,7 @@ class BenchSizes:
     memory_long_s: float
     repeats: int
     sweep_old_seeds: int = 4
+    sweep_mid_seeds: int | None = 100
     sweep_large_seeds: int = 1000
     sweep_duration_s: float | None = None
 
@@ -146,6 +147,7 @@ QUICK = BenchSizes(
     memory_long_s=35.0,
     repeats=1,
     sweep_old_seeds=2,
+    sweep_mid_seeds=3,
     sweep_large_seeds=4,
     sweep_duration_s=25.0,
 )
@@ -299,7 +301,8 @@ def run_bench(
         result["reproduce"] = reproduce_by_stage(workdir, sizes.paper_duration_s)
         report_progress(
             progress,
-            f"sweep: {sizes.sweep_old_seeds} seeds old vs new path, then {sizes.sweep_large_seeds} seeds",
+            f"sweep: {sizes.sweep_old_seeds} seeds old vs new path, then {sizes.sweep_mid_seeds} and "
+            f"{sizes.sweep_large_seeds} seeds",
         )
         result["sweep"] = sweep_benchmarks(
             sizes.sweep_old_seeds,
@@ -307,6 +310,7 @@ def run_bench(
             os.cpu_count() or 1,
             workdir,
             sizes.sweep_duration_s,
+            sizes.sweep_mid_seeds,
         )
         result["memory"] = memory_benchmarks(
             sizes.memory_durations_s, sizes.memory_long_s if include_24h else None, workdir, progress

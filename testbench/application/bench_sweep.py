@@ -60,9 +60,15 @@ def sweep_floor(tasks: list[Any], workers: int) -> dict[str, float]:
 
 
 def sweep_benchmarks(
-    old_seeds: int, large_seeds: int, workers: int, workdir: Path, duration_s: float | None = None
+    old_seeds: int,
+    large_seeds: int,
+    workers: int,
+    workdir: Path,
+    duration_s: float | None = None,
+    mid_seeds: int | None = None,
 ) -> dict[str, Any]:
-    """Sweep throughput of the paper suite: old path, new path and floor (runs/s), and a large sweep."""
+    """Sweep throughput of the paper suite: old path, new path and floor (runs/s), then the new path
+    end to end at ``mid_seeds`` (the 100-seed sweep) and ``large_seeds`` (the 1,000-seed sweep)."""
     from testbench.application.sweep import plan, run_sweep, run_sweep_old
     from testbench.application.sweep_table import format_csv
 
@@ -76,6 +82,18 @@ def sweep_benchmarks(
     new_s = time.perf_counter() - t0
     identical = csv.read_text() == format_csv(old_rows)
     floor = sweep_floor(plan(suite, 2), workers)
+    mid = None
+    if mid_seeds:
+        mid_tasks = plan(suite, mid_seeds)
+        t0 = time.perf_counter()
+        run_sweep(mid_tasks, workdir / "sweep_mid", workers=workers, force=True)
+        mid_s = time.perf_counter() - t0
+        mid = {
+            "seeds": mid_seeds,
+            "runs": len(mid_tasks),
+            "wall_s": mid_s,
+            "runs_per_s": len(mid_tasks) / mid_s,
+        }
     large = plan(suite, large_seeds)
     t0 = time.perf_counter()
     run_sweep(large, workdir / "sweep_large", workers=workers, force=True)
@@ -99,7 +117,9 @@ def sweep_benchmarks(
             "wall_s": large_s,
             "runs_per_s": len(large) / large_s,
         },
+        "mid": mid,
         "old_path_large_estimate_s": len(large) / (len(tasks) / old_s),
+        "old_path_mid_estimate_s": (mid["runs"] / (len(tasks) / old_s)) if mid else None,
     }
 
 
@@ -145,6 +165,14 @@ def format_sweep(sweep: dict[str, Any]) -> list[str]:
         f"  floor: physics {f['physics_s']:.2f} s + {f['per_run_s']:.3f} s per run / {w} workers = "
         f"{f['wall_s_small']:.1f} s for {sweep['old']['runs']} runs, {f['wall_s_large']:.1f} s for "
         f"{sweep['large']['runs']}",
+    ]
+    mid = sweep.get("mid")
+    if mid:
+        rows.append(
+            f"  {mid['seeds']} seeds end to end (new path): {mid['runs']} runs in {mid['wall_s']:.1f} s = "
+            f"{mid['runs_per_s']:.2f} runs/s (old path at its rate: {sweep['old_path_mid_estimate_s']:.0f} s)"
+        )
+    rows += [
         f"  {sweep['large']['seeds']} seeds end to end (new path): {sweep['large']['runs']} runs in "
         f"{sweep['large']['wall_s']:.1f} s = {sweep['large']['runs_per_s']:.2f} runs/s "
         f"(old path at its rate: {sweep['old_path_large_estimate_s']:.0f} s)",
