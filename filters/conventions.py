@@ -197,9 +197,18 @@ def gravity_specific_force(q: ArrayLike, gravity: float = STANDARD_GRAVITY) -> F
 
 
 def wrap_angle(a: ArrayLike) -> FloatArray:
-    """Wrap angle(s) in radians to ``[-pi, pi)``."""
+    """Wrap angle(s) in radians to ``[-pi, pi)``: ``(a + pi) mod 2 pi - pi``.
+
+    The floating-point remainder is taken only where ``a + pi`` lies outside ``[0, 2 pi)``; inside,
+    it is ``a + pi`` itself, so the result is bit for bit ``(a + pi) % (2 pi) - pi`` at a fraction of
+    the cost (scoring wraps every error track; tests/test_conventions.py checks the identity).
+    """
     a = _real(a, "a")
-    return (a + np.pi) % (2.0 * np.pi) - np.pi
+    x = a + np.pi
+    inside = (x >= 0.0) & (x < 2.0 * np.pi)
+    if not np.all(inside):
+        x = np.where(inside, x, np.remainder(x, 2.0 * np.pi))
+    return x - np.pi
 
 
 def euler_error(estimate: ArrayLike, truth: ArrayLike) -> FloatArray:

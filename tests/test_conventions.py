@@ -146,3 +146,22 @@ def test_body_to_nav_matches_scipy_and_does_not_depend_on_the_batch():
     rows = np.array([body_to_nav(q[i], v[i]) for i in range(500)])
     assert np.array_equal(rows, batch)
     np.testing.assert_allclose(nav_to_body(q, batch), v, atol=1e-14)
+
+
+def test_wrap_angle_is_the_plain_remainder_bit_for_bit() -> None:
+    """The fast path (no remainder inside [-pi, pi)) equals ``(a + pi) % 2 pi - pi`` in every bit."""
+    import numpy as np
+
+    from filters.conventions import wrap_angle
+
+    rng = np.random.default_rng(0)
+    edges = np.array([-np.pi, np.pi, 0.0, -0.0, np.nextafter(np.pi, 0), np.nextafter(-np.pi, -4), 3 * np.pi])
+    for a in (
+        rng.uniform(-3.1, 3.1, 10_000),
+        rng.uniform(-50, 50, 10_000),
+        edges,
+        np.array([np.nan, np.inf]),
+    ):
+        plain = (a + np.pi) % (2.0 * np.pi) - np.pi
+        assert wrap_angle(a).tobytes() == plain.tobytes()
+    assert float(wrap_angle(7.0)) == (7.0 + np.pi) % (2.0 * np.pi) - np.pi
