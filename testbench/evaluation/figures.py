@@ -70,11 +70,26 @@ def _stride(n: int, max_points: int) -> int:
     return max(1, math.ceil(n / max_points))
 
 
+#: zlib level of the PNG files: 1 encodes about four times faster than the default 6, for files
+#: about 15 % larger (the pixels are the same; PNG is lossless).
+PNG_COMPRESS_LEVEL = 1
+
+#: The fixed layout of the three-panel figures (inches): figure width, right and bottom margins,
+#: the gap between panels, and the top margin with and without a legend row above the first panel.
+#: Only the left margin depends on the data (the widest y tick labels and y label); it is measured.
+#: A fixed layout draws each figure once (a constrained layout drew it once to lay it out, and again
+#: for the coincidence notes and for the PNG: most of the time of the figures, issue 13).
+FIG_WIDTH_IN, RIGHT_IN, BOTTOM_IN, GAP_IN = 9.0, 0.15, 0.5, 0.16
+TOP_IN = {True: 0.6, False: 0.36}
+#: Space kept free left of the y labels (inches).
+LEFT_PAD_IN = 0.08
+
+
 def _save(fig: Figure, path: Path) -> Path:
     """Render ``fig`` as PNG and write it atomically (temp file + ``os.replace``); close the figure."""
     buf = io.BytesIO()
     try:
-        fig.savefig(buf, format="png", dpi=DPI)
+        fig.savefig(buf, format="png", dpi=DPI, pil_kwargs={"compress_level": PNG_COMPRESS_LEVEL})
     finally:
         plt.close(fig)
     atomic_write(path, buf.getvalue())
@@ -119,8 +134,22 @@ def _three_panels(run: RunResult, max_points: int, height: float = 7.5) -> tuple
     """The recording, its plot stride and decimated time, and a figure of three stacked panels."""
     rec = run.recording
     k = _stride(len(rec), max_points)
-    fig, axes = plt.subplots(3, 1, figsize=(9, height), sharex=True, layout="constrained")
+    fig, axes = plt.subplots(3, 1, figsize=(FIG_WIDTH_IN, height), sharex=True, dpi=DPI)
     return rec, k, rec.time[::k], fig, axes
+
+
+def _lay_out(fig: Figure, axes: Any, legend_row: bool) -> None:
+    """Place the panels of ``fig`` (:data:`FIG_WIDTH_IN` ...): fixed margins, and a left margin that fits
+    the widest y tick labels and y label of ``axes`` as they will be drawn (measured once)."""
+    w, h = fig.get_size_inches()
+    top = 1.0 - TOP_IN[legend_row] / h
+    bottom = BOTTOM_IN / h
+    n = len(axes)
+    hspace = GAP_IN * n / (h * (top - bottom) - GAP_IN * (n - 1))  # gap as a fraction of a panel's height
+    fig.subplots_adjust(left=1.0 / w, right=1.0 - RIGHT_IN / w, top=top, bottom=bottom, hspace=hspace)
+    renderer = fig.canvas.get_renderer()
+    need = max(ax.bbox.x0 - ax.yaxis.get_tightbbox(renderer).x0 for ax in axes)  # pixels left of the axes
+    fig.subplots_adjust(left=need / fig.dpi / w + LEFT_PAD_IN / w)
 
 
 def _shade_warmup(ax: Any, t0: float, warmup_s: float) -> None:
@@ -148,6 +177,7 @@ def gyro_figure(
         ax.set_ylabel(f"gyro {name} (rad/s)")
         ax.grid(True, alpha=0.3)
     _legend(fig, axes[0])
+    _lay_out(fig, axes, legend_row=True)
     axes[-1].set_xlabel("time (s)")
     fig.suptitle(_title(experiment, 0, "Gyro denoising"))
     return fig
@@ -175,6 +205,7 @@ def attitude_figure(
         ax.grid(True, alpha=0.3)
         notes.append((ax, series))
     _legend(fig, axes[0])
+    _lay_out(fig, axes, legend_row=True)
     _note_coincident(fig, notes, "deg")
     axes[-1].set_xlabel("time (s)")
     fig.suptitle(_title(experiment, 1, "Attitude estimation"))
@@ -210,6 +241,7 @@ def attitude_error_figure(
         ax.set_ylabel(f"{angle} error (deg)" + ("\ngyro drift" if angle == "heading" else ""))
         ax.grid(True, alpha=0.3)
     _legend(fig, axes[0])
+    _lay_out(fig, axes, legend_row=True)
     _note_coincident(fig, notes, "deg")
     axes[-1].set_xlabel("time (s)")
     fig.suptitle(_title(experiment, 2, "Attitude estimation error, estimate - truth"))
@@ -242,8 +274,10 @@ def coincident_pairs(
 
 
 def _note_coincident(fig: Figure, panels: list[tuple[Any, Mapping[str, np.ndarray]]], unit: str) -> None:
-    """Write the :func:`coincident_pairs` note into each of ``panels`` (axes, series drawn 0.8 pt)."""
-    fig.canvas.draw()  # once: the limits and sizes of every panel are final
+    """Write the :func:`coincident_pairs` note into each of ``panels`` (axes, series drawn 0.8 pt).
+
+    Called after :func:`_lay_out`: the panels' sizes are final (and their limits once autoscaled),
+    so no draw is needed to measure them."""
     for ax, series in panels:
         notes = [
             f"{a} and {b} coincide: max |diff| {d:.2g} {unit} < line width {w:.2g} {unit}"
@@ -354,6 +388,7 @@ def acf_diagnostics_figure(
     ax.set_xlabel("time (s)")
     ax.legend(loc="lower right", fontsize=7)
     ax.grid(True, alpha=0.3)
+    _lay_out(fig, axes, legend_row=False)
     _note_coincident(fig, [(ax, series)], "rad/s")
     fig.suptitle(f"ACF diagnostics: eq. (10) alpha, rules 1-3, kp ({experiment}, {name})")
     return fig
