@@ -22,6 +22,11 @@ visible line is not mistaken for a missing estimator.
 
 "CF" and "ACF" are the roles of :data:`testbench.evaluation.metrics.DEFAULT_ROLES` (``cf`` and ``rwrls_acf``,
 the paper's full method). Long series are decimated for plotting only (never for metrics).
+
+Each figure is drawn once: a fixed layout (:data:`FIG_WIDTH_IN` ...; only the left margin is measured,
+to fit the widest y tick labels) instead of a layout engine, and PNG at zlib level 1. The 8,600-sample
+series are drawn in full: a min/max decimation per pixel column would save about a quarter of the
+line drawing but changes about 1 % of the pixels visibly (antialiasing), so it is not done.
 """
 
 from __future__ import annotations

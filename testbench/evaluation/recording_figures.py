@@ -24,12 +24,14 @@ from testbench.recording.ingest import Reference  # noqa: E402
 
 MAX_POINTS = 20_000
 DPI = 110
+#: zlib level of the PNG files: 1 encodes several times faster than the default 6 (lossless either way).
+PNG_COMPRESS_LEVEL = 1
 
 
 def _save(fig: plt.Figure, path: Path) -> str:
     buf = io.BytesIO()
     try:
-        fig.savefig(buf, format="png", dpi=DPI)
+        fig.savefig(buf, format="png", dpi=DPI, pil_kwargs={"compress_level": PNG_COMPRESS_LEVEL})
     finally:
         plt.close(fig)
     atomic_write(path, buf.getvalue())
