@@ -102,3 +102,27 @@ def test_long_tick_labels_widen_the_left_margin() -> None:
     finally:
         plt.close(plain)
         plt.close(wide)
+
+
+@pytest.mark.parametrize("enabled", [True, False])
+def test_write_figures_restores_the_garbage_collector(tmp_path, enabled: bool) -> None:
+    import gc
+
+    from testbench.evaluation.figures import write_figures
+
+    seen: list[bool] = []
+    run = synthetic_run("static")
+    real = run.gyro
+
+    def gyro(stream: str):  # called while the figures are drawn
+        seen.append(gc.isenabled())
+        return real(stream)
+
+    run.gyro = gyro  # type: ignore[method-assign]
+    (gc.enable if enabled else gc.disable)()
+    try:
+        paths = write_figures(tmp_path, {"static": run})
+        assert gc.isenabled() is enabled and len(paths) == 4
+        assert seen and not any(seen)  # paused while drawing
+    finally:
+        gc.enable()

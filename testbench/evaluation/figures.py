@@ -31,10 +31,12 @@ line drawing but changes about 1 % of the pixels visibly (antialiasing), so it i
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import io
 import json
 import math
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -99,6 +101,23 @@ def _save(fig: Figure, path: Path) -> Path:
         plt.close(fig)
     atomic_write(path, buf.getvalue())
     return path
+
+
+@contextlib.contextmanager
+def _collector_paused() -> Iterator[None]:
+    """Pause Python's cyclic garbage collector while the figures are drawn (restored after).
+
+    Drawing creates many short-lived matplotlib objects, which trigger full collections of the
+    whole heap of the run (about 0.2-0.4 s of the figures' 2 s, measured); the figures' own
+    garbage (some 100 MB at most for the eight figures) is collected once the collector runs again.
+    """
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
 
 
 def _names(experiment: str) -> dict[str, str]:
@@ -432,23 +451,38 @@ def write_figures(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths: list[Path] = []
-    for experiment, item in runs.items():
-        run, scores = item if isinstance(item, tuple) else (item, None)
-        role = {**DEFAULT_ROLES, **((scores or {}).get("roles") or {}), **(dict(roles) if roles else {})}
-        if isinstance(warmup_s, Mapping):
-            w = warmup_s.get(experiment)
-        else:
-            w = warmup_s
-        if w is None:
-            w = (scores or {}).get("warmup_s", run.settings.get("warmup_s", 0.0))
-        w = float(w)
-        names = _names(experiment)
-        paths.append(_save(gyro_figure(run, experiment, role, max_points), out / names["gyro"]))
-        paths.append(_save(attitude_figure(run, experiment, role, max_points), out / names["attitude"]))
-        paths.append(
-            _save(attitude_error_figure(run, experiment, role, w, max_points), out / names["attitude_error"])
-        )
-        diag = acf_diagnostics_figure(run, experiment, role, max_points, warmup_s=w)
-        if diag is not None:
-            paths.append(_save(diag, out / names["diag"]))
+    with _collector_paused():
+        for experiment, item in runs.items():
+            paths += _experiment_figures(out, experiment, item, roles, warmup_s, max_points)
+    return paths
+
+
+def _experiment_figures(
+    out: Path,
+    experiment: str,
+    item: RunResult | tuple[RunResult, Any],
+    roles: Mapping[str, str] | None,
+    warmup_s: float | Mapping[str, float] | None,
+    max_points: int,
+) -> list[Path]:
+    """The figures of one experiment of :func:`write_figures`."""
+    paths: list[Path] = []
+    run, scores = item if isinstance(item, tuple) else (item, None)
+    role = {**DEFAULT_ROLES, **((scores or {}).get("roles") or {}), **(dict(roles) if roles else {})}
+    if isinstance(warmup_s, Mapping):
+        w = warmup_s.get(experiment)
+    else:
+        w = warmup_s
+    if w is None:
+        w = (scores or {}).get("warmup_s", run.settings.get("warmup_s", 0.0))
+    w = float(w)
+    names = _names(experiment)
+    paths.append(_save(gyro_figure(run, experiment, role, max_points), out / names["gyro"]))
+    paths.append(_save(attitude_figure(run, experiment, role, max_points), out / names["attitude"]))
+    paths.append(
+        _save(attitude_error_figure(run, experiment, role, w, max_points), out / names["attitude_error"])
+    )
+    diag = acf_diagnostics_figure(run, experiment, role, max_points, warmup_s=w)
+    if diag is not None:
+        paths.append(_save(diag, out / names["diag"]))
     return paths
