@@ -86,8 +86,8 @@ PNG_COMPRESS_LEVEL = 1
 #: Only the left margin depends on the data (the widest y tick labels and y label); it is measured.
 #: A fixed layout draws each figure once (a constrained layout drew it once to lay it out, and again
 #: for the coincidence notes and for the PNG: most of the time of the figures, issue 13).
-FIG_WIDTH_IN, RIGHT_IN, BOTTOM_IN, GAP_IN = 9.0, 0.15, 0.5, 0.16
-TOP_IN = {True: 0.6, False: 0.36}
+FIG_WIDTH_IN, RIGHT_IN, BOTTOM_IN, GAP_IN = 9.0, 0.15, 0.46, 0.13
+TOP_IN = {True: 0.6, False: 0.34}
 #: Space kept free left of the y labels (inches).
 LEFT_PAD_IN = 0.08
 
