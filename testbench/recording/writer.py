@@ -39,6 +39,7 @@ from testbench.core.samples import TRUTH_REFERENCE, Recording
 from testbench.recording import channels as ch
 from testbench.recording import ros2_msgs
 from testbench.recording.channels import ESTIMATION_METADATA, RUN_METADATA, SCENE_PERIOD_S, STATUS_METADATA
+from testbench.recording.message_adder import MessageAdder
 from testbench.recording.messages import ImuVariance, check_run, recording_slots, run_slots
 from testbench.recording.schemas import FOXGLOVE_SCHEMAS_VERSION
 
@@ -144,6 +145,7 @@ class McapRunWriter:
             versions = writer_versions()
             library = self.library or f"testbench {versions['testbench']}; mcap-python {versions['mcap']}"
             self._writer.start(profile=ros2_msgs.PROFILE, library=library)
+            self._adder = MessageAdder(self._writer)  # add_message's bytes, cheaper
         except BaseException:
             self.abort()
             raise
@@ -295,11 +297,11 @@ class McapRunWriter:
 
     def write_encoded(self, topic: str, time_ns: int, data: bytes) -> None:
         """Write one already-encoded CDR message (see :meth:`write`)."""
-        writer = self._require_open()
+        self._require_open()
         channel_id = self._channel_id(topic)
         t = int(time_ns)
         self._check_time(t, topic)
-        writer.add_message(channel_id, log_time=t, data=data, publish_time=t)
+        self._adder.add(channel_id, t, data)
         self._last_time = t
         self._messages += 1
 
@@ -315,7 +317,7 @@ class McapRunWriter:
             ``time_ns[k]``. Messages with equal times keep the order of ``streams``, then of ``payloads``.
             Each series must be sorted by time; the earliest must not precede :attr:`last_time_ns`.
         """
-        writer = self._require_open()
+        self._require_open()
         ids: list[int] = []
         times: list[NDArray[np.int64]] = []
         datas: list[Sequence[Any]] = []
@@ -339,11 +341,11 @@ class McapRunWriter:
         index = np.concatenate([np.arange(len(t), dtype=np.int64) for t in times])
         order = np.argsort(all_t, kind="stable")
         self._check_time(int(all_t[order[0]]), topics[int(which[order[0]])])
-        add = writer.add_message
+        add = self._adder.add
         for t, w, k in zip(all_t[order].tolist(), which[order].tolist(), index[order].tolist(), strict=True):
             payload = datas[w][k]
             data = payload if isinstance(payload, bytes) else self._encode(topics[w], payload)
-            add(ids[w], log_time=t, data=data, publish_time=t)
+            add(ids[w], t, data)
         self._last_time = int(all_t[order[-1]])
         self._messages += int(all_t.size)
 
@@ -503,7 +505,7 @@ class McapRunWriter:
     ) -> int:
         """Write sample ``i`` of every slot at ``t_ns[i]``; each ``(time, topic, data)`` of
         ``extra`` (sorted by time) goes before the first sample at or after its time."""
-        writer = self._require_open()
+        self._require_open()
         n = len(t_ns)
         if n == 0:
             return 0
@@ -511,15 +513,15 @@ class McapRunWriter:
         extra = [(t, self._channel_id(topic), data) for t, topic, data in topic_extra]
         if extra:
             self._check_time(int(extra[0][0]), "write")
-        add = writer.add_message
+        add = self._adder.add
         k = 0
         for i, t in enumerate(t_ns.tolist()):
             while k < len(extra) and extra[k][0] <= t:
                 te, cid, data = extra[k]
-                add(cid, log_time=te, data=data, publish_time=te)
+                add(cid, te, data)
                 k += 1
             for cid, msgs in slots:
-                add(cid, log_time=t, data=msgs[i], publish_time=t)
+                add(cid, t, msgs[i])
         if k != len(extra):
             raise ValueError("extra messages after the last sample of the slice")  # pragma: no cover
         count = n * len(slots) + len(extra)
