@@ -33,12 +33,13 @@ def test_a_writer_failure_is_raised_naming_the_file(tmp_path):
 
 
 @pytest.mark.slow
-def test_parallel_run_writes_the_bytes_of_the_one_process_run(tmp_path):
+@pytest.mark.parametrize("writer_process", [True, False])
+def test_parallel_run_writes_the_bytes_of_the_one_process_run(tmp_path, writer_process):
     outs = {}
     for parallel in (False, True):
         suite = load_suite(ROOT / "experiments" / "paper.toml", duration_s=25.0)
         outs[parallel] = tmp_path / str(parallel)
-        run_suite(suite, outs[parallel], force=True, parallel=parallel)
+        run_suite(suite, outs[parallel], force=True, parallel=parallel, writer_process=writer_process)
     a, b = outs[False], outs[True]
     for name in ("static.mcap", "swing.mcap"):
         assert (a / name).read_bytes() == (b / name).read_bytes(), name

@@ -38,6 +38,12 @@ if TYPE_CHECKING:
     from testbench.simulation.model import Turntable
     from testbench.simulation.simulator import PhysicsTrace
 
+#: Cores from which ``run`` writes its MCAP files in a writer process by default. On 2 cores the
+#: third process costs more (its interpreter, imports and the chunks pickled to it) than the writing
+#: it takes off the main process (about 1.5 s for the paper run): measured back to back on the 2-core
+#: VM, ``testbench run experiments/paper.toml`` took 11.9-13.8 s with it and 9.8-11.7 s without.
+WRITER_PROCESS_MIN_CORES = 3
+
 #: How long to wait for a writer process to end after an abort (s).
 JOIN_TIMEOUT_S = 30.0
 
@@ -280,6 +286,52 @@ def _study_main(
     return run_readings_study(settings, experiments, truth_of=truth_of)
 
 
+def _warm_study_worker() -> None:
+    """Import what the readings study runs (in a prewarmed worker, while the main process starts)."""
+    import testbench.application.study  # noqa: F401
+    import testbench.simulation.simulator  # noqa: F401
+
+
+#: Helper processes started early by :func:`prewarm` (``study``: a one-worker pool, ``writer``).
+_PREWARMED: dict[str, Any] = {}
+
+
+def prewarm() -> None:
+    """Start ``run``'s helper processes now, so their interpreter start and imports (about 2 s each)
+    overlap the main process's own instead of delaying the first truth the study simulates.
+
+    Called by ``testbench run`` before its imports; :func:`start_study` and ``run_suite`` take them
+    (:func:`take_prewarmed`), and :func:`discard_prewarmed` ends whatever was not taken (a bad
+    config, a single-experiment run without a study). Nothing is started on one core.
+    """
+    import os
+
+    if _PREWARMED or (os.cpu_count() or 1) < 2:
+        return
+    from testbench.application.sweep_executors import local_executor
+
+    pool = local_executor(1)
+    pool.submit(_warm_study_worker)
+    _PREWARMED["study"] = pool
+    if (os.cpu_count() or 1) >= WRITER_PROCESS_MIN_CORES:  # as run_suite decides
+        _PREWARMED["writer"] = WriterProcess()
+
+
+def take_prewarmed(kind: str) -> Any:
+    """The prewarmed ``study`` pool or ``writer`` process (None when there is none)."""
+    return _PREWARMED.pop(kind, None)
+
+
+def discard_prewarmed() -> None:
+    """End the prewarmed processes nobody took (idempotent)."""
+    pool = _PREWARMED.pop("study", None)
+    if pool is not None:
+        pool.shutdown(wait=True, cancel_futures=True)
+    writer = _PREWARMED.pop("writer", None)
+    if writer is not None:
+        writer.close()
+
+
 class StudyJob:
     """The readings study running in a worker process (:func:`start_study`)."""
 
@@ -289,7 +341,7 @@ class StudyJob:
         from testbench.application.sweep_executors import local_executor
 
         self.exchange = exchange
-        self._executor = local_executor(1)
+        self._executor = take_prewarmed("study") or local_executor(1)
         self._future: Future[StudyResult] = self._executor.submit(
             _study_main, settings, dict(configs), exchange
         )

@@ -59,19 +59,25 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 def cmd_run(args: argparse.Namespace) -> int:
     """``testbench run CONFIG --out DIR``: simulate, estimate, score; MCAP + report + figures."""
-    from testbench.application.config import load_suite
-    from testbench.application.runner import run_suite
-    from testbench.core.paths import resolve_experiment
+    from testbench.application.background import discard_prewarmed, prewarm
 
-    _foreign_hint(Path(args.config))
-    suite = load_suite(
-        resolve_experiment(args.config), duration_s=args.duration, seed=args.seed, imu_preset=args.imu
-    )
-    out = Path(args.out)
-    with _live_server(args) as live:
-        outputs, timings = run_suite(
-            suite, out, force=args.force, progress=progress_bar, allow_large=args.allow_large, live=live
+    prewarm()  # the writer and study processes start while this one imports and checks
+    try:
+        from testbench.application.config import load_suite
+        from testbench.application.runner import run_suite
+        from testbench.core.paths import resolve_experiment
+
+        _foreign_hint(Path(args.config))
+        suite = load_suite(
+            resolve_experiment(args.config), duration_s=args.duration, seed=args.seed, imu_preset=args.imu
         )
+        out = Path(args.out)
+        with _live_server(args) as live:
+            outputs, timings = run_suite(
+                suite, out, force=args.force, progress=progress_bar, allow_large=args.allow_large, live=live
+            )
+    finally:
+        discard_prewarmed()
     for o in outputs:
         print(f"{o.mcap_path}: {o.config.name}, {len(o.run.recording)} samples, seed={o.config.seed}")
     print(f"{out / 'report.md'}, {out / 'metrics.json'}, {out / 'figures'}/")

@@ -24,7 +24,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from testbench.application.background import BackgroundMcapSink, WriterProcess, experiment_recording
+from testbench.application.background import (
+    WRITER_PROCESS_MIN_CORES,
+    BackgroundMcapSink,
+    WriterProcess,
+    experiment_recording,
+    take_prewarmed,
+)
 from testbench.application.budget import check_budget
 from testbench.application.config import ExperimentConfig, Suite, config_from_table
 from testbench.application.pipeline import (
@@ -186,6 +192,7 @@ def run_suite(
     allow_large: bool = False,
     live: Any | None = None,
     parallel: bool | None = None,
+    writer_process: bool | None = None,
 ) -> tuple[list[ExperimentOutput], Timings]:
     """Run every experiment of ``suite`` into ``out_dir`` and write the report and figures
     (``live``: a :class:`~testbench.recording.live.LiveServer` that also serves each experiment's
@@ -199,8 +206,9 @@ def run_suite(
     ``metrics.json`` say the set is incomplete, the set is swapped in and :class:`Interrupted` is
     raised (a second signal: stop at once, nothing swapped in).
 
-    ``parallel`` (default: on with two cores or more) writes the MCAP files in a writer process and
-    runs the readings study in a worker that shares the experiments' truths
+    ``parallel`` (default: on with two cores or more) runs the readings study in a worker that
+    shares the experiments' truths and, with ``writer_process`` (default: on with
+    :data:`WRITER_PROCESS_MIN_CORES` cores or more), writes the MCAP files in a writer process
     (:mod:`testbench.application.background`); the outputs are the same bytes either way.
     """
     _check_dir_output(out_dir, _set_files(suite), force, "the run")
@@ -215,7 +223,19 @@ def run_suite(
     with deferred_signals() as stop:
         staged = StagedSet(out_dir, _set_files(suite) + ["figures"])
         try:
-            _run_staged(suite, tables, staged, outputs, timings, stop, progress, figures, live, parallel)
+            _run_staged(
+                suite,
+                tables,
+                staged,
+                outputs,
+                timings,
+                stop,
+                progress,
+                figures,
+                live,
+                parallel,
+                writer_process,
+            )
         except Interrupted as exc:
             if exc.immediate:  # a second signal: keep the old set, drop the new one
                 staged.discard()
@@ -249,21 +269,26 @@ def _run_staged(
     figures: bool,
     live: Any | None = None,
     parallel: bool | None = None,
+    writer_process: bool | None = None,
 ) -> None:
     """The body of :func:`run_suite`, writing into the staging directory.
 
-    With ``parallel`` (default: two cores or more) the MCAP files are encoded and written in a writer
-    process and the readings study runs in a worker sharing the experiments' truths; both are closed
-    (every file final or aborted) before this returns or raises, so the set is complete when swapped in.
+    With ``parallel`` (default: two cores or more) the readings study runs in a worker sharing the
+    experiments' truths, and with ``writer_process`` the MCAP files are encoded and written in a
+    writer process; both are closed (every file final or aborted) before this returns or raises, so
+    the set is complete when swapped in. Each experiment's figures are drawn as soon as it is
+    scored (they depend on that run only), while the worker simulates the next truth.
     """
     from testbench.evaluation.figures import write_figures
     from testbench.evaluation.report import write_report
 
     parallel = (os.cpu_count() or 1) >= 2 if parallel is None else parallel
+    if writer_process is None:
+        writer_process = (os.cpu_count() or 1) >= WRITER_PROCESS_MIN_CORES
     study_job = writer = None
     with contextlib.ExitStack() as cleanup:
-        if parallel:
-            writer = WriterProcess()
+        if parallel and writer_process:
+            writer = take_prewarmed("writer") or WriterProcess()
             cleanup.callback(writer.close)  # every file final (or aborted) before returning
         if parallel and suite.study is not None:
             from testbench.application.background import start_study
@@ -293,11 +318,12 @@ def _run_staged(
                 scores = score_run(run, config.estimation.warmup_s)
             outputs.append(ExperimentOutput(config, run, scores, path, outcome.speeds))
             stop.check()
+            if figures:  # each experiment's figures at once (they depend on that run only), so
+                # the main process draws while the study worker simulates the next truth
+                with timings.stage("figures"):
+                    write_figures(staged.path("figures"), {config.name: run})
+                stop.check()
         runs = {o.config.name: (o.run, o.scores) for o in outputs}
-        if figures:
-            with timings.stage("figures"):
-                write_figures(staged.path("figures"), {name: run for name, (run, _) in runs.items()})
-            stop.check()
         study = None
         if study_job is not None:
             with timings.stage("study"):
