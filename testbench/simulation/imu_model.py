@@ -548,7 +548,14 @@ def chain_impulse_response(sensor: SensorModel) -> FloatArray:
         raise ValueError("chain_impulse_response needs internal_rate_hz")
     if sensor.bandwidth_hz is None:
         return np.ones(1)
-    sos = lowpass_sos(sensor.bandwidth_hz, sensor.filter_order, sensor.internal_rate_hz)
+    return _impulse_response(
+        float(sensor.bandwidth_hz), int(sensor.filter_order), float(sensor.internal_rate_hz)
+    ).copy()
+
+
+@functools.lru_cache(maxsize=64)
+def _impulse_response(bandwidth_hz: float, order: int, rate_hz: float) -> FloatArray:
+    sos = lowpass_sos(bandwidth_hz, order, rate_hz)
     impulse = np.zeros(decay_length(sos))
     impulse[0] = 1.0
     return signal.sosfilt(sos, impulse)

@@ -375,18 +375,26 @@ def _measure_chunk(
     out = imu.process(
         trace.body_rate, trace.specific_force, quaternion=trace.quaternion, signal_cache=signal_cache
     )
-    local = out.sample_index - start
-    return Recording(
-        time_ns=np.round(out.sample_index.astype(np.float64) * (1e9 / physics_rate_hz)).astype(np.int64),
-        quaternion=trace.quaternion[local],
-        body_rate=trace.body_rate[local],
-        specific_force=trace.specific_force[local],
-        joint_angle=trace.joint_angle[local],
-        joint_rate=trace.joint_rate[local],
-        joint_reference=trace.reference[local],
-        gyro=out.gyro,
-        accel=out.accel,
-    )
+    key = ("truth rows", physics_rate_hz, out.sample_index.tobytes())
+    rows = None if signal_cache is None else signal_cache.get(key)
+    if rows is None:
+        local = out.sample_index - start
+        rows = {
+            "time_ns": np.round(out.sample_index.astype(np.float64) * (1e9 / physics_rate_hz)).astype(
+                np.int64
+            ),
+            "quaternion": trace.quaternion[local],
+            "body_rate": trace.body_rate[local],
+            "specific_force": trace.specific_force[local],
+            "joint_angle": trace.joint_angle[local],
+            "joint_rate": trace.joint_rate[local],
+            "joint_reference": trace.reference[local],
+        }
+        if signal_cache is not None:  # shared by every seed: read-only
+            for a in rows.values():
+                a.setflags(write=False)
+            signal_cache[key] = rows
+    return Recording(**rows, gyro=out.gyro, accel=out.accel)
 
 
 def simulate_truth(
