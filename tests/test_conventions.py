@@ -162,6 +162,7 @@ def test_wrap_angle_is_the_plain_remainder_bit_for_bit() -> None:
         edges,
         np.array([np.nan, np.inf]),
     ):
-        plain = (a + np.pi) % (2.0 * np.pi) - np.pi
-        assert wrap_angle(a).tobytes() == plain.tobytes()
+        with np.errstate(invalid="ignore"):  # inf has no remainder (NaN either way)
+            plain = (a + np.pi) % (2.0 * np.pi) - np.pi
+            assert wrap_angle(a).tobytes() == plain.tobytes()
     assert float(wrap_angle(7.0)) == (7.0 + np.pi) % (2.0 * np.pi) - np.pi
