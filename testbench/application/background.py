@@ -325,8 +325,10 @@ def take_prewarmed(kind: str) -> Any:
 def discard_prewarmed() -> None:
     """End the prewarmed processes nobody took (idempotent)."""
     pool = _PREWARMED.pop("study", None)
-    if pool is not None:
-        pool.shutdown(wait=True, cancel_futures=True)
+    if pool is not None:  # it only ever imported modules: end it now rather than wait for that
+        from testbench.application.sweep_executors import kill_workers
+
+        kill_workers(pool)
     writer = _PREWARMED.pop("writer", None)
     if writer is not None:
         writer.close()

@@ -209,10 +209,14 @@ class StopSignals:
 
 
 def kill_workers(executor: Executor) -> None:
-    """Terminate a process pool's workers now (a second signal; ``ProcessPoolExecutor`` has no API)."""
+    """End a process pool's workers now (a second signal; ``ProcessPoolExecutor`` has no API).
+
+    SIGKILL, not SIGTERM: the workers ignore SIGTERM (:func:`init_worker`), and they hold nothing
+    that needs a clean exit (every file is the parent's).
+    """
     processes = getattr(executor, "_processes", None) or {}
     for p in list(processes.values()):
-        p.terminate()
+        p.kill()
     executor.shutdown(wait=False, cancel_futures=True)
 
 
