@@ -62,7 +62,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from testbench.application.sweep_executors import Group, StopSignals, executor_workers, run_all, run_groups
+from testbench.application.sweep_executors import (
+    Group,
+    StopSignals,
+    executor_workers,
+    kill_workers,
+    prewarmed_pool,
+    run_all,
+    run_groups,
+)
 from testbench.application.sweep_grid import RESERVED_KEYS, grid_label, parse_grid
 from testbench.core.errors import ConfigError, TestbenchError
 
@@ -610,6 +618,24 @@ def add_sweep_parser(subparsers: Any) -> argparse.ArgumentParser:
 
 def cmd_sweep(args: argparse.Namespace) -> int:
     """``testbench sweep CONFIG --seeds N --out DIR``: Monte Carlo replicas, sweep.csv and sweep.md."""
+    if args.workers is not None and args.workers < 1:
+        raise TestbenchError(f"--workers must be >= 1, got {args.workers}")
+    # the local workers start (interpreter, imports) while this process reads and plans the sweep
+    pool = None if args.scheduler else prewarmed_pool(args.workers or os.cpu_count() or 1)
+    try:
+        return _sweep_command(args, pool)
+    except BaseException:
+        if pool is not None:
+            kill_workers(pool)
+            pool = None
+        raise
+    finally:
+        if pool is not None:
+            pool.shutdown(wait=True)
+
+
+def _sweep_command(args: argparse.Namespace, pool: Executor | None) -> int:
+    """The body of :func:`cmd_sweep` on the prewarmed local ``pool`` (None: Dask)."""
     from testbench.application.config import load_suite
     from testbench.application.progress import progress_bar
     from testbench.application.sweep_markdown import group_title
@@ -617,8 +643,6 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     from testbench.core.paths import resolve_experiment
     from testbench.evaluation.formatting import fmt_share
 
-    if args.workers is not None and args.workers < 1:
-        raise TestbenchError(f"--workers must be >= 1, got {args.workers}")
     path = resolve_experiment(args.config)
     suite = load_suite(path, duration_s=args.duration, imu_preset=args.imu)
     allow = bool(getattr(args, "allow_large", False))
@@ -635,6 +659,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         Path(args.out),
         workers=args.workers,
         scheduler=args.scheduler,
+        executor=pool,
         progress=progress_bar(f"sweep {suite.name}"),
         force=args.force,
         title=suite.name,

@@ -81,6 +81,24 @@ def local_executor(workers: int) -> Executor:
     )
 
 
+def _warm_worker() -> None:
+    """Import what a sweep run needs (a prewarmed worker's first task)."""
+    import testbench.application.pipeline  # noqa: F401
+    import testbench.application.sweep_physics  # noqa: F401
+    import testbench.evaluation.metrics  # noqa: F401
+    import testbench.evaluation.peers  # noqa: F401
+    import testbench.simulation.simulator  # noqa: F401
+
+
+def prewarmed_pool(workers: int) -> Executor:
+    """A :func:`local_executor` of ``workers`` processes, as many as there are cores starting (and
+    importing what a run needs) now, one warm-up task each; the rest start on demand."""
+    pool = local_executor(workers)
+    for _ in range(min(workers, os.cpu_count() or 1)):
+        pool.submit(_warm_worker)
+    return pool
+
+
 def dask_client(address: str) -> Any:
     """A ``distributed.Client`` of the scheduler at ``address`` (clear errors when absent or unreachable)."""
     try:
