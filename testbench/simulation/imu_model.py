@@ -662,10 +662,8 @@ class _SensorChain:
         cross[~np.eye(3, dtype=bool)] = geometry_z[3:9]  # row-major off-diagonal order
         self.cross_axis_drawn = cross * np.asarray(model.cross_axis_sigma)[:, None]
         self.linear = model.linear_matrix()
-        # with drawn geometry the map is applied element by element (a fixed summation order, the
-        # same bits whatever the chunk length; a BLAS product may round differently per shape)
-        self.explicit = bool(any(model.misalignment_sigma_deg) or any(model.cross_axis_sigma))
-        if self.explicit:
+        # drawn geometry folded into the fixed linear map, formed once per run (applied by mix)
+        if any(model.misalignment_sigma_deg) or any(model.cross_axis_sigma):
             base = np.eye(3) if self.linear is None else self.linear
             self.linear = (base + self.cross_axis_drawn) @ rotation_matrix(self.misalignment).T
         self.gsens = np.asarray(model.g_sensitivity) if any(any(r) for r in model.g_sensitivity) else None
@@ -752,20 +750,6 @@ class _SensorChain:
             y = y + apply(self.linear, filtered["tx"]) * self.temp_scale
         if "f" in filtered:
             y = y + apply(self.gsens, filtered["f"])
-        return y
-
-    # physics-rate deterministic part, on whichever samples are passed
-    def deterministic(self, x: FloatArray, f: FloatArray | None, dtemp: FloatArray | None) -> FloatArray:
-        y = x
-        if self.explicit:
-            lin = self.linear
-            y = x[:, 0:1] * lin[:, 0] + x[:, 1:2] * lin[:, 1] + x[:, 2:3] * lin[:, 2]
-        elif self.linear is not None:
-            y = y @ self.linear.T
-        if self.temp_scale is not None and dtemp is not None:
-            y = y * (1.0 + dtemp[:, None] * self.temp_scale)
-        if self.gsens is not None and f is not None:
-            y = y + f @ self.gsens.T
         return y
 
     def bias(self, n: int, dtemp_out: FloatArray | None) -> FloatArray | None:
@@ -987,7 +971,7 @@ class ImuSimulator:
         w_ie_n = EARTH_RATE * np.array([0.0, math.cos(lat), math.sin(lat)])
         if ch.sos is None and not ch.latency and ch.white_internal is None:
             # Deterministic terms act per sample: compute them only at the output instants.
-            return self._det(ch, x, f, q, dtemp, local, w_ie_n, earth)
+            return ch.mix(self._signal_channels(ch, x, f, q, dtemp, local, w_ie_n, earth))
         if ch.step == 1:
             sel: slice | NDArray[np.int64] = slice(None)
             pos = local
@@ -995,7 +979,8 @@ class ImuSimulator:
             first = (-start) % ch.step
             sel = np.arange(first, x.shape[0], ch.step, dtype=np.int64)
             pos = (local - first) // ch.step
-        if x[sel].shape[0] == 0:  # no internal sample in this chunk (hence no output sample)
+        n_grid = x.shape[0] if isinstance(sel, slice) else sel.size
+        if n_grid == 0:  # no internal sample in this chunk (hence no output sample)
             return np.zeros((0, 3))
         key = (label, self._signal_signature(ch, earth, dtemp is not None))
         filtered = None if signal_cache is None else signal_cache.get(key)
@@ -1070,27 +1055,6 @@ class ImuSimulator:
             ch.delay_buf[name] = ext[-ch.latency :]
             return ext[pos]  # output at grid position p reads p - L, i.e. ext[p]
         return c[pos]
-
-    @staticmethod
-    def _det(
-        ch: _SensorChain,
-        x: FloatArray,
-        f: FloatArray | None,
-        q: FloatArray | None,
-        dtemp: FloatArray | None,
-        sel: slice | NDArray[np.int64],
-        w_ie_n: FloatArray,
-        earth: bool,
-    ) -> FloatArray:
-        """Earth rate and the deterministic terms at the selected physics samples."""
-        xs = x[sel]
-        if earth:
-            xs = xs + nav_to_body(q[sel], w_ie_n)
-        return ch.deterministic(
-            xs,
-            f[sel] if f is not None else None,
-            dtemp[sel] if dtemp is not None else None,
-        )
 
 
 def simulate_imu(
