@@ -14,7 +14,7 @@ from scipy import signal
 from testbench.simulation.chain_noise import (
     ChainNoise,
     gap_map,
-    sample_reference,
+    psd_factor,
     sos_state_space,
     stationary_start,
 )
@@ -74,7 +74,7 @@ def test_stationary_and_lagged_moments_are_the_impulse_sums(order: int, bw: floa
     ns = ss[0].shape[0]
     sensor = SensorModel(noise_density=1.0, internal_rate_hz=FS, bandwidth_hz=bw, filter_order=order)
     h = chain_impulse_response(sensor)
-    q0 = stationary_start(ss) @ stationary_start(ss).T  # joint covariance of [s_g; e_g]
+    q0 = stationary_start(sos) @ stationary_start(sos).T  # joint covariance of [s_g; e_g]
     assert q0[ns, ns] == pytest.approx(np.dot(h, h), rel=1e-10)
     f, m = gap_map(ss, 50)
     lag1 = f[ns] @ q0[:ns, ns]  # Cov(e_{g+50}, e_g): the innovation is independent of the past
@@ -82,6 +82,27 @@ def test_stationary_and_lagged_moments_are_the_impulse_sums(order: int, bw: floa
     # and the stationary law is invariant under the 50-step transition
     q1 = f @ q0[:ns, :ns] @ f.T + m @ m.T
     np.testing.assert_allclose(q1, q0, rtol=1e-9, atol=1e-12 * np.abs(q0).max())
+
+
+def sample_reference(sos: np.ndarray | None, index: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """Plain-numpy loop of ChainNoise on given draws ``z`` ``(n, 3, n_s + 1)``: what its compiled
+    kernel is checked against."""
+    ss = sos_state_space(sos)
+    ns = ss[0].shape[0]
+    out = np.empty((len(index), 3))
+    state = np.zeros((ns, 3))
+    for k, g in enumerate(index):
+        if k == 0:
+            v = stationary_start(sos) @ z[0].T  # (ns + 1, 3)
+        elif g == index[k - 1]:
+            out[k] = out[k - 1]
+            continue
+        else:
+            f, m = gap_map(ss, int(g - index[k - 1]))
+            v = f @ state + psd_factor(m @ m.T) @ z[k].T
+        state = v[:ns]
+        out[k] = v[ns]
+    return out
 
 
 def test_compiled_kernel_equals_the_numpy_loop_and_chunking_does_not_matter() -> None:

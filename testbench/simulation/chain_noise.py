@@ -29,8 +29,8 @@ reads the first grid sample several times) repeats the last value. Tests check `
 ``sosfilt`` on the same white noise (bit-level agreement of the linear maps) and the sampler's
 moments against the theory.
 
-The recursion runs in a compiled kernel (:func:`_chain_kernel`); :func:`sample_reference` is the
-plain-numpy loop it is tested against.
+The recursion runs in a compiled kernel (:func:`_chain_kernel`), tested against a plain-numpy loop
+(tests/test_chain_noise.py).
 """
 
 from __future__ import annotations
@@ -93,7 +93,7 @@ def gap_map(ss: tuple[FloatArray, FloatArray, FloatArray, float], gap: int) -> t
     return np.vstack([a_dm1 @ a, (c @ a_dm1)[None, :]]), m
 
 
-def _psd_factor(q: FloatArray) -> FloatArray:
+def psd_factor(q: FloatArray) -> FloatArray:
     """``L`` with ``L L^T = q`` (Cholesky; a symmetric square root where ``q`` is singular)."""
     q = 0.5 * (q + q.T)
     try:
@@ -136,17 +136,14 @@ def response_terms(ss: tuple[FloatArray, FloatArray, FloatArray, float], n: int)
     return out
 
 
-def stationary_start(
-    ss: tuple[FloatArray, FloatArray, FloatArray, float], sos: FloatArray | None = None
-) -> FloatArray:
+def stationary_start(sos: FloatArray | None) -> FloatArray:
     """Factor of the stationary joint covariance of ``[s_g; e_g]`` (unit-variance input noise):
-    ``sum_i [X_i; h_i][X_i; h_i]^T`` over the impulse response's length (:func:`decay_length`)."""
-    ns = ss[0].shape[0]
-    if ns == 0:
+    ``sum_i [X_i; h_i][X_i; h_i]^T`` over the impulse response's length (:func:`decay_length`)
+    of the filter ``sos`` (None: white, ``[[1]]``)."""
+    if sos is None:
         return np.ones((1, 1))
-    n = decay_length(sos) if sos is not None else 200_000
-    r = response_terms(ss, n)
-    return _psd_factor(r.T @ r)
+    r = response_terms(sos_state_space(sos), decay_length(sos))
+    return psd_factor(r.T @ r)
 
 
 @njit(cache=True)
@@ -159,7 +156,7 @@ def _chain_kernel(
     state: FloatArray,
     last: FloatArray,
     started: bool,
-) -> FloatArray:  # pragma: no cover - compiled; tested against sample_reference
+) -> FloatArray:  # pragma: no cover - compiled; tested against a numpy loop
     n = kind.shape[0]
     ns = state.shape[0]
     out = np.empty((n, 3))
@@ -202,13 +199,13 @@ class _Factors:
 
     def __init__(self, sos: FloatArray | None) -> None:
         self.ss = sos_state_space(sos)
-        self.l0 = stationary_start(self.ss, sos)
+        self.l0 = stationary_start(sos)
         self._gaps: dict[int, tuple[FloatArray, FloatArray]] = {}
 
     def gap(self, gap: int) -> tuple[FloatArray, FloatArray]:
         if gap not in self._gaps:
             f, m = gap_map(self.ss, gap)
-            self._gaps[gap] = (f, _psd_factor(m @ m.T))
+            self._gaps[gap] = (f, psd_factor(m @ m.T))
         return self._gaps[gap]
 
 
@@ -288,34 +285,13 @@ class ChainNoise:
         return out
 
 
-def sample_reference(sos: FloatArray | None, index: NDArray[np.int64], z: FloatArray) -> FloatArray:
-    """Plain-numpy loop of :class:`ChainNoise` on given draws ``z`` ``(n, 3, n_s + 1)`` (for tests)."""
-    ss = sos_state_space(sos)
-    ns = ss[0].shape[0]
-    l0 = stationary_start(ss, sos)
-    out = np.empty((len(index), 3))
-    state = np.zeros((ns, 3))
-    for k, g in enumerate(index):
-        if k == 0:
-            v = l0 @ z[0].T  # (ns + 1, 3)
-        elif g == index[k - 1]:
-            out[k] = out[k - 1]
-            continue
-        else:
-            f, m = gap_map(ss, int(g - index[k - 1]))
-            v = f @ state + _psd_factor(m @ m.T) @ z[k].T
-        state = v[:ns]
-        out[k] = v[ns]
-    return out
-
-
 __all__ = [
     "CHAIN_DECAY",
     "ChainNoise",
     "decay_length",
     "gap_map",
+    "psd_factor",
     "response_terms",
-    "sample_reference",
     "sos_state_space",
     "stationary_start",
 ]
