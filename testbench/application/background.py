@@ -44,6 +44,14 @@ if TYPE_CHECKING:
 #: VM, ``testbench run experiments/paper.toml`` took 11.9-13.8 s with it and 9.8-11.7 s without.
 WRITER_PROCESS_MIN_CORES = 3
 
+
+def writer_process_default() -> bool:
+    """Whether ``run`` writes its MCAP files in a writer process on this machine (its core count)."""
+    import os
+
+    return (os.cpu_count() or 1) >= WRITER_PROCESS_MIN_CORES
+
+
 #: How long to wait for a writer process to end after an abort (s).
 JOIN_TIMEOUT_S = 30.0
 
@@ -308,12 +316,10 @@ def prewarm() -> None:
 
     if _PREWARMED or (os.cpu_count() or 1) < 2:
         return
-    from testbench.application.sweep_executors import local_executor
+    from testbench.application.sweep_executors import prewarmed_pool
 
-    pool = local_executor(1)
-    pool.submit(_warm_study_worker)
-    _PREWARMED["study"] = pool
-    if (os.cpu_count() or 1) >= WRITER_PROCESS_MIN_CORES:  # as run_suite decides
+    _PREWARMED["study"] = prewarmed_pool(1, _warm_study_worker)
+    if writer_process_default():
         _PREWARMED["writer"] = WriterProcess()
 
 

@@ -25,11 +25,11 @@ from pathlib import Path
 from typing import Any
 
 from testbench.application.background import (
-    WRITER_PROCESS_MIN_CORES,
     BackgroundMcapSink,
     WriterProcess,
     experiment_recording,
     take_prewarmed,
+    writer_process_default,
 )
 from testbench.application.budget import check_budget
 from testbench.application.config import ExperimentConfig, Suite, config_from_table
@@ -208,7 +208,8 @@ def run_suite(
 
     ``parallel`` (default: on with two cores or more) runs the readings study in a worker that
     shares the experiments' truths and, with ``writer_process`` (default: on with
-    :data:`WRITER_PROCESS_MIN_CORES` cores or more), writes the MCAP files in a writer process
+    :data:`~testbench.application.background.WRITER_PROCESS_MIN_CORES` cores or more), writes the MCAP
+    files in a writer process
     (:mod:`testbench.application.background`); the outputs are the same bytes either way.
     """
     _check_dir_output(out_dir, _set_files(suite), force, "the run")
@@ -284,7 +285,7 @@ def _run_staged(
 
     parallel = (os.cpu_count() or 1) >= 2 if parallel is None else parallel
     if writer_process is None:
-        writer_process = (os.cpu_count() or 1) >= WRITER_PROCESS_MIN_CORES
+        writer_process = writer_process_default()
     study_job = writer = None
     with contextlib.ExitStack() as cleanup:
         if parallel and writer_process:

@@ -90,12 +90,12 @@ def _warm_worker() -> None:
     import testbench.simulation.simulator  # noqa: F401
 
 
-def prewarmed_pool(workers: int) -> Executor:
-    """A :func:`local_executor` of ``workers`` processes, as many as there are cores starting (and
-    importing what a run needs) now, one warm-up task each; the rest start on demand."""
+def prewarmed_pool(workers: int, warm: Callable[[], None] = _warm_worker) -> Executor:
+    """A :func:`local_executor` of ``workers`` processes, as many as there are cores starting now
+    with one ``warm()`` task each (default: import what a sweep run needs); the rest start on demand."""
     pool = local_executor(workers)
     for _ in range(min(workers, os.cpu_count() or 1)):
-        pool.submit(_warm_worker)
+        pool.submit(warm)
     return pool
 
 
