@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from filters.conventions import EULER_NAMES, STANDARD_GRAVITY, euler_error
+from filters.conventions import EULER_NAMES, STANDARD_GRAVITY
 from filters.gains import H_DEFAULT, accel_beta
 from testbench.core.results import RunResult
 
@@ -145,11 +145,10 @@ def class_scores(
     cls = classes[mask]
     total = int(cls.size)
     counts = {label: int(np.count_nonzero(cls == code)) for code, label in enumerate(CLASS_NAMES)}
-    truth = run.recording.euler
     per_est: dict[str, dict[str, Any]] = {}
-    for name, track in run.estimates.items():
+    for name in run.estimates:
         given = None if errors_deg is None else errors_deg.get(name)
-        err = (np.degrees(euler_error(track.euler, truth)) if given is None else np.asarray(given))[mask]
+        err = (np.degrees(run.attitude_error(name)) if given is None else np.asarray(given))[mask]
         entry: dict[str, Any] = {}
         for code, label in enumerate(CLASS_NAMES):
             sel = cls == code
