@@ -159,8 +159,10 @@ def _alive(pid: int) -> bool:
 @pytest.mark.slow
 @pytest.mark.parametrize("signals", [1, 2])
 def test_interrupted_sweep_keeps_its_runs_leaves_no_workers_and_resumes(tmp_path, signals):
+    # enough runs that the interrupt lands while batches are pending (a 30 s run costs ~20 ms now)
+    seeds = 400
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "testbench", "sweep", str(SWING), "--seeds", "40", "--duration", "30"]
+    cmd = [sys.executable, "-m", "testbench", "sweep", str(SWING), "--seeds", str(seeds), "--duration", "30"]
     cmd += ["--workers", "2", "--out", str(out)]
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env)
@@ -178,7 +180,7 @@ def test_interrupted_sweep_keeps_its_runs_leaves_no_workers_and_resumes(tmp_path
     time.sleep(1.5)
     assert not [p for p in workers if _alive(p)]
     kept = journal.read_text().count("\n")
-    assert 2 <= kept < 40 and not (out / CSV_NAME).exists()
+    assert 2 <= kept < seeds and not (out / CSV_NAME).exists()
     done = subprocess.run(cmd, capture_output=True, env=env, timeout=300)
     assert done.returncode == 0, done.stderr
-    assert (out / CSV_NAME).read_text().count("\n") == 41 and not journal.exists()
+    assert (out / CSV_NAME).read_text().count("\n") == seeds + 1 and not journal.exists()
