@@ -226,16 +226,45 @@ class StopSignals:
             signal.signal(s, h)
 
 
+def _quiet_cancelled_futures() -> None:
+    """Drop the ``InvalidStateError`` a killed pool's manager thread raises (CPython 3.11).
+
+    Once it sees its workers gone it fails every pending future, and one already cancelled (the
+    first signal cancels the pending batches) makes ``set_exception`` raise in that thread: a
+    traceback on stderr after the one-line message, about futures nobody waits for any more.
+    """
+    import threading
+    from concurrent.futures import InvalidStateError
+
+    previous = threading.excepthook
+    if getattr(previous, "_testbench_quiet", False):
+        return
+
+    def hook(args: threading.ExceptHookArgs) -> None:
+        if not isinstance(args.exc_value, InvalidStateError):
+            previous(args)
+
+    hook._testbench_quiet = True  # type: ignore[attr-defined]
+    threading.excepthook = hook
+
+
 def kill_workers(executor: Executor) -> None:
     """End a process pool's workers now (a second signal; ``ProcessPoolExecutor`` has no API).
 
     SIGKILL, not SIGTERM: the workers ignore SIGTERM (:func:`init_worker`), and they hold nothing
-    that needs a clean exit (every file is the parent's).
+    that needs a clean exit (every file is the parent's). Uses the pool's private ``_processes`` and
+    ``_call_queue`` (CPython 3.11); the sweep-interrupt tests exercise it.
     """
+    _quiet_cancelled_futures()
     processes = getattr(executor, "_processes", None) or {}
     for p in list(processes.values()):
         p.kill()
-    executor.shutdown(wait=False, cancel_futures=True)
+    # a task larger than the pipe's buffer may be half-written with nobody left to read it: do not
+    # let the interpreter's exit wait for the queue's feeder thread (it would wait forever)
+    call_queue = getattr(executor, "_call_queue", None)
+    if call_queue is not None:
+        call_queue.cancel_join_thread()
+    executor.shutdown(wait=False)
 
 
 def run_groups(
