@@ -265,6 +265,12 @@ def kill_workers(executor: Executor) -> None:
     if call_queue is not None:
         call_queue.cancel_join_thread()
     executor.shutdown(wait=False)
+    # and the interpreter's exit must not wake a manager thread whose pipe the broken pool closes
+    from concurrent.futures import process as futures_process
+
+    thread = getattr(executor, "_executor_manager_thread", None)
+    if thread is not None:
+        getattr(futures_process, "_threads_wakeups", {}).pop(thread, None)
 
 
 def run_groups(
