@@ -79,7 +79,30 @@ def quat_to_dcm(q: ArrayLike) -> FloatArray:
     ndarray, shape (3, 3) or (N, 3, 3)
         ``C_b^n`` such that ``v^n = C_b^n @ v^b``; entry ``[i-1, j-1]`` is the paper's ``T_ij``.
     """
-    return to_rotation(q).as_matrix()
+    q = _real(q, "q")
+    if q.shape[-1:] != (4,):
+        raise ValueError(f"Expected `quat` to have shape (..., 4), got {q.shape}.")
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    # scipy's own arithmetic (Rotation.from_quat normalises as sqrt(x^2 + y^2 + z^2 + w^2), then
+    # as_matrix), written out: the same bits at a fifth of the cost (tests/test_conventions.py)
+    norm = np.sqrt(x * x + y * y + z * z + w * w)
+    if not np.all(norm > 0.0):
+        raise ValueError("Found zero norm quaternions in `quat`.")
+    x, y, z, w = x / norm, y / norm, z / norm, w / norm
+    x2, y2, z2, w2 = x * x, y * y, z * z, w * w
+    xy, zw, xz, yw, yz, xw = x * y, z * w, x * z, y * w, y * z, x * w
+    elements = (
+        x2 - y2 - z2 + w2,
+        2.0 * (xy - zw),
+        2.0 * (xz + yw),
+        2.0 * (xy + zw),
+        -x2 + y2 - z2 + w2,
+        2.0 * (yz - xw),
+        2.0 * (xz - yw),
+        2.0 * (yz + xw),
+        -x2 - y2 + z2 + w2,
+    )
+    return np.stack(elements, axis=-1).reshape(q.shape[:-1] + (3, 3))
 
 
 def dcm_to_quat(c: ArrayLike) -> FloatArray:

@@ -86,6 +86,24 @@ def test_quat_to_dcm_standard_form_and_scipy_boundary() -> None:
     np.testing.assert_allclose(cv.from_rotation(cv.to_rotation(q)), cv.canonical(q), atol=1e-15)
 
 
+def test_quat_to_dcm_is_scipys_matrix_bit_for_bit() -> None:
+    """The written-out form is scipy's ``Rotation.from_quat(...).as_matrix()``, bit for bit, for
+    non-unit, single and stacked inputs; scipy's errors for a zero/NaN norm and a wrong shape."""
+    rng = np.random.default_rng(11)
+    q = rng.normal(size=(20000, 4)) * rng.uniform(0.3, 3.0, size=(20000, 1))
+    ref = Rotation.from_quat(q[:, [1, 2, 3, 0]]).as_matrix()
+    np.testing.assert_array_equal(cv.quat_to_dcm(q), ref)
+    np.testing.assert_array_equal(cv.quat_to_dcm(q[7]), ref[7])
+    np.testing.assert_array_equal(cv.quat_to_dcm(q[:12].reshape(3, 4, 4)), ref[:12].reshape(3, 4, 3, 3))
+    ref_euler = cv.dcm_to_euler(cv.to_rotation(q).as_matrix())
+    np.testing.assert_array_equal(cv.quat_to_euler(q), ref_euler)
+    for bad in (np.zeros(4), np.array([np.nan, 0.0, 0.0, 1.0]), np.array([[1.0, 0, 0, 0], [0, 0, 0, 0]])):
+        with pytest.raises(ValueError, match="zero norm"):
+            cv.quat_to_dcm(bad)
+    with pytest.raises(ValueError, match=r"shape \(\.\.\., 4\)"):
+        cv.quat_to_dcm(np.zeros(3))
+
+
 def test_eq7_extraction_erratum() -> None:
     """gamma = atan2(-T31, T33), psi = atan2(-T12, T22), theta = asin(T32) (erratum 4.2)."""
     roll, pitch, heading = 2.5, -0.4, -2.9  # quadrants where the printed arctan forms fail
