@@ -25,9 +25,11 @@ from testbench.evaluation.formatting import fmt
 from testbench.evaluation.metrics import (
     DEFAULT_ROLES,
     attitude_stats,
+    attitude_stats_of_error,
     gyro_rmse,
     heading_drift_rate,
     score_run,
+    scored_rows,
     time_to_stay_within,
 )
 from testbench.evaluation.paper import (
@@ -101,6 +103,29 @@ def test_attitude_stats_hand_computed_and_warmup() -> None:
     assert attitude_stats(t, est, truth, warmup_s=0.5)["pitch"].settle_s == 0.0
     with pytest.raises(ValueError):
         attitude_stats(t, est, truth, warmup_s=10.0)
+
+
+def test_scored_rows_slice_gives_the_mask_forms_bits() -> None:
+    """A suffix mask becomes a slice (views, not copies); the statistics equal the mask form's bit
+    for bit, on lengths around NumPy's pairwise-sum blocks; a non-suffix mask is kept as it is."""
+    rng = np.random.default_rng(5)
+    for n in (9, 130, 8191, 8600, 20001):
+        t = np.arange(n) * 0.05
+        err = rng.normal(size=(n, 3)) * np.exp(3.0 * rng.normal(size=(n, 3)))
+        scored = t >= t[0] + 0.05 * (n // 7)
+        rows = scored_rows(scored)
+        assert isinstance(rows, slice) and rows.start == n // 7
+        for k in range(3):
+            v, c = err[rows, k], err[scored, k]
+            assert not v.flags.c_contiguous
+            for f in (np.mean, np.std, lambda a: np.max(np.abs(a)), lambda a: np.mean(a * a)):
+                assert f(v) == f(c)
+        s = attitude_stats_of_error(t, err, 0.05 * (n // 7))
+        ref = err[scored, 0]
+        assert s["roll"].mean == float(np.mean(ref)) and s["roll"].std == float(np.std(ref))
+    holes = np.array([False, True, False, True])
+    assert scored_rows(holes) is holes
+    assert scored_rows(np.array([True, True])) == slice(0, None)
 
 
 def test_heading_wrap() -> None:

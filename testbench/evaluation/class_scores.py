@@ -144,19 +144,22 @@ def class_scores(
     classes, beta, h = truth_classes(run, acf_role)
     cls = classes[mask]
     total = int(cls.size)
-    counts = {label: int(np.count_nonzero(cls == code)) for code, label in enumerate(CLASS_NAMES)}
+    # the scored rows grouped by class, each group in time order: one gather per estimator, and each
+    # class's rows a slice of it (the same values in the same order as a per-class mask)
+    order = np.argsort(cls, kind="stable")
+    bounds = np.searchsorted(cls[order], np.arange(len(CLASS_NAMES) + 1))
+    counts = {label: int(bounds[c + 1] - bounds[c]) for c, label in enumerate(CLASS_NAMES)}
+    rows = np.flatnonzero(mask)[order]
+    angles = [(i, angle) for i, angle in enumerate(EULER_NAMES) if angle in CLASS_ANGLES]
     per_est: dict[str, dict[str, Any]] = {}
     for name in run.estimates:
         given = None if errors_deg is None else errors_deg.get(name)
-        err = (np.degrees(run.attitude_error(name)) if given is None else np.asarray(given))[mask]
+        err = (np.degrees(run.attitude_error(name)) if given is None else np.asarray(given))[rows]
         entry: dict[str, Any] = {}
         for code, label in enumerate(CLASS_NAMES):
-            sel = cls == code
-            stats: dict[str, Any] = {"n": int(np.count_nonzero(sel))}
-            for i, angle in enumerate(EULER_NAMES):
-                if angle not in CLASS_ANGLES:
-                    continue
-                e = err[sel, i]
+            stats: dict[str, Any] = {"n": counts[label]}
+            for i, angle in angles:
+                e = err[bounds[code] : bounds[code + 1], i]
                 stats[angle] = (
                     {
                         "rmse": _json(np.sqrt(np.mean(e * e))),

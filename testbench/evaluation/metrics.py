@@ -82,6 +82,17 @@ def attitude_stats(
     return attitude_stats_of_error(time, np.degrees(euler_error(estimate_euler, truth_euler)), warmup_s)
 
 
+def scored_rows(scored: NDArray[np.bool_]) -> slice | NDArray[np.bool_]:
+    """The rows of a scored-window mask as a slice when they are a suffix (a sorted time axis: the
+    usual case), else the mask itself.
+
+    A slice selects views instead of copies; NumPy's reductions (pairwise sums) give the same bits on
+    a strided view as on the copy (tests/test_report.py checks the scores against the mask form).
+    """
+    first = int(np.argmax(scored))
+    return slice(first, None) if scored[first:].all() and scored[first] else scored
+
+
 def attitude_stats_of_error(time: ArrayLike, err: ArrayLike, warmup_s: float) -> dict[str, AngleStats]:
     """:func:`attitude_stats` of an error track already formed (``(N, 3)``, deg, wrapped)."""
     t = np.asarray(time, dtype=np.float64)
@@ -89,9 +100,10 @@ def attitude_stats_of_error(time: ArrayLike, err: ArrayLike, warmup_s: float) ->
     scored = t >= t[0] + warmup_s
     if not np.any(scored):
         raise ValueError(f"warm-up of {warmup_s:g} s leaves no samples to score")
+    rows = scored_rows(scored)
     out = {}
     for k, name in enumerate(EULER_NAMES):
-        e = err[scored, k]
+        e = err[rows, k]
         out[name] = AngleStats(
             mean=float(np.mean(e)),
             rmse=float(np.sqrt(np.mean(e * e))),
@@ -221,11 +233,13 @@ def score_run(
     if isinstance(seed, str) and seed.isdigit():
         seed = int(seed)
 
+    rows = scored_rows(scored)
     streams = {RAW: rec.gyro, **run.denoised}
     gyro = {
         name: dict(zip(GYRO_AXES, (float(v) for v in gyro_rmse(g, rec.body_rate, scored)), strict=True))
         for name, g in streams.items()
     }
+    t_scored = t[rows]
 
     onboard = next((n for n, tr in run.estimates.items() if tr.filter == "onboard"), None)
     attitude: dict[str, dict[str, Any]] = {}
@@ -233,13 +247,12 @@ def score_run(
     for name, track in run.estimates.items():
         errors_deg[name] = np.degrees(run.attitude_error(name))
         stats = attitude_stats_of_error(t, errors_deg[name], warmup_s)
-        err_heading = errors_deg[name][:, 2]
-        mc = np.asarray(track.motion_class)[scored]
+        mc = np.asarray(track.motion_class)[rows]
         entry: dict[str, Any] = {
             "filter": track.filter,
             "gyro_source": track.gyro_source,
-            "heading_drift_deg_per_s": _json_float(heading_drift_rate(t[scored], err_heading[scored])),
-            "kp_mean": _json_float(np.mean(np.asarray(track.kp)[scored])),
+            "heading_drift_deg_per_s": _json_float(heading_drift_rate(t_scored, errors_deg[name][rows, 2])),
+            "kp_mean": _json_float(np.mean(np.asarray(track.kp)[rows])),
             "motion_class_fraction": (
                 {label: float(np.mean(mc == code)) for code, label in enumerate(MOTION_CLASS_NAMES)}
                 if track.filter == "acf"
@@ -250,7 +263,7 @@ def score_run(
             entry[angle] = {k: _json_float(v) for k, v in s.as_dict().items()}
         if onboard is not None and name != onboard:
             # scored like the paper: against the on-board AHRS on the same raw data (design.md 4.10)
-            err = np.degrees(euler_error(track.euler, run.estimates[onboard].euler))[scored]
+            err = np.degrees(euler_error(track.euler[rows], run.estimates[onboard].euler[rows]))
             for i, angle in enumerate(EULER_NAMES):
                 entry[angle]["mean_vs_onboard"] = _json_float(np.mean(err[:, i]))
         attitude[name] = entry

@@ -28,6 +28,8 @@ claims to be a preset it is not; overrides equal to the preset's values leave th
 
 from __future__ import annotations
 
+import functools
+import json
 import math
 import re
 from collections.abc import Mapping, Sequence
@@ -493,11 +495,16 @@ __all__ = [
 
 def imu_si_summary(config_json: str | None) -> str | None:
     """One line of the non-zero IMU terms in SI of a run's ``config_json`` metadata (report), or None."""
-    import json
-
     try:
-        table = json.loads(config_json or "")
-        model = imu_model_from_config(table.get("imu", {}))
-    except (ValueError, AttributeError, ConfigError):
+        imu = json.loads(config_json or "").get("imu", {})
+        return _imu_si_line(json.dumps(imu, sort_keys=True))
+    except (ValueError, AttributeError, TypeError, ConfigError):
         return None
+
+
+@functools.lru_cache(maxsize=64)
+def _imu_si_line(imu_json: str) -> str:
+    """:func:`imu_si_summary` of one ``[imu]`` table (its canonical JSON): a sweep scores many runs of
+    one IMU, and building the model costs more than the rest of the summary."""
+    model = imu_model_from_config(json.loads(imu_json))
     return "; ".join(describe_si(model, only_set=True)) + "; every other term at its default (zero / off)"
