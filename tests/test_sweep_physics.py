@@ -83,6 +83,25 @@ def test_sweep_rows_equal_runs_bit_for_bit_and_physics_runs_once_per_configurati
     assert text == format_csv([run_task(t) for t in moved])
 
 
+def test_a_grid_points_replicas_validate_once_and_equal_a_fresh_validation():
+    """The worker validates a grid point's table once; each replica's config (its seed swapped in)
+    equals ``config_from_table`` of that replica's table, and a bad seed is refused the same way."""
+    from testbench.application.config import config_from_table, config_with_seed
+
+    tasks = plan(load_suite(SWING, duration_s=DURATION), 3, parse_grid(["estimators.cf.kp=0.5,2"]))
+    sweep_physics._CONFIGS.clear()
+    configs = [sweep_physics._config(t) for t in tasks]
+    assert len(sweep_physics._CONFIGS) == 2  # one per grid point
+    for task, config in zip(tasks, configs, strict=True):
+        fresh = config_from_table(json.loads(task.table_json), default_name=task.experiment)
+        assert config == fresh and config.seed == fresh.seed and config.to_json() == fresh.to_json()
+    assert len({c.seed for c in configs}) == 3 and configs[0].estimation != configs[3].estimation
+    table = json.loads(tasks[0].table_json)
+    table["experiment"]["seed"] = -1
+    with pytest.raises(ConfigError, match="experiment.seed"):
+        config_with_seed(configs[0], table)
+
+
 def test_a_resumed_sweep_skips_the_journaled_runs(tmp_path, threads):
     tasks = plan(load_suite(SWING, duration_s=DURATION), 3)
     expected = format_csv([run_task(t) for t in tasks])

@@ -359,6 +359,17 @@ def config_from_table(
     )
 
 
+def config_with_seed(config: ExperimentConfig, table: Mapping[str, Any]) -> ExperimentConfig:
+    """``config_from_table(table)`` when ``config`` was built from a table that differs from ``table``
+    only in ``experiment.seed``: the seed validated as there, everything else taken from ``config``.
+
+    A sweep's replicas of one grid point differ only in their seed; validating the rest once per
+    grid point saves a few milliseconds a run (tests/test_sweep_physics.py checks the equality).
+    """
+    seed = integer(table["experiment"]["seed"], "experiment.seed", nonnegative=True)
+    return dataclasses.replace(config, seed=seed, table=copy.deepcopy(dict(table)))
+
+
 def load_config(
     path: str | Path,
     *,

@@ -53,11 +53,31 @@ class PhysicsJob:
     task: Task
 
 
+#: Validated configs of this worker by their table without ``experiment.seed`` (a grid point's
+#: replicas differ only in it): the rest is validated once per grid point.
+CONFIG_CACHE_SIZE = 16
+
+_CONFIGS: OrderedDict[str, Any] = OrderedDict()
+
+
 def _config(task: Task) -> Any:
-    from testbench.application.config import config_from_table
+    from testbench.application.config import config_from_table, config_with_seed
 
     base = Path(task.base_dir) if task.base_dir else None
-    return config_from_table(json.loads(task.table_json), base_dir=base, default_name=task.experiment)
+    table = json.loads(task.table_json)
+    exp = table.get("experiment") if isinstance(table, dict) else None
+    if not isinstance(exp, dict) or "seed" not in exp:
+        return config_from_table(table, base_dir=base, default_name=task.experiment)
+    rest = {**table, "experiment": {k: v for k, v in exp.items() if k != "seed"}}
+    key = f"{task.base_dir}\n{task.experiment}\n{json.dumps(rest)}"
+    if key in _CONFIGS:
+        _CONFIGS.move_to_end(key)
+        return config_with_seed(_CONFIGS[key], table)
+    config = config_from_table(table, base_dir=base, default_name=task.experiment)
+    _CONFIGS[key] = config
+    while len(_CONFIGS) > CONFIG_CACHE_SIZE:
+        _CONFIGS.popitem(last=False)
+    return config
 
 
 def _remember(key: str, value: tuple[PhysicsTrace, Turntable]) -> None:
