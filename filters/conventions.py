@@ -222,15 +222,16 @@ def gravity_specific_force(q: ArrayLike, gravity: float = STANDARD_GRAVITY) -> F
 def wrap_angle(a: ArrayLike) -> FloatArray:
     """Wrap angle(s) in radians to ``[-pi, pi)``: ``(a + pi) mod 2 pi - pi``.
 
-    The floating-point remainder is taken only where ``a + pi`` lies outside ``[0, 2 pi)``; inside,
-    it is ``a + pi`` itself, so the result is bit for bit ``(a + pi) % (2 pi) - pi`` at a fraction of
+    The floating-point remainder is taken only where ``a + pi`` lies outside ``[0, 2 pi)`` (and only
+    of those elements); inside, it is ``a + pi`` itself, so the result is bit for bit ``(a + pi) % (2 pi) - pi`` at a fraction of
     the cost (scoring wraps every error track; tests/test_conventions.py checks the identity).
     """
     a = _real(a, "a")
-    x = a + np.pi
+    x = np.asarray(a + np.pi)
     inside = (x >= 0.0) & (x < 2.0 * np.pi)
     if not np.all(inside):
-        x = np.where(inside, x, np.remainder(x, 2.0 * np.pi))
+        outside = ~inside
+        x[outside] = np.remainder(x[outside], 2.0 * np.pi)
     return x - np.pi
 
 
