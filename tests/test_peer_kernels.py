@@ -8,8 +8,8 @@ random rotations and rates, zero-gyro and zero-accelerometer samples, chunked fe
 non-default parameters; the EKF's covariance too. This pins NumPy's OpenBLAS summation orders
 (``ddot``, ``dgemv``, ``dgemm``, ``dgesv``) and libm's ``pow`` (see peer_kernels' docstring): on a
 BLAS build that sums differently the bit-for-bit assertions would fail while the kernels stay
-within rounding (``EKF_FLOOR``). Fusion (imufusion in both): the chunk-converted loop equals the
-per-sample adapter bit for bit.
+within rounding (``EKF_FLOOR``). Fusion: the compiled kernel (testbench/evaluation/fusion_kernel.py)
+equals the per-sample imufusion adapter bit for bit (the kernel itself: tests/test_fusion_kernel.py).
 """
 
 from __future__ import annotations

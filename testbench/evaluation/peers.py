@@ -74,8 +74,12 @@ kernels follow NumPy's OpenBLAS summation orders, see the kernels' docstring). `
 calls the ahrs objects one sample at a time as before (about 100x slower; for tests and
 ``testbench bench``). A state the kernels do not model (a non-float Mahony ``b0``, an EKF ``P``
 that is not 4x4) falls back to the ahrs path (:attr:`PeerFilter.implementation` says which ran).
-For ``"fusion"`` both call imufusion; ``"compiled"`` converts a whole chunk's units at once and
-``"ahrs"`` keeps the per-sample adapter (same output, bit for bit).
+For ``"fusion"``, ``"compiled"`` runs :mod:`testbench.evaluation.fusion_kernel`, a numba
+transcription of imufusion 1.3.3's C update in single precision (its state carried across
+chunks), tested bit for bit against imufusion's ``Ahrs`` (tests/test_fusion_kernel.py; about 30x
+faster than the per-sample calls); ``"ahrs"`` calls imufusion one sample at a time. imufusion is
+still needed for ``"compiled"``: the adapter builds its object to validate the settings, so a
+missing install or a bad setting fails the same way in both.
 
 Outputs are :class:`testbench.core.results.EstimateTrack` with ``filter`` = ``"mahony"`` /
 ``"madgwick"`` / ``"ekf"`` / ``"fusion"``, ``gyro_source = "raw"``, ``kp`` and ``alpha`` zero,
@@ -106,7 +110,7 @@ from filters.conventions import (
 )
 from testbench.core.errors import TestbenchError
 from testbench.core.results import RAW, EstimateTrack
-from testbench.evaluation import peer_kernels
+from testbench.evaluation import fusion_kernel, peer_kernels
 
 FloatArray = NDArray[np.float64]
 
@@ -163,6 +167,9 @@ class _FusionStep:
 
     Fusion keeps its quaternion itself (``q_prev`` is its own last output, or the start set with
     :meth:`start`); gyro goes in as deg/s and the accelerometer in g (its units, FusionAhrs.c).
+    :meth:`__call__` steps the imufusion object (``implementation="ahrs"``); :meth:`run_into` runs
+    the compiled transcription (:mod:`testbench.evaluation.fusion_kernel`) on its own copy of the
+    state. The imufusion object is built in both cases (its import and its settings' validation).
     """
 
     def __init__(self, dt: float, params: Mapping[str, Any]) -> None:
@@ -176,10 +183,21 @@ class _FusionStep:
         self.ahrs.set_settings(
             imf.AhrsSettings(sample_rate=1.0 / dt, convention=imf.CONVENTION_ENU, **settings)
         )
+        f32 = np.float32  # AhrsSettings' "f" arguments: (float) of the double
+        self._gain = f32(float(settings["gain"]))
+        self._settings = fusion_kernel.fusion_settings(
+            f32(1.0 / dt),
+            self._gain,
+            f32(float(settings["gyroscope_range"])),
+            f32(float(settings["acceleration_rejection"])),
+            f32(float(settings["rejection_timeout"])),
+        )
+        self._state: FloatArray | None = None
         self.started = False
 
     def start(self, q0: FloatArray) -> None:
         self.ahrs.set_quaternion(np.asarray(q0, dtype=np.float64))
+        self._state = fusion_kernel.initial_state(q0, self._settings[5])
         self.started = True
 
     def __call__(self, prev: FloatArray, gyro: FloatArray, accel: FloatArray) -> FloatArray:
@@ -189,19 +207,26 @@ class _FusionStep:
         return np.asarray(self.ahrs.get_quaternion(), dtype=np.float64)
 
     def run_into(self, gyro: FloatArray, accel: FloatArray, q_out: FloatArray, first: int) -> None:
-        """``q_out[k]`` for ``k >= first``: the per-sample calls with the chunk's units converted at
-        once (elementwise, so the same values as :meth:`__call__`) and no per-call conversions."""
-        gyro_deg = np.degrees(gyro)
-        accel_g = accel / STANDARD_GRAVITY
-        update = self.ahrs.update_no_magnetometer
-        get_q = self.ahrs.get_quaternion
-        out: list[Any] = []
-        keep = out.append
-        for g_k, a_k in zip(list(gyro_deg[first:]), list(accel_g[first:]), strict=True):
-            update(g_k, a_k)
-            keep(get_q())  # float32 (4,): widened exactly, as np.asarray(..., dtype=np.float64)
-        if out:
-            q_out[first:] = out
+        """``q_out[k]`` for ``k >= first`` with the compiled kernel: the chunk's units converted at
+        once (elementwise, the same values as :meth:`__call__`) and cast to float32 as imufusion
+        casts its arguments; the state carries over to the next chunk."""
+        if self._state is None:
+            raise RuntimeError("_FusionStep.run_into before start()")
+        period, rate, over_on, over_thr, rejection, timeout = self._settings
+        fusion_kernel.fusion_imu(
+            np.degrees(gyro).astype(np.float32),
+            (accel / STANDARD_GRAVITY).astype(np.float32),
+            self._state,
+            period,
+            self._gain,
+            rate,
+            over_on,
+            over_thr,
+            rejection,
+            timeout,
+            q_out,
+            first,
+        )
 
 
 @dataclass(frozen=True)
