@@ -216,3 +216,38 @@ def test_mutants_are_seen() -> None:
     assert np.abs(off_timeout - ref).max() > 1e-4
     off_angle = kernel(gyro, accel, q_tilted(), rate, acceleration_rejection=30.0)
     assert np.abs(off_angle - ref).max() > 1e-2
+
+
+def test_random_settings_and_motion() -> None:
+    """Random starts, rates up to ~300 deg/s, accelerometer directions anywhere (zero rows too) and
+    random settings (rejection and overrange on and off): bit for bit in every case."""
+    rng = np.random.default_rng(7)
+    for case in range(40):
+        n = 1000
+        rate = float(rng.choice([10.0, 20.0, 50.0, 100.0, 400.0, 33.3]))
+        gyro = rng.standard_normal((n, 3)) * rng.uniform(0.1, 150.0, (n, 1))
+        accel = Rotation.random(n, random_state=case).apply([0.0, 0.0, 1.0]) * rng.uniform(0.2, 3.0, (n, 1))
+        accel[rng.integers(0, n, 5)] = 0.0
+        settings = {
+            "gain": float(rng.choice([0.0, rng.uniform(0.0, 2.0)])),
+            "acceleration_rejection": float(rng.choice([0.0, rng.uniform(1.0, 90.0)])),
+            "rejection_timeout": float(rng.choice([0.0, rng.uniform(0.05, 3.0)])),
+            "gyroscope_range": float(rng.choice([0.0, rng.uniform(100.0, 400.0)])),
+        }
+        q0 = Rotation.random(random_state=100 + case).as_quat()[[3, 0, 1, 2]]
+        ref = reference(gyro, accel, q0, rate, **{**DEFAULT, **settings})
+        assert_bit_equal(kernel(gyro, accel, q0, rate, **settings), ref["q"])
+
+
+def test_exactly_opposite_accelerometer() -> None:
+    """Level start, accelerometer exactly upside down: the residual's cross product is zero
+    (Residual's zero branch: no NaN), then a small tilt makes it the normalised cross."""
+    gyro = np.zeros((80, 3))
+    accel = np.tile([0.0, 0.0, -1.0], (80, 1))
+    accel[40:] = [0.0, 1e-3, -1.0]
+    for settings in ({}, {"rejection_timeout": 0.0}):
+        ref = reference(gyro, accel, np.array([1.0, 0.0, 0.0, 0.0]), 20.0, **{**DEFAULT, **settings})
+        q = kernel(gyro, accel, np.array([1.0, 0.0, 0.0, 0.0]), 20.0, **settings)
+        assert_bit_equal(q, ref["q"])
+        assert_array_equal(q[:40], np.tile([1.0, 0.0, 0.0, 0.0], (40, 1)))
+        assert not np.array_equal(q[-1], q[0])
