@@ -157,13 +157,22 @@ def test_chunks_equal_one_call() -> None:
     gyro, accel = linear_push(rate)
     cuts = [0, 1, 2, 30, 61, 350, 420, 500, 800, gyro.shape[0]]
     whole = kernel(gyro, accel, q_tilted(), rate)
-    k = Kernel(q_tilted(), rate)
-    parts = [k.run(gyro[i:j], accel[i:j]) for i, j in zip(cuts[:-1], cuts[1:], strict=True)]
-    assert_array_equal(np.concatenate(parts), whole)
     ref = reference(gyro, accel, q_tilted(), rate, **DEFAULT)
     assert_bit_equal(whole, ref["q"])
-    timeout = k.settings[5]
-    assert k.state[6] / timeout == ref["trigger"]  # the carried recovery trigger is imufusion's
+    k = Kernel(q_tilted(), rate)
+    parts = []
+    for i, j in zip(cuts[:-1], cuts[1:], strict=True):
+        parts.append(k.run(gyro[i:j], accel[i:j]))
+        # the carried state is imufusion's at the cut: quaternion, startup and recovery flags
+        assert_array_equal(k.state[:4], ref["q"][j - 1])
+        assert bool(k.state[5]) == ref["startup"][j - 1]
+        assert (k.state[6] > k.state[7]) == ref["recovery"][j - 1]
+    assert_array_equal(np.concatenate(parts), whole)
+    assert k.state[6] / k.settings[5] == ref["trigger"]  # the recovery trigger, as imufusion reports it
+    ends = np.array(cuts[1:]) - 1
+    assert (
+        {bool(r) for r in ref["recovery"][ends]} == {bool(r) for r in ref["startup"][ends]} == {True, False}
+    )
 
 
 SETTINGS = [
