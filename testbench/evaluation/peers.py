@@ -76,10 +76,10 @@ calls the ahrs objects one sample at a time as before (about 100x slower; for te
 that is not 4x4) falls back to the ahrs path (:attr:`PeerFilter.implementation` says which ran).
 For ``"fusion"``, ``"compiled"`` runs :mod:`testbench.evaluation.fusion_kernel`, a numba
 transcription of imufusion 1.3.3's C update in single precision (its state carried across
-chunks), tested bit for bit against imufusion's ``Ahrs`` (tests/test_fusion_kernel.py; about 30x
-faster than the per-sample calls); ``"ahrs"`` calls imufusion one sample at a time. imufusion is
-still needed for ``"compiled"``: the adapter builds its object to validate the settings, so a
-missing install or a bad setting fails the same way in both.
+chunks), tested bit for bit against imufusion's ``Ahrs`` (tests/test_fusion_kernel.py; 0.3 ms
+against about 12 ms for 8,600 per-sample library calls); ``"ahrs"`` calls imufusion one sample
+at a time. imufusion is still needed for ``"compiled"``: the adapter builds its object to
+validate the settings, so a missing install or a bad setting fails the same way in both.
 
 Outputs are :class:`testbench.core.results.EstimateTrack` with ``filter`` = ``"mahony"`` /
 ``"madgwick"`` / ``"ekf"`` / ``"fusion"``, ``gyro_source = "raw"``, ``kp`` and ``alpha`` zero,
