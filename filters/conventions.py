@@ -23,6 +23,8 @@ Conventions (design.md section 3, pinned by ``tests/test_conventions.py``)
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
@@ -80,34 +82,78 @@ def quat_to_dcm(q: ArrayLike) -> FloatArray:
         ``C_b^n`` such that ``v^n = C_b^n @ v^b``; entry ``[i-1, j-1]`` is the paper's ``T_ij``.
     """
     q = _real(q, "q")
+    entries = _dcm_entries(q, [(i, j) for i in range(3) for j in range(3)])
+    return np.stack(entries, axis=-1).reshape(q.shape[:-1] + (3, 3))
+
+
+def _dcm_entries(q: FloatArray, which: list[tuple[int, int]]) -> list[FloatArray]:
+    """Entries ``[i, j]`` (0-based) of ``C_b^n`` from quaternion(s) ``q`` (float64, scalar first).
+
+    scipy's own arithmetic (``Rotation.from_quat`` normalises by ``sqrt(x^2 + y^2 + z^2 + w^2)``,
+    then ``as_matrix``), written out: the same bits at a fifth of the cost (tests/test_conventions.py),
+    and only the entries asked for (:func:`quat_to_euler` needs five).
+    """
     if q.shape[-1:] != (4,):
         raise ValueError(f"Expected `quat` to have shape (..., 4), got {q.shape}.")
     w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    # scipy's own arithmetic (Rotation.from_quat normalises as sqrt(x^2 + y^2 + z^2 + w^2), then
-    # as_matrix), written out: the same bits at a fifth of the cost (tests/test_conventions.py)
     norm = np.sqrt(x * x + y * y + z * z + w * w)
     if not np.all(norm > 0.0):
         raise ValueError("Found zero norm quaternions in `quat`.")
     x, y, z, w = x / norm, y / norm, z / norm, w / norm
     x2, y2, z2, w2 = x * x, y * y, z * z, w * w
-    xy, zw, xz, yw, yz, xw = x * y, z * w, x * z, y * w, y * z, x * w
-    elements = (
-        x2 - y2 - z2 + w2,
-        2.0 * (xy - zw),
-        2.0 * (xz + yw),
-        2.0 * (xy + zw),
-        -x2 + y2 - z2 + w2,
-        2.0 * (yz - xw),
-        2.0 * (xz - yw),
-        2.0 * (yz + xw),
-        -x2 - y2 + z2 + w2,
-    )
-    return np.stack(elements, axis=-1).reshape(q.shape[:-1] + (3, 3))
+    expression = {
+        (0, 0): lambda: x2 - y2 - z2 + w2,
+        (0, 1): lambda: 2.0 * (x * y - z * w),
+        (0, 2): lambda: 2.0 * (x * z + y * w),
+        (1, 0): lambda: 2.0 * (x * y + z * w),
+        (1, 1): lambda: -x2 + y2 - z2 + w2,
+        (1, 2): lambda: 2.0 * (y * z - x * w),
+        (2, 0): lambda: 2.0 * (x * z - y * w),
+        (2, 1): lambda: 2.0 * (y * z + x * w),
+        (2, 2): lambda: -x2 - y2 + z2 + w2,
+    }
+    return [expression[ij]() for ij in which]
 
 
 def dcm_to_quat(c: ArrayLike) -> FloatArray:
     """Scalar-first quaternion(s) ``q_b^n`` from ``C_b^n`` of shape (3, 3) or (N, 3, 3)."""
     return from_rotation(Rotation.from_matrix(_real(c, "c")))
+
+
+def rotation_dcm_to_quat(c: ArrayLike) -> FloatArray:
+    """Scalar-first ``q_b^n`` (``w >= 0``) from ``C_b^n`` known to be a rotation matrix (built from a
+    unit quaternion, say): :func:`dcm_to_quat` without its determinant and orthogonality checks.
+
+    scipy's ``Rotation.from_matrix(c, assume_valid=True)`` arithmetic written out (Shepperd's method:
+    the branch of the largest of the diagonal and the trace, then normalised), so the same bits at a
+    fraction of the cost (tests/test_conventions.py).
+    """
+    c = _real(c, "c")
+    if c.shape[-2:] != (3, 3):
+        raise ValueError(f"Expected `matrix` to have shape (..., 3, 3), got {c.shape}.")
+    m = c.reshape(-1, 3, 3)
+    trace = m[:, 0, 0] + m[:, 1, 1] + m[:, 2, 2]
+    choice = np.argmax(np.stack([m[:, 0, 0], m[:, 1, 1], m[:, 2, 2], trace], axis=-1), axis=-1)
+    q = np.empty((m.shape[0], 4))  # scalar last, as scipy builds it
+    for i in range(3):
+        sel = choice == i
+        if not sel.any():
+            continue
+        j, k = (i + 1) % 3, (i + 2) % 3
+        s = m[sel]
+        q[sel, i] = 1 - trace[sel] + 2 * s[:, i, i]
+        q[sel, j] = s[:, j, i] + s[:, i, j]
+        q[sel, k] = s[:, k, i] + s[:, i, k]
+        q[sel, 3] = s[:, k, j] - s[:, j, k]
+    sel = choice == 3
+    if sel.any():
+        s = m[sel]
+        q[sel, 0] = s[:, 2, 1] - s[:, 1, 2]
+        q[sel, 1] = s[:, 0, 2] - s[:, 2, 0]
+        q[sel, 2] = s[:, 1, 0] - s[:, 0, 1]
+        q[sel, 3] = 1 + trace[sel]
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    return canonical(q[:, [3, 0, 1, 2]].reshape(c.shape[:-2] + (4,)))
 
 
 #: Below this ``cos(pitch)`` (pitch within 1e-4 rad = 0.006 deg of +-90 deg) :func:`dcm_to_euler`
@@ -130,22 +176,42 @@ def dcm_to_euler(c: ArrayLike) -> FloatArray:
     split is the one with ``heading = atan2(-T12, T22)`` (``0`` or ``pi`` when both are exactly 0).
     """
     c = _real(c, "c")
-    pitch = np.arcsin(np.clip(c[..., 2, 1], -1.0, 1.0))
-    roll = np.arctan2(-c[..., 2, 0], c[..., 2, 2])
-    heading = np.arctan2(-c[..., 0, 1], c[..., 1, 1])
-    lock = np.hypot(c[..., 2, 0], c[..., 2, 2]) < GIMBAL_LOCK_COS
+    return _euler_of(*[c[..., i, j] for i, j in _EQ7], lambda: [c[..., i, j] for i, j in _LOCK])
+
+
+#: The entries ``[i, j]`` eq. (7) reads (T31, T32, T33, T12, T22), and those its gimbal-lock form adds.
+_EQ7 = [(2, 0), (2, 1), (2, 2), (0, 1), (1, 1)]
+_LOCK = [(0, 0), (1, 0), (0, 2), (1, 2)]
+
+
+def _euler_of(
+    t31: FloatArray,
+    t32: FloatArray,
+    t33: FloatArray,
+    t12: FloatArray,
+    t22: FloatArray,
+    lock_entries: Callable[[], list[FloatArray]],
+) -> FloatArray:
+    """:func:`dcm_to_euler` from the entries it reads (``lock_entries()``: T11, T21, T13, T23)."""
+    pitch = np.arcsin(np.clip(t32, -1.0, 1.0))
+    roll = np.arctan2(-t31, t33)
+    heading = np.arctan2(-t12, t22)
+    lock = np.hypot(t31, t33) < GIMBAL_LOCK_COS
     if np.any(lock):
+        t11, t21, t13, t23 = lock_entries()
         ch, sh = np.cos(heading), np.sin(heading)
-        m11 = ch * c[..., 0, 0] + sh * c[..., 1, 0]
-        m13 = ch * c[..., 0, 2] + sh * c[..., 1, 2]
+        m11 = ch * t11 + sh * t21
+        m13 = ch * t13 + sh * t23
         roll = np.where(lock, np.arctan2(m13, m11), roll)
-        pitch = np.where(lock, np.arctan2(c[..., 2, 1], np.hypot(c[..., 0, 1], c[..., 1, 1])), pitch)
+        pitch = np.where(lock, np.arctan2(t32, np.hypot(t12, t22)), pitch)
     return np.stack([roll, pitch, heading], axis=-1)
 
 
 def quat_to_euler(q: ArrayLike) -> FloatArray:
-    """Euler angles ``[roll, pitch, heading]`` (rad) from scalar-first ``q_b^n`` (eq. (2), (7))."""
-    return dcm_to_euler(quat_to_dcm(q))
+    """Euler angles ``[roll, pitch, heading]`` (rad) from scalar-first ``q_b^n`` (eq. (2), (7)):
+    ``dcm_to_euler(quat_to_dcm(q))``, computing only the entries eq. (7) reads (the same bits)."""
+    q = _real(q, "q")
+    return _euler_of(*_dcm_entries(q, _EQ7), lambda: _dcm_entries(q, _LOCK))
 
 
 def euler_to_dcm(euler: ArrayLike) -> FloatArray:
@@ -223,8 +289,9 @@ def wrap_angle(a: ArrayLike) -> FloatArray:
     """Wrap angle(s) in radians to ``[-pi, pi)``: ``(a + pi) mod 2 pi - pi``.
 
     The floating-point remainder is taken only where ``a + pi`` lies outside ``[0, 2 pi)`` (and only
-    of those elements); inside, it is ``a + pi`` itself, so the result is bit for bit ``(a + pi) % (2 pi) - pi`` at a fraction of
-    the cost (scoring wraps every error track; tests/test_conventions.py checks the identity).
+    of those elements); inside, it is ``a + pi`` itself, so the result is bit for bit
+    ``(a + pi) % (2 pi) - pi`` at a fraction of the cost (scoring wraps every error track;
+    tests/test_conventions.py checks the identity).
     """
     a = _real(a, "a")
     x = np.asarray(a + np.pi)

@@ -97,11 +97,33 @@ def test_quat_to_dcm_is_scipys_matrix_bit_for_bit() -> None:
     np.testing.assert_array_equal(cv.quat_to_dcm(q[:12].reshape(3, 4, 4)), ref[:12].reshape(3, 4, 3, 3))
     ref_euler = cv.dcm_to_euler(cv.to_rotation(q).as_matrix())
     np.testing.assert_array_equal(cv.quat_to_euler(q), ref_euler)
+    at_lock = cv.euler_to_quat([[0.3, np.pi / 2, 0.2], [0.1, -np.pi / 2 + 1e-6, -1.0], [2.0, 1.5707, 3.0]])
+    ref_lock = cv.dcm_to_euler(cv.to_rotation(at_lock).as_matrix())  # the gimbal-lock form, row 0 and 1
+    np.testing.assert_array_equal(cv.quat_to_euler(at_lock), ref_lock)
     for bad in (np.zeros(4), np.array([np.nan, 0.0, 0.0, 1.0]), np.array([[1.0, 0, 0, 0], [0, 0, 0, 0]])):
         with pytest.raises(ValueError, match="zero norm"):
             cv.quat_to_dcm(bad)
     with pytest.raises(ValueError, match=r"shape \(\.\.\., 4\)"):
         cv.quat_to_dcm(np.zeros(3))
+
+
+def test_rotation_dcm_to_quat_is_scipys_from_matrix_bit_for_bit() -> None:
+    """Every Shepperd branch (each diagonal entry and the trace largest), single and stacked: the
+    bits of ``from_rotation(Rotation.from_matrix(c, assume_valid=True))``."""
+    rng = np.random.default_rng(12)
+    q = rng.normal(size=(40000, 4))
+    q[:4] = np.eye(4)[[1, 2, 3, 0]] * 0.9 + 0.01  # near-pure x, y, z and w turns
+    c = cv.quat_to_dcm(q)
+    diag = np.stack([c[:, 0, 0], c[:, 1, 1], c[:, 2, 2], np.trace(c, axis1=1, axis2=2)], -1)
+    assert set(np.argmax(diag, -1)) == {0, 1, 2, 3}
+    ref = cv.from_rotation(Rotation.from_matrix(c, assume_valid=True))
+    np.testing.assert_array_equal(cv.rotation_dcm_to_quat(c), ref)
+    np.testing.assert_array_equal(cv.rotation_dcm_to_quat(c[5]), ref[5])
+    np.testing.assert_array_equal(
+        cv.rotation_dcm_to_quat(c[:6].reshape(2, 3, 3, 3)), ref[:6].reshape(2, 3, 4)
+    )
+    with pytest.raises(ValueError, match="3, 3"):
+        cv.rotation_dcm_to_quat(np.eye(4))
 
 
 def test_eq7_extraction_erratum() -> None:

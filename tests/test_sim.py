@@ -274,6 +274,7 @@ def test_shared_truth_measured_per_seed_equals_the_simulation_of_that_seed(prese
         {"main": {"profile": "swing"}, "pitch": {"angle_deg": 2.0}}, duration=6.0, preset=preset
     )
     trace = simulate_truth(cfg)
+    angles = []
     for seed in (5, 6):
         seeded = make_config({"main": {"profile": "swing"}, "pitch": {"angle_deg": 2.0}}, duration=6.0,
                              preset=preset, seed=seed)  # fmt: skip
@@ -281,3 +282,10 @@ def test_shared_truth_measured_per_seed_equals_the_simulation_of_that_seed(prese
         shared = measure(trace, seeded.imu, seeded.physics_rate_hz, seed)
         for name in whole.ARRAY_FIELDS:
             np.testing.assert_array_equal(getattr(shared, name), getattr(whole, name))
+        # the truth angles: computed for the first seed, adopted (read-only) by the next
+        np.testing.assert_array_equal(shared.euler, whole.euler)
+        assert not shared.euler.flags.writeable
+        angles.append(shared.euler)
+    assert angles[1] is angles[0]
+    with pytest.raises(ValueError, match="read-only"):
+        shared.adopt_euler(np.zeros((len(shared), 3)))  # writeable: refused

@@ -142,6 +142,14 @@ class Recording:
             cached = self.__dict__["_euler"] = (self.quaternion, e)
         return cached[1]
 
+    def adopt_euler(self, euler: NDArray[np.float64]) -> None:
+        """Take ``euler`` (read-only) as :attr:`euler`: the truth angles another recording computed
+        from the same quaternions (a sweep's seeds share one truth, :func:`~testbench.simulation.
+        simulator.measure`), so they are not computed again."""
+        if euler.shape != self.quaternion.shape[:-1] + (3,) or euler.flags.writeable:
+            raise ValueError("adopt_euler needs the read-only (N, 3) angles of this recording's quaternions")
+        self.__dict__["_euler"] = (self.quaternion, euler)
+
     @property
     def dt(self) -> float:
         """Nominal sample interval (s)."""

@@ -96,16 +96,15 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.spatial.transform import Rotation
 
 from filters.conventions import (
     STANDARD_GRAVITY,
     canonical,
     dcm_to_quat,
     euler_to_quat,
-    from_rotation,
     quat_conjugate,
     quat_to_dcm,
+    rotation_dcm_to_quat,
     tilt_from_accel,
 )
 from testbench.core.errors import TestbenchError
@@ -446,7 +445,7 @@ class PeerFilter:
         if np.array_equal(tn, _EYE3) and np.array_equal(tb, _EYE3):
             # identity frames: the einsum below would return c itself, and c (from unit quaternions)
             # passes dcm_to_quat's determinant and orthogonality checks: skip both (same bytes)
-            q_ours = from_rotation(Rotation.from_matrix(c, assume_valid=True))
+            q_ours = rotation_dcm_to_quat(c)
         else:
             q_ours = dcm_to_quat(np.einsum("ji,njk,kl->nil", tn, c, tb))
         return canonical(q_ours), b_p @ tb  # bias: body' -> body, v = body^T v'

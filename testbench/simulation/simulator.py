@@ -394,7 +394,14 @@ def _measure_chunk(
             for a in rows.values():
                 a.setflags(write=False)
             signal_cache[key] = rows
-    return Recording(**rows, gyro=out.gyro, accel=out.accel)
+    rec = Recording(**rows, gyro=out.gyro, accel=out.accel)
+    if signal_cache is not None:  # the truth angles too (scoring reads them), once per truth
+        euler = signal_cache.get(("truth euler", *key[1:]))
+        if euler is None:
+            signal_cache["truth euler", *key[1:]] = rec.euler
+        else:
+            rec.adopt_euler(euler)
+    return rec
 
 
 def simulate_truth(
