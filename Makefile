@@ -19,7 +19,10 @@ tests/js/node_modules/.package-lock.json: tests/js/package-lock.json
 js: tests/js/node_modules/.package-lock.json
 
 ## The main job: the paper reproduction into $(OUT)/ (MCAP per experiment, report.md, metrics.json, figures/).
+## compileall: the project's bytecode cached in its __pycache__ folders (ignored by git) even where
+## PYTHONDONTWRITEBYTECODE is set, so the run and its worker do not recompile every module (~0.4 s each).
 reproduce: $(BIN)/testbench
+	$(BIN)/python -m compileall -q testbench filters > /dev/null
 	MPLBACKEND=Agg $(BIN)/testbench run experiments/paper.toml --out $(OUT) --force
 
 ## The motion-class experiments (issue 11) into runs/motion_classes/ (experiments/README.md).
