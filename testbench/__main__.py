@@ -1,6 +1,6 @@
 """``python -m testbench``: the command line."""
 
-from testbench.application.cli import main
+from testbench.application.cli import console_main
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(console_main())

@@ -460,6 +460,17 @@ def main(argv: Sequence[str] | None = None) -> int:
             signal.signal(signal.SIGTERM, previous)
 
 
+def console_main() -> int:
+    """The ``testbench`` console script (and ``python -m testbench``): :func:`main` in a process
+    that skips the interpreter's final garbage collection
+    (:func:`~testbench.core.shutdown.skip_final_collection`: about 1 s of a paper run).
+    :func:`main` itself leaves the collector alone, for callers that go on in the same process."""
+    from testbench.core.shutdown import skip_final_collection
+
+    skip_final_collection()
+    return main()
+
+
 def _dispatch(args: argparse.Namespace) -> int:
     """Run the command; every exception becomes one stderr line and an exit code."""
     try:

@@ -43,6 +43,9 @@ def init_worker() -> None:
     """
     import signal
 
+    from testbench.core.shutdown import skip_final_collection
+
+    skip_final_collection()  # the parent waits for a worker's exit: skip its final collection
     os.environ.update(WORKER_ENV)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
