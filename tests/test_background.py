@@ -49,3 +49,26 @@ def test_parallel_run_writes_the_bytes_of_the_one_process_run(tmp_path, writer_p
     assert ma == mb
     figures = sorted(p.name for p in (a / "figures").iterdir())
     assert figures == sorted(p.name for p in (b / "figures").iterdir())
+
+
+def test_the_figures_import_runs_in_a_thread_and_leaves_errors_to_the_main_import(tmp_path, capsys):
+    """The background import loads the module; a failing one adds no traceback (the main thread's
+    own import raises it), and the thread always ends."""
+    import sys
+
+    from testbench.application import runner
+
+    runner._import_in_background(runner.FIGURES_MODULE).join(timeout=60)
+    assert runner.FIGURES_MODULE in sys.modules
+    (tmp_path / "broken_figures_probe.py").write_text("raise ImportError('broken on purpose')\n")
+    sys.path.insert(0, str(tmp_path))
+    try:
+        thread = runner._import_in_background("broken_figures_probe")
+        thread.join(timeout=60)
+        assert not thread.is_alive()
+        assert "Traceback" not in capsys.readouterr().err
+        with pytest.raises(ImportError, match="broken on purpose"):
+            __import__("broken_figures_probe")
+    finally:
+        sys.path.remove(str(tmp_path))
+        sys.modules.pop("broken_figures_probe", None)

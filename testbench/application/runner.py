@@ -16,9 +16,11 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import importlib
 import json
 import os
 import shutil
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -259,6 +261,24 @@ def run_suite(
     return outputs, timings
 
 
+#: The module that draws the figures (matplotlib: about 0.9 s of imports).
+FIGURES_MODULE = "testbench.evaluation.figures"
+
+
+def _import_in_background(module: str) -> threading.Thread:
+    """Import ``module`` in a thread, started now: MuJoCo releases the GIL while it steps the physics,
+    so the import overlaps the first truth instead of delaying it (issue 13). An import error is left
+    for the main thread's own import of the module to raise; join the thread before exiting."""
+
+    def load() -> None:
+        with contextlib.suppress(Exception):
+            importlib.import_module(module)
+
+    thread = threading.Thread(target=load, name=f"import {module}", daemon=True)
+    thread.start()
+    return thread
+
+
 def _run_staged(
     suite: Suite,
     tables: list[Turntable],
@@ -280,7 +300,6 @@ def _run_staged(
     the set is complete when swapped in. Each experiment's figures are drawn as soon as it is
     scored (they depend on that run only), while the worker simulates the next truth.
     """
-    from testbench.evaluation.figures import write_figures
     from testbench.evaluation.report import write_report
 
     parallel = (os.cpu_count() or 1) >= 2 if parallel is None else parallel
@@ -288,6 +307,8 @@ def _run_staged(
         writer_process = writer_process_default()
     study_job = writer = None
     with contextlib.ExitStack() as cleanup:
+        if figures:
+            cleanup.callback(_import_in_background(FIGURES_MODULE).join)
         if parallel and writer_process:
             writer = take_prewarmed("writer") or WriterProcess()
             cleanup.callback(writer.close)  # every file final (or aborted) before returning
@@ -322,6 +343,8 @@ def _run_staged(
             if figures:  # each experiment's figures at once (they depend on that run only), so
                 # the main process draws while the study worker simulates the next truth
                 with timings.stage("figures"):
+                    from testbench.evaluation.figures import write_figures
+
                     write_figures(staged.path("figures"), {config.name: run})
                 stop.check()
         runs = {o.config.name: (o.run, o.scores) for o in outputs}
