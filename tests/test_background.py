@@ -72,3 +72,27 @@ def test_the_figures_import_runs_in_a_thread_and_leaves_errors_to_the_main_impor
     finally:
         sys.path.remove(str(tmp_path))
         sys.modules.pop("broken_figures_probe", None)
+
+
+def test_the_study_worker_simulates_its_own_truth_before_waiting_for_the_main_ones(monkeypatch):
+    """The study reads static then swing; the worker produces swing: it must simulate swing first
+    (while the main process simulates static), not sit idle waiting for static's file."""
+    from testbench.application import background, study
+
+    asked: list[str] = []
+
+    class Exchange(background.TruthExchange):
+        def truth(self, name, config, table, me, **kw):
+            asked.append(f"{me}:{name}")
+            return f"trace of {name}"
+
+    def fake_study(settings, experiments, truth_of):
+        return [truth_of(n, *experiments[n]) for n in ("static", "swing")]
+
+    monkeypatch.setattr(study, "run_readings_study", fake_study)
+    monkeypatch.setattr("testbench.simulation.simulator.load_model_for", lambda c: f"model of {c}")
+    exchange = Exchange.plan("/nonexistent", ["static", "swing"], ["static", "swing"])
+    assert exchange.producers == {"static": "main", "swing": "study"}
+    got = background._study_main(None, {"static": "cs", "swing": "cw"}, exchange)
+    assert got == ["trace of static", "trace of swing"]
+    assert asked == ["study:swing", "study:static"]  # its own first; swing not asked twice

@@ -287,10 +287,18 @@ def _study_main(
     from testbench.application.study import run_readings_study
     from testbench.simulation.simulator import load_model_for
 
-    def truth_of(name: str, config: ExperimentConfig, table: Turntable) -> PhysicsTrace:
-        return exchange.truth(name, config, table, "study")
-
     experiments = {name: (c, load_model_for(c)) for name, c in configs.items()}
+    # this process's own truths first, while the main process simulates its own: the study reads
+    # the experiments in its order, and waiting for the main one first left this core idle (issue 13)
+    own = {
+        name: exchange.truth(name, *experiments[name], "study")
+        for name, producer in exchange.producers.items()
+        if producer == "study" and name in experiments
+    }
+
+    def truth_of(name: str, config: ExperimentConfig, table: Turntable) -> PhysicsTrace:
+        return own[name] if name in own else exchange.truth(name, config, table, "study")
+
     return run_readings_study(settings, experiments, truth_of=truth_of)
 
 
