@@ -126,3 +126,17 @@ def test_write_figures_restores_the_garbage_collector(tmp_path, enabled: bool) -
         assert seen and not any(seen)  # paused while drawing
     finally:
         gc.enable()
+
+
+def test_log_axis_decade_labels_are_plain_text() -> None:
+    """The diagnostics' log axis labels decades as ``1e-3`` (no mathtext), and nothing between."""
+    from testbench.evaluation import figures
+
+    assert [figures._decade_label(v) for v in (1e-9, 1e-3, 1.0, 10.0, 1e3)] == [
+        "1e-9",
+        "1e-3",
+        "1e0",
+        "1e1",
+        "1e3",
+    ]
+    assert [figures._decade_label(v) for v in (2e-3, 5.0, 0.0, -1.0, float("nan"))] == [""] * 5

@@ -46,6 +46,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402  (after selecting the headless backend)
 import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.ticker import FuncFormatter, NullFormatter  # noqa: E402
 
 from filters.conventions import EULER_NAMES  # noqa: E402
 from testbench.core.outputs import atomic_write  # noqa: E402
@@ -328,6 +329,14 @@ def _shares(codes: np.ndarray) -> str:
     )
 
 
+def _decade_label(value: float, _pos: int | None = None) -> str:
+    """A log axis' tick label as plain text: ``1e-3`` at a decade, blank elsewhere."""
+    if not value > 0:
+        return ""
+    exponent = math.log10(value)
+    return f"1e{round(exponent)}" if abs(exponent - round(exponent)) < 1e-9 else ""
+
+
 def acf_diagnostics_figure(
     run: RunResult,
     experiment: str,
@@ -367,6 +376,10 @@ def acf_diagnostics_figure(
     lo = min([v for v in (beta, float(np.percentile(finite, 1)) if finite.size else None) if v] or [1e-6])
     hi = max([v for v in (h, float(finite.max()) if finite.size else None) if v] or [1.0])
     ax.set_ylim(lo / 3.0, hi * 3.0)  # both thresholds and the alpha actually seen stay in view
+    # decade labels as plain text ("1e-3"): matplotlib's default ones are mathtext, whose parser
+    # cost a quarter of a second per process (issue 13)
+    ax.yaxis.set_major_formatter(FuncFormatter(_decade_label))
+    ax.yaxis.set_minor_formatter(NullFormatter())
     ax.set_ylabel("alpha (g), log")
     ax.legend(loc="lower right", fontsize=7)
     ax.grid(True, alpha=0.3, which="both")
