@@ -2,12 +2,19 @@
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
+from typing import Any
 
+import numpy as np
 import pytest
+from mcap.data_stream import RecordBuilder
 from mcap.reader import make_reader
+from mcap.writer import CompressionType, Writer
 
-from testbench.recording import message_adder, writer
+from testbench.recording import message_adder, messages, writer
+from testbench.recording.scene import scene_update
+from testbench.simulation.model import load_turntable
 from tests.test_mcap import make_frames, make_recording, make_run
 
 
@@ -60,3 +67,225 @@ def test_the_adder_is_on_for_the_installed_mcap(tmp_path: Path) -> None:
     """The fast path is really taken (else the test above compares the library with itself)."""
     with writer.McapRunWriter(tmp_path / "x.mcap") as w:
         assert w._adder.fast
+
+
+# -- add_block: a whole message sequence at once (McapRunWriter._emit) ----------------------------------
+
+
+def _writer(
+    chunk_size: int, compression: CompressionType = CompressionType.ZSTD
+) -> tuple[Writer, io.BytesIO]:
+    stream = io.BytesIO()
+    w = Writer(
+        stream, chunk_size=chunk_size, compression=compression, enable_crcs=True, enable_data_crcs=True
+    )
+    w.start(profile="", library="test")
+    schema = w.register_schema("s", "", b"")
+    for topic in ("a", "b", "c", "d"):
+        w.register_channel(topic, "", schema)
+    return w, stream
+
+
+def _state(w: Writer) -> tuple[Any, ...]:
+    """Everything add_message changes: statistics, chunk builder (buffer, times, count, each message
+    index's record bytes in dict order) and the chunk count."""
+    stats = w._Writer__statistics  # type: ignore[attr-defined]
+    chunk = w._Writer__chunk_builder  # type: ignore[attr-defined]
+    indices = []
+    for cid, index in chunk.message_indices.items():
+        rb = RecordBuilder()
+        index.write(rb)
+        indices.append((cid, rb.end()))
+    return (
+        stats.message_count,
+        stats.message_start_time,
+        stats.message_end_time,
+        list(stats.channel_message_counts.items()),
+        stats.chunk_count,
+        chunk.message_start_time,
+        chunk.message_end_time,
+        chunk.num_messages,
+        chunk.record_writer._buffer.getvalue(),
+        indices,
+    )
+
+
+def _block(rng: np.random.Generator, n: int, t0: int) -> tuple[list[int], list[int], list[bytes]]:
+    """``n`` samples of three channels (payloads 0, 1-40 and 25 bytes) with channel 4 (100-byte
+    payloads) interleaved before some samples; times non-decreasing with ties, from ``t0``."""
+    cids: list[int] = []
+    times: list[int] = []
+    datas: list[bytes] = []
+    t = t0
+    for i in range(n):
+        t += int(rng.integers(0, 3)) * 1000
+        if i % 7 == 3:  # an extra due before this sample (at its time or earlier)
+            cids.append(4)
+            times.append(t - int(rng.integers(0, 2)) * 500)
+            datas.append(bytes(rng.integers(0, 256, 100, dtype=np.uint8)))
+        for cid, size in ((1, 0), (2, int(rng.integers(1, 41))), (3, 25)):
+            cids.append(cid)
+            times.append(t)
+            datas.append(bytes(rng.integers(0, 256, size, dtype=np.uint8)))
+    return cids, times, datas
+
+
+def _drive(w: Writer, fast: bool, chunk_size: int, steps: list[Any]) -> list[tuple[Any, ...]]:
+    """Apply ``steps`` through a MessageAdder (``fast``) or through Writer.add_message one by one;
+    the state after each step."""
+    adder = message_adder.MessageAdder(w)
+    assert adder.fast
+    states = []
+    for kind, args in steps:
+        if not fast:
+            for cid, t, data in zip(*args, strict=True):
+                w.add_message(cid, log_time=t, data=data, publish_time=t)
+        elif kind == "block":
+            adder.add_block(*args)
+        else:
+            for cid, t, data in zip(*args, strict=True):
+                adder.add(cid, t, data)
+        states.append(_state(w))
+    return states
+
+
+# chunk sizes: smaller than any message (every message ends a chunk), a few messages, boundaries
+# inside every block, one boundary inside each of the first two blocks, larger than everything
+@pytest.mark.parametrize("chunk_size", [1, 100, 997, 40_000, 10**7])
+def test_add_block_has_the_bytes_and_state_of_add_message(chunk_size: int) -> None:
+    rng = np.random.default_rng(chunk_size)
+    first = _block(rng, 400, 10**9)
+    second = _block(rng, 300, first[1][-1])
+    single = ([2, 1], [second[1][-1], second[1][-1] + 1], [b"xy", b""])
+    big = ([3], [second[1][-1] + 2], [bytes(chunk_size + 1)] if chunk_size < 10**7 else [b"z"])
+    after = _block(rng, 50, big[1][-1])  # the chunk has just been finalised by ``big`` (see below)
+    unordered = (
+        [2, 1, 3, 2],
+        [after[1][-1] + 9, after[1][-1] + 3, after[1][-1] + 5, 7],
+        [b"a", b"", b"cc", b"d"],
+    )
+    steps = [
+        ("block", first),
+        ("block", second),  # a consecutive block: continues the chunk and its indexes
+        ("add", single),  # single adds between blocks: their index pairs stay in message order
+        ("add", big),
+        ("block", after),
+        ("block", ([], [], [])),
+        ("block", unordered),  # times out of order: the statistics' min / max, not first / last
+    ]
+    w_fast, s_fast = _writer(chunk_size)
+    w_plain, s_plain = _writer(chunk_size)
+    fast = _drive(w_fast, True, chunk_size, steps)
+    plain = _drive(w_plain, False, chunk_size, steps)
+    for k, (a, b) in enumerate(zip(fast, plain, strict=True)):
+        assert a == b, f"state after step {k} ({steps[k][0]})"
+    if chunk_size < 10**7:
+        assert plain[3][7] == 0  # ``big`` ended a chunk: ``after`` starts a new one
+    w_fast.finish()
+    w_plain.finish()
+    assert s_fast.getvalue() == s_plain.getvalue()
+    chunks = plain[-1][4]
+    if chunk_size == 10**7:
+        assert chunks == 0  # never reached: the one chunk is written by finish()
+    if chunk_size == 1:
+        assert chunks == sum(len(args[0]) for _, args in steps)  # one chunk per message
+    if chunk_size == 40_000:
+        assert (plain[0][4], plain[1][4]) == (1, 2)  # one boundary inside the first block, one in the second
+    # an independent reader: CRCs, message count and order
+    reader = make_reader(io.BytesIO(s_fast.getvalue()), validate_crcs=True)
+    got = [
+        (c.id, m.log_time, m.publish_time, bytes(m.data))
+        for _, c, m in reader.iter_messages(log_time_order=False)
+    ]
+    want = [(c, t, t, d) for _, args in steps for c, t, d in zip(*args, strict=True)]
+    assert got == want
+    summary = reader.get_summary()
+    assert summary is not None and summary.statistics is not None
+    assert summary.statistics.message_count == len(want)
+
+
+def test_add_block_rejects_ragged_input() -> None:
+    w, _ = _writer(1000)
+    with pytest.raises(ValueError, match="add_block"):
+        message_adder.MessageAdder(w).add_block([1, 2], [0], [b"", b""])
+    with pytest.raises(ValueError, match="uint16"):
+        message_adder.MessageAdder(w).add_block([70_000], [0], [b""])
+    with pytest.raises(ValueError, match="non-negative"):
+        message_adder.MessageAdder(w).add_block([1], [-1], [b""])
+
+
+def test_add_block_falls_back_to_add_message() -> None:
+    """Without the writer's private state (``fast`` False) add_block is add_message per message."""
+    rng = np.random.default_rng(5)
+    block = _block(rng, 200, 0)
+    w_fast, s_fast = _writer(500)
+    w_plain, s_plain = _writer(500)
+    adder = message_adder.MessageAdder(w_fast)
+    adder.fast = False
+    adder.add_block(*block)
+    for cid, t, data in zip(*block, strict=True):
+        w_plain.add_message(cid, log_time=t, data=data, publish_time=t)
+    w_fast.finish()
+    w_plain.finish()
+    assert s_fast.getvalue() == s_plain.getvalue()
+
+
+def test_emit_uses_the_block_path(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """write_run goes through add_block's fast path (else the file tests compare add_message with itself)."""
+    calls: list[int] = []
+    original = message_adder.MessageAdder.add_block
+
+    def add_block(self, cids, times, datas):  # type: ignore[no-untyped-def]
+        assert self.fast
+        calls.append(len(datas))
+        original(self, cids, times, datas)
+
+    monkeypatch.setattr(message_adder.MessageAdder, "add_block", add_block)
+    rec = make_recording()
+    writer.write_run_file(tmp_path / "x.mcap", make_run(rec), make_frames(), None, block=100)
+    assert len(calls) == 3 and sum(calls) > 3 * 100 * 10
+
+
+@pytest.mark.parametrize("chunk_size", [None, 700])
+def test_run_file_with_scene_is_the_file_of_add_message(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, chunk_size: int | None
+) -> None:
+    """A run with /scene messages between and at sample times (period 0.123 s and 0.5 s: 50 ms
+    samples), written in blocks of 37 samples: byte-identical to add_message, in the message order
+    of write_run's docstring (built here from run_slots with a plain loop)."""
+    rec = make_recording()
+    run = make_run(rec)
+    scene = scene_update(load_turntable())
+    files = {}
+    for fast in (True, False):
+        for period in (0.123, 0.5):
+            path = tmp_path / f"{fast}-{period}.mcap"
+            original = message_adder.MessageAdder.__init__
+
+            def init(self, w, fast=fast, original=original):  # type: ignore[no-untyped-def]
+                original(self, w)
+                self.fast = self.fast and fast
+
+            monkeypatch.setattr(message_adder.MessageAdder, "__init__", init)
+            if chunk_size is not None:
+                monkeypatch.setattr(writer.McapRunWriter, "__init__", _with_chunk(chunk_size))
+            writer.write_run_file(path, run, make_frames(), scene, block=37, scene_period_s=period)
+            monkeypatch.undo()
+            files[fast, period] = path.read_bytes()
+    for period in (0.123, 0.5):
+        assert files[True, period] == files[False, period]
+        want = []
+        for start in range(0, len(rec), 37):
+            sl = slice(start, start + 37)
+            slots, extra = messages.run_slots(run, make_frames(), sl, scene, period)
+            k = 0
+            for i, t in enumerate(rec.time_ns[sl].tolist()):
+                while k < len(extra) and extra[k][0] <= t:
+                    want.append(extra[k][1:] + (extra[k][0],))
+                    k += 1
+                want.extend((topic, msgs[i], t) for topic, msgs in slots)
+            assert k == len(extra)
+        reader = make_reader(io.BytesIO(files[True, period]), validate_crcs=True)
+        got = [(c.topic, bytes(m.data), m.log_time) for _, c, m in reader.iter_messages(log_time_order=False)]
+        assert got == want
+        assert sum(topic == "/scene" for topic, _, _ in got) > 10

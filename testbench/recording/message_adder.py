@@ -8,8 +8,15 @@ the largest single stage of ``make reproduce``. :class:`MessageAdder` does exact
 state (start and end times, the per-channel message index, the message count), the same record
 bytes (opcode 0x05, length, channel id, sequence 0, log time, publish time, data) and the same
 chunk boundaries (the chunk is finalised by the writer's own method as soon as its uncompressed
-size exceeds the chunk size) -- with one ``struct.pack`` and two buffer writes per message, and
-each chunk's message index packed in one call.
+size exceeds the chunk size).
+
+Two ways in: :meth:`MessageAdder.add` (one message: one ``struct.pack`` and two buffer writes) and
+:meth:`MessageAdder.add_block` (a whole sequence of messages, what one ``McapRunWriter.write_run``
+call writes: the record headers packed by numpy in one structured array, the records joined with
+``b"".join``, the chunk boundaries found from the cumulative record sizes, one buffer write per
+chunk segment, the statistics and message indexes updated per segment from arrays). Each chunk's
+message index is packed in one call (from the arrays of the blocks and the pairs of single adds,
+in message order).
 
 It reaches into the writer's private state (``mcap`` 1.x: ``_Writer__statistics``,
 ``_Writer__chunk_builder``, ``_Writer__chunk_size``, ``_Writer__finalize_chunk``). Where any of it
@@ -21,34 +28,81 @@ with ``add_message``, on the installed ``mcap``.
 from __future__ import annotations
 
 import struct
+from collections.abc import Sequence
 from typing import Any
 
+import numpy as np
 from mcap.opcode import Opcode
 from mcap.records import MessageIndex
 from mcap.writer import Writer
+from numpy.typing import ArrayLike, NDArray
 
 #: Opcode, record length, channel id, sequence, log time, publish time (MCAP Message record).
 _HEAD = struct.Struct("<BQHIQQ")
+#: The same header as a packed (unaligned, 31-byte) numpy record.
+_HEAD_DTYPE = np.dtype(
+    [
+        ("opcode", "u1"),
+        ("length", "<u8"),
+        ("channel", "<u2"),
+        ("sequence", "<u4"),
+        ("log", "<u8"),
+        ("pub", "<u8"),
+    ]
+)
 _MESSAGE_OPCODE = 0x05
 _FIXED = 22  # bytes of the fixed fields after the record length
+assert _HEAD_DTYPE.itemsize == _HEAD.size == 31
 
 
 class _PackedMessageIndex(MessageIndex):
     """A ``MessageIndex`` whose ``write`` packs its ``(log_time, offset)`` pairs in one call (the
-    library writes them with two ``struct.pack`` calls each): the same record bytes."""
+    library writes them with two ``struct.pack`` calls each): the same record bytes.
+
+    The pairs are ``blocks`` (``(k, 2)`` uint64 arrays from :meth:`MessageAdder.add_block`), then
+    ``records`` (tuples from :meth:`MessageAdder.add`); :meth:`extend` moves the pending tuples into
+    a block first, so the order is the order of the messages.
+    """
+
+    def __init__(self, channel_id: int) -> None:
+        super().__init__(channel_id=channel_id, records=[])
+        self.blocks: list[NDArray[np.uint64]] = []
+
+    def extend(self, pairs: NDArray[np.uint64]) -> None:
+        """Append ``(k, 2)`` pairs after every pair so far."""
+        if self.records:
+            self.blocks.append(np.array(self.records, dtype=np.uint64).reshape(-1, 2))
+            self.records = []
+        self.blocks.append(pairs)
 
     def write(self, stream: Any) -> None:
+        parts = list(self.blocks)
+        if self.records:
+            parts.append(np.array(self.records, dtype=np.uint64).reshape(-1, 2))
+        flat = np.concatenate(parts) if parts else np.empty((0, 2), dtype=np.uint64)
         stream.start_record(Opcode.MESSAGE_INDEX)
         stream.write2(self.channel_id)
-        stream.write4(len(self.records) * 16)
-        flat = [v for pair in self.records for v in pair]
-        stream.write(struct.pack(f"<{len(flat)}Q", *flat))
+        stream.write4(len(flat) * 16)
+        stream.write(flat.astype("<u8").tobytes())
         stream.finish_record()
+
+
+def _first_seen(cids: NDArray[np.int64]) -> tuple[list[int], list[NDArray[np.intp]]]:
+    """The distinct channel ids of ``cids`` in the order of their first occurrence, and for each the
+    positions of its messages (in order)."""
+    order = np.argsort(cids.astype(np.uint16), kind="stable")  # channel ids are uint16: a radix sort
+    grouped = cids[order]
+    starts = np.flatnonzero(np.diff(grouped)) + 1
+    groups = np.split(order, starts)
+    seen = np.argsort([group[0] for group in groups], kind="stable")  # by first occurrence
+    ids = grouped[np.concatenate([[0], starts])]
+    return ids[seen].tolist(), [groups[k] for k in seen.tolist()]
 
 
 class MessageAdder:
     """``add(channel_id, time_ns, data)`` = ``writer.add_message(channel_id, log_time=time_ns,
-    data=data, publish_time=time_ns)``, byte for byte."""
+    data=data, publish_time=time_ns)``, byte for byte; :meth:`add_block` = ``add`` for each message
+    of a sequence."""
 
     def __init__(self, writer: Writer) -> None:
         self.writer = writer
@@ -82,7 +136,7 @@ class MessageAdder:
         chunk.message_end_time = max(chunk.message_end_time, time_ns)
         index = chunk.message_indices.get(channel_id)
         if index is None:
-            index = chunk.message_indices[channel_id] = _PackedMessageIndex(channel_id=channel_id, records=[])
+            index = chunk.message_indices[channel_id] = _PackedMessageIndex(channel_id)
         buf = chunk.record_writer._buffer  # replaced by a new one whenever a chunk ends
         offset = buf.tell()
         index.records.append((time_ns, offset))
@@ -91,6 +145,94 @@ class MessageAdder:
         buf.write(data)
         if buf.tell() > self._chunk_size:
             self._finalize()
+
+    def add_block(self, channel_ids: ArrayLike, times_ns: ArrayLike, datas: Sequence[bytes]) -> None:
+        """Add messages ``k = 0, 1, ...``: ``datas[k]`` on ``channel_ids[k]`` at log and publish time
+        ``times_ns[k]``, in this order; the bytes and state of :meth:`add` called for each.
+
+        Raises
+        ------
+        ValueError
+            If the three sequences differ in length or are not one-dimensional, a channel id is not
+            a uint16 or a time is negative (where ``add_message`` raises ``struct.error``).
+        """
+        cids = np.asarray(channel_ids, dtype=np.int64)
+        times = np.asarray(times_ns, dtype=np.int64)
+        n = len(datas)
+        if cids.shape != (n,) or times.shape != (n,):
+            raise ValueError(f"add_block: {cids.shape} channel ids and {times.shape} times for {n} messages")
+        if n == 0:
+            return
+        if cids.min() < 0 or cids.max() > 0xFFFF or times.min() < 0:
+            raise ValueError("add_block: channel ids must be uint16 and times non-negative")
+        if not self.fast:
+            for cid, t, data in zip(cids.tolist(), times.tolist(), datas, strict=True):
+                self.writer.add_message(cid, log_time=t, data=data, publish_time=t)
+            return
+        sizes = np.fromiter(map(len, datas), dtype=np.int64, count=n) + _HEAD.size
+        head = np.empty(n, dtype=_HEAD_DTYPE)
+        head["opcode"] = _MESSAGE_OPCODE
+        head["length"] = sizes - (_HEAD.size - _FIXED)
+        head["channel"] = cids
+        head["sequence"] = 0
+        head["log"] = times
+        head["pub"] = times
+        packed = head.tobytes()
+        step = _HEAD.size
+        parts: list[bytes] = [b""] * (2 * n)
+        parts[0::2] = [packed[k : k + step] for k in range(0, n * step, step)]
+        parts[1::2] = datas
+        records = memoryview(b"".join(parts))
+        ends = np.cumsum(sizes)  # end of message k's record in ``records``
+        self._count(cids, times)
+        chunk: Any = self._chunk
+        first = 0
+        while first < n:
+            buf = chunk.record_writer._buffer  # replaced by a new one whenever a chunk ends
+            base = buf.tell()
+            done = int(ends[first - 1]) if first else 0
+            # add_message finalises after the first message that takes the buffer past the chunk size
+            # (max: a buffer already past it, schema and channel records only, ends at the first message)
+            last = max(first, int(np.searchsorted(ends, self._chunk_size - base + done, side="right")))
+            stop = min(last + 1, n)
+            offsets = ends[first:stop] - sizes[first:stop] + (base - done)
+            self._index(chunk, cids[first:stop], times[first:stop], offsets)
+            buf.write(records[done : int(ends[stop - 1])])
+            if last < n:
+                self._finalize()
+            first = stop
+
+    def _count(self, cids: NDArray[np.int64], times: NDArray[np.int64]) -> None:
+        """The writer's statistics after ``add_message`` of each message (channel counts inserted in
+        the order the channels first occur)."""
+        stats = self._stats
+        lo, hi = int(times.min()), int(times.max())
+        stats.message_start_time = lo if stats.message_count == 0 else min(lo, stats.message_start_time)
+        stats.message_end_time = max(hi, stats.message_end_time)
+        counts = stats.channel_message_counts
+        for cid, where in zip(*_first_seen(cids), strict=True):
+            counts[cid] += len(where)
+        stats.message_count += len(cids)
+
+    @staticmethod
+    def _index(
+        chunk: Any, cids: NDArray[np.int64], times: NDArray[np.int64], offsets: NDArray[np.int64]
+    ) -> None:
+        """The chunk builder's state after ``add_message`` of each message of one chunk segment."""
+        lo, hi = int(times.min()), int(times.max())
+        chunk.message_start_time = lo if chunk.num_messages == 0 else min(chunk.message_start_time, lo)
+        chunk.message_end_time = max(chunk.message_end_time, hi)
+        pairs = np.stack([times, offsets], axis=1).astype(np.uint64)
+        indices = chunk.message_indices
+        for cid, where in zip(*_first_seen(cids), strict=True):
+            index = indices.get(cid)
+            if index is None:
+                index = indices[cid] = _PackedMessageIndex(cid)
+            if isinstance(index, _PackedMessageIndex):
+                index.extend(pairs[where])
+            else:  # the library's own (a message added with Writer.add_message)
+                index.records.extend(tuple(pair) for pair in pairs[where].tolist())
+        chunk.num_messages += len(cids)
 
 
 __all__ = ["MessageAdder"]

@@ -513,17 +513,25 @@ class McapRunWriter:
         extra = [(t, self._channel_id(topic), data) for t, topic, data in topic_extra]
         if extra:
             self._check_time(int(extra[0][0]), "write")
-        add = self._adder.add
-        k = 0
-        for i, t in enumerate(t_ns.tolist()):
-            while k < len(extra) and extra[k][0] <= t:
-                te, cid, data = extra[k]
-                add(cid, te, data)
-                k += 1
-            for cid, msgs in slots:
-                add(cid, t, msgs[i])
-        if k != len(extra):
-            raise ValueError("extra messages after the last sample of the slice")  # pragma: no cover
+        width = len(slots)
+        cids = np.tile(np.array([cid for cid, _ in slots], dtype=np.int64), n)
+        times = np.repeat(t_ns, width)
+        datas: list[bytes] = [b""] * (n * width)
+        for s, (_, msgs) in enumerate(slots):
+            datas[s::width] = msgs  # sample i's message of slot s at i * width + s
+        if extra:
+            # extra k goes before the first sample at or after its time (and after extra k - 1)
+            before = np.maximum.accumulate(
+                np.searchsorted(t_ns, np.array([t for t, _, _ in extra], dtype=np.int64), side="left")
+            )
+            if before[-1] >= n:
+                raise ValueError("extra messages after the last sample of the slice")  # pragma: no cover
+            at = before * width
+            cids = np.insert(cids, at, [cid for _, cid, _ in extra])
+            times = np.insert(times, at, [t for t, _, _ in extra])
+            for p, (_, _, data) in zip((at + np.arange(len(extra))).tolist(), extra, strict=True):
+                datas.insert(p, data)
+        self._adder.add_block(cids, times, datas)
         count = n * len(slots) + len(extra)
         self._last_time = int(t_ns[-1])
         self._messages += count
