@@ -341,11 +341,11 @@ class McapRunWriter:
         index = np.concatenate([np.arange(len(t), dtype=np.int64) for t in times])
         order = np.argsort(all_t, kind="stable")
         self._check_time(int(all_t[order[0]]), topics[int(which[order[0]])])
-        add = self._adder.add
-        for t, w, k in zip(all_t[order].tolist(), which[order].tolist(), index[order].tolist(), strict=True):
+        encoded = []
+        for w, k in zip(which[order].tolist(), index[order].tolist(), strict=True):
             payload = datas[w][k]
-            data = payload if isinstance(payload, bytes) else self._encode(topics[w], payload)
-            add(ids[w], t, data)
+            encoded.append(payload if isinstance(payload, bytes) else self._encode(topics[w], payload))
+        self._adder.add_block(np.asarray(ids, dtype=np.int64)[which[order]], all_t[order], encoded)
         self._last_time = int(all_t[order[-1]])
         self._messages += int(all_t.size)
 
