@@ -151,8 +151,16 @@ def _drive(w: Writer, fast: bool, chunk_size: int, steps: list[Any]) -> list[tup
 
 # chunk sizes: smaller than any message (every message ends a chunk), a few messages, boundaries
 # inside every block, one boundary inside each of the first two blocks, larger than everything
-@pytest.mark.parametrize("chunk_size", [1, 100, 997, 40_000, 10**7])
-def test_add_block_has_the_bytes_and_state_of_add_message(chunk_size: int) -> None:
+# pass: add_block's messages per pass (the default, or passes that end inside the blocks)
+@pytest.mark.parametrize(
+    ("chunk_size", "passes"),
+    [(1, None), (100, None), (997, None), (997, 7), (40_000, None), (40_000, 50), (10**7, None)],
+)
+def test_add_block_has_the_bytes_and_state_of_add_message(
+    chunk_size: int, passes: int | None, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    if passes is not None:
+        monkeypatch.setattr(message_adder, "_PASS", passes)
     rng = np.random.default_rng(chunk_size)
     first = _block(rng, 400, 10**9)
     second = _block(rng, 300, first[1][-1])

@@ -51,6 +51,9 @@ _HEAD_DTYPE = np.dtype(
     ]
 )
 _MESSAGE_OPCODE = 0x05
+#: Messages per pass of :meth:`MessageAdder.add_block`: bounds its temporaries (headers, the joined
+#: records: a few MB) whatever the caller passes (a whole long recording in one call).
+_PASS = 1 << 16
 _FIXED = 22  # bytes of the fixed fields after the record length
 assert _HEAD_DTYPE.itemsize == _HEAD.size == 31
 
@@ -169,6 +172,13 @@ class MessageAdder:
             for cid, t, data in zip(cids.tolist(), times.tolist(), datas, strict=True):
                 self.writer.add_message(cid, log_time=t, data=data, publish_time=t)
             return
+        for start in range(0, n, _PASS):  # consecutive passes give the same bytes and state
+            stop = min(start + _PASS, n)
+            self._add_pass(cids[start:stop], times[start:stop], datas[start:stop])
+
+    def _add_pass(self, cids: NDArray[np.int64], times: NDArray[np.int64], datas: Sequence[bytes]) -> None:
+        """:meth:`add_block` on the fast path, for at most :data:`_PASS` messages."""
+        n = len(datas)
         sizes = np.fromiter(map(len, datas), dtype=np.int64, count=n) + _HEAD.size
         head = np.empty(n, dtype=_HEAD_DTYPE)
         head["opcode"] = _MESSAGE_OPCODE
