@@ -137,7 +137,9 @@ def _drive(w: Writer, fast: bool, chunk_size: int, steps: list[Any]) -> list[tup
     assert adder.fast
     states = []
     for kind, args in steps:
-        if not fast:
+        if kind == "flush":
+            w.flush()
+        elif not fast or kind == "library":
             for cid, t, data in zip(*args, strict=True):
                 w.add_message(cid, log_time=t, data=data, publish_time=t)
         elif kind == "block":
@@ -180,6 +182,9 @@ def test_add_block_has_the_bytes_and_state_of_add_message(
         ("block", after),
         ("block", ([], [], [])),
         ("block", unordered),  # times out of order: the statistics' min / max, not first / last
+        ("flush", ()),  # Writer.flush ends the chunk: the library's add_message starts the next one
+        ("library", ([2, 4], [10**10, 10**10], [b"lib", b""])),  # with its own MessageIndex objects,
+        ("block", _block(rng, 5, 10**10)),  # which the block extends
     ]
     w_fast, s_fast = _writer(chunk_size)
     w_plain, s_plain = _writer(chunk_size)
@@ -194,9 +199,9 @@ def test_add_block_has_the_bytes_and_state_of_add_message(
     assert s_fast.getvalue() == s_plain.getvalue()
     chunks = plain[-1][4]
     if chunk_size == 10**7:
-        assert chunks == 0  # never reached: the one chunk is written by finish()
+        assert chunks == 1  # the size is never reached: the one chunk before finish() is flush()'s
     if chunk_size == 1:
-        assert chunks == sum(len(args[0]) for _, args in steps)  # one chunk per message
+        assert chunks == sum(len(args[0]) for _, args in steps if args)  # one chunk per message
     if chunk_size == 40_000:
         assert (plain[0][4], plain[1][4]) == (1, 2)  # one boundary inside the first block, one in the second
     # an independent reader: CRCs, message count and order
