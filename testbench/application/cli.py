@@ -91,7 +91,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def _foreign_hint(path: Path) -> None:
     """Refuse a user's own recording given where a testbench file or config belongs, naming the command."""
-    from testbench.application.process import foreign_recording
+    from testbench.recording.ingest_ros import foreign_recording
 
     if foreign_recording(path):
         raise TestbenchError(

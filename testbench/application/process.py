@@ -227,22 +227,3 @@ def process_file(
     with timings.stage("report"):
         write_recording_report(out_dir, metrics)
     return ProcessOutput(mcap_path, run, ref, ingest, metrics, timings)
-
-
-def foreign_recording(path: Path) -> bool:
-    """Whether ``path`` is a recording ``testbench process`` reads but the other commands do not
-    (a ROS bag, a CSV or an MCAP not written by testbench); False for anything else."""
-    from testbench.recording.ingest import IngestError, detect_format
-    from testbench.recording.ingest_ros import is_testbench_mcap
-
-    try:  # only a readable regular file can be a recording; anything else is the caller's to report
-        if not path.is_file():
-            return False
-        fmt = detect_format(path)
-    except (IngestError, OSError, ValueError):
-        return False
-    if fmt == "mcap":
-        return not is_testbench_mcap(path)
-    if fmt == "csv":
-        return path.suffix.lower() in (".csv", ".tsv")
-    return True

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from testbench.recording.ingest import IngestError, IngestReport, RawImu, RawPose
+from testbench.recording.ingest import IngestError, IngestReport, RawImu, RawPose, detect_format
 
 IMU_TYPE = "sensor_msgs/msg/Imu"
 #: Reference attitude message types and how to reach their quaternion.
@@ -216,3 +216,22 @@ def _read_rosbags(
         raise IngestError(f"{path}: truncated or damaged bag ({type(exc).__name__}: {exc})") from None
     report.details["decoder"] = "rosbags"
     return collect.result(report)
+
+
+def foreign_recording(path: Path) -> bool:
+    """Whether ``path`` is a recording ``testbench process`` reads but the other commands do not
+    (a ROS bag, a CSV or an MCAP not written by testbench); False for anything else.
+
+    Light on purpose: ``testbench run`` asks it first, and the ``process`` command's module
+    (matplotlib included) is not imported for that."""
+    try:  # only a readable regular file can be a recording; anything else is the caller's to report
+        if not path.is_file():
+            return False
+        fmt = detect_format(path)
+    except (IngestError, OSError, ValueError):
+        return False
+    if fmt == "mcap":
+        return not is_testbench_mcap(path)
+    if fmt == "csv":
+        return path.suffix.lower() in (".csv", ".tsv")
+    return True
