@@ -149,3 +149,19 @@ def test_replica_zero_of_the_study_is_the_run_itself(tmp_path) -> None:
             assert study[f"rwrls<rls|{exp}|truth|{ax}"]["values"][0] == ratios["rwrls/rls"][ax]
             assert study[f"rls<raw|{exp}|truth|{ax}"]["values"][1] != ratios["rls/raw"][ax]  # seed + 1
     assert "## Readings study" in (tmp_path / "out" / "report.md").read_text()
+
+
+def test_study_stats_are_computed_once_and_equal_the_plain_statistics() -> None:
+    """``with_stats`` (run in ``run``'s study worker) fills the cache the report reads; the values
+    are ``ratio_stats`` of each key's seeds, and ``as_dict`` is the same with or without it."""
+    from testbench.evaluation.claim_stats import ratio_stats
+    from testbench.evaluation.readings_study import StudyResult
+
+    values = {"p": {"v": {"rls<raw|static|truth|x": [0.5, 0.6, 0.7], "diag|static|truth|x": [1.0, 2.0]}}}
+    plain = StudyResult(values, ()).as_dict()
+    warmed = StudyResult(values, ()).with_stats()
+    assert len(warmed._stats) == 2
+    assert warmed.as_dict() == plain
+    assert warmed.stats("p", "v", "rls<raw|static|truth|x") == ratio_stats([0.5, 0.6, 0.7], log=True)
+    assert warmed.stats("p", "v", "diag|static|truth|x") == ratio_stats([1.0, 2.0], log=False)
+    assert warmed.stats("p", "v", "diag|static|truth|x") is warmed.stats("p", "v", "diag|static|truth|x")

@@ -299,7 +299,7 @@ def _study_main(
     def truth_of(name: str, config: ExperimentConfig, table: Turntable) -> PhysicsTrace:
         return own[name] if name in own else exchange.truth(name, config, table, "study")
 
-    return run_readings_study(settings, experiments, truth_of=truth_of)
+    return run_readings_study(settings, experiments, truth_of=truth_of).with_stats()
 
 
 def _warm_study_worker() -> None:

@@ -332,10 +332,25 @@ class StudyResult:
 
     values: dict[str, dict[str, dict[str, list[float]]]]  # preset -> variant -> key -> per seed
     variants: tuple[Variant, ...]
+    #: :meth:`stats` computed so far (the report reads each key's twice, for its table and its JSON)
+    _stats: dict[tuple[str, str, str], RatioStats] = field(default_factory=dict, compare=False, repr=False)
 
     def stats(self, preset: str, variant: str, key: str) -> RatioStats:
         """Seed statistics and verdict of ``key`` (log-ratio interval for the paper's claims)."""
-        return ratio_stats(self.values[preset][variant].get(key, []), log=is_claim(key))
+        done = self._stats.get((preset, variant, key))
+        if done is None:
+            done = ratio_stats(self.values[preset][variant].get(key, []), log=is_claim(key))
+            self._stats[preset, variant, key] = done
+        return done
+
+    def with_stats(self) -> StudyResult:
+        """This result with every key's :meth:`stats` computed (``run``'s study worker does it while
+        the main process is still drawing, so the report does not wait for it)."""
+        for preset, variants in self.values.items():
+            for variant, keys in variants.items():
+                for key in keys:
+                    self.stats(preset, variant, key)
+        return self
 
     def shrinkage(self, preset: str, variant: str, denoiser: str) -> str:
         """Shrinkage verdict line of a denoiser from the seed means."""
@@ -351,7 +366,7 @@ class StudyResult:
             preset: {
                 variant: {
                     key: {
-                        **ratio_stats(vals, log=is_claim(key)).as_dict(),
+                        **self.stats(preset, variant, key).as_dict(),
                         **({} if is_claim(key) else {"verdict": None}),
                         "values": [finite_or_none(x) for x in vals],
                     }
