@@ -99,6 +99,20 @@ def test_streamed_run_equals_the_one_shot_run_and_its_file(tmp_path):
     assert file_summary(out)["complete"] is True
 
 
+def test_a_one_chunk_run_is_the_same_run_without_copies(tmp_path):
+    """One chunk (a sweep's runs): the joined run equals the chunked one, its arrays not copied."""
+    cfg = swing()
+    one, chunked = MemorySink(), MemorySink()
+    run_experiment(cfg, [one], chunk_samples=cfg.n_output)
+    run_experiment(cfg, [chunked], chunk_samples=7)
+    run = one.result()
+    _assert_same_run(run, chunked.result())
+    part = one.parts[0]
+    assert run.recording is part.recording
+    assert run.estimates["cf"].quaternion is part.estimates["cf"].quaternion
+    assert run.estimates is not part.estimates and run.denoised is not part.denoised
+
+
 def test_simulation_only_writes_the_recording_channels(tmp_path):
     cfg = swing(duration=3.0)
     out = tmp_path / "s.mcap"

@@ -95,6 +95,13 @@ class RunResult:
         if not parts:
             raise ValueError("no chunks to concatenate")
         first = parts[0]
+        if len(parts) == 1:  # one chunk (a sweep's runs): its arrays as they are, no copies
+            return cls(
+                recording=first.recording,
+                denoised=dict(first.denoised),
+                estimates=dict(first.estimates),
+                settings=dict(first.settings),
+            )
         rec = Recording.concatenate([p.recording for p in parts])
         denoised = {k: np.concatenate([p.denoised[k] for p in parts]) for k in first.denoised}
         estimates = {}
