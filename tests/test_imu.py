@@ -572,3 +572,34 @@ def test_config_errors_name_the_key(table: dict, key: str, words: str) -> None:
     assert e.value.key == key
     assert words in e.value.problem
     assert str(e.value).startswith(key + ":")
+
+
+def test_gauss_markov_kernel_is_lfilter_bit_for_bit() -> None:
+    """The compiled Gauss-Markov sum equals the scipy ``lfilter`` form it replaced, bit for bit,
+    state carried across chunks (and an empty chunk), several terms summed in order."""
+    from testbench.simulation import imu_model
+
+    rng = np.random.default_rng(3)
+    taus = np.array([0.5, 5.0, 50.0])
+    dt = 0.001
+    phi, gain = np.exp(-dt / taus), np.sqrt(-np.expm1(-2.0 * dt / taus))
+    sigma = rng.uniform(1e-5, 1e-3, (3, 3))
+    state0 = rng.standard_normal((3, 3))
+
+    def reference(w, state):
+        b = np.zeros((w.shape[0], 3)) + 0.25
+        for i in range(taus.size):
+            zi = (phi[i] * state[i])[None, :]
+            u, _ = signal.lfilter([gain[i]], [1.0, -phi[i]], w[:, i, :], axis=0, zi=zi)
+            if len(w):
+                state[i] = u[-1]
+            b += u * sigma[i]
+        return b
+
+    ref_state, state = state0.copy(), state0.copy()
+    for n in (5000, 0, 1, 777):
+        w = rng.standard_normal((n, 3, 3))
+        b = np.zeros((n, 3)) + 0.25
+        imu_model._gauss_markov_into(w, phi, gain, sigma, state, b)
+        np.testing.assert_array_equal(b, reference(w, ref_state))
+        np.testing.assert_array_equal(state, ref_state)

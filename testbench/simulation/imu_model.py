@@ -131,6 +131,7 @@ from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike, NDArray
 from scipy import signal
 
@@ -763,14 +764,7 @@ class _SensorChain:
             b += dtemp_out[:, None] * self.temp_bias
         if self.gm_taus is not None:
             w = self.rng_gm.standard_normal((n, self.gm_taus.size, 3))
-            for i in range(self.gm_taus.size):
-                phi = self.gm_phi[i]
-                u, zf = signal.lfilter(
-                    [self.gm_gain[i]], [1.0, -phi], w[:, i, :], axis=0, zi=(phi * self.gm_state[i])[None, :]
-                )
-                if n:
-                    self.gm_state[i] = u[-1]
-                b += u * self.gm_sigma[i]
+            _gauss_markov_into(w, self.gm_phi, self.gm_gain, self.gm_sigma, self.gm_state, b)
         if self.rw_step is not None:
             steps = self.rng_rw.standard_normal((n, 3)) * self.rw_step
             r = np.cumsum(np.concatenate([self.rw_state[None, :], steps]), axis=0)[1:]
@@ -793,6 +787,31 @@ class _SensorChain:
             q = np.asarray(self.m.resolution)
             y = np.round(y / q) * q
         return y
+
+
+@njit(cache=True)
+def _gauss_markov_into(w, phi, gain, sigma, state, b):  # type: ignore[no-untyped-def]
+    """``b += sigma_i u_i`` over the first-order Gauss-Markov terms ``i`` (in order), where
+    ``u_i[k] = gain_i w[k, i] + phi_i u_i[k-1]`` from ``u_i[-1] = state_i``; ``state`` advanced.
+
+    Each term is ``scipy.signal.lfilter([gain_i], [1, -phi_i], w[:, i], axis=0, zi=phi_i state_i)``
+    written out in its own operation order (direct form II transposed: ``y = x b0 + z``, then
+    ``z = x b1 - y a1`` with ``b1 = 0``, ``a1 = -phi_i``), so the same bits without its per-call
+    overhead (tests/test_imu_model.py compares the two).
+    """
+    n = w.shape[0]
+    for i in range(phi.size):
+        b0, a1 = gain[i], -phi[i]
+        for j in range(3):
+            z = phi[i] * state[i, j]
+            y = 0.0
+            for k in range(n):
+                x = w[k, i, j]
+                y = x * b0 + z
+                z = x * 0.0 - y * a1
+                b[k, j] = b[k, j] + y * sigma[i, j]
+            if n:
+                state[i, j] = y
 
 
 class ImuSimulator:
