@@ -86,8 +86,12 @@ def test_the_study_worker_simulates_its_own_truth_before_waiting_for_the_main_on
             asked.append(f"{me}:{name}")
             return f"trace of {name}"
 
+    class Result(list):
+        def with_stats(self):  # what the worker calls on the study's result
+            return self
+
     def fake_study(settings, experiments, truth_of):
-        return [truth_of(n, *experiments[n]) for n in ("static", "swing")]
+        return Result(truth_of(n, *experiments[n]) for n in ("static", "swing"))
 
     monkeypatch.setattr(study, "run_readings_study", fake_study)
     monkeypatch.setattr("testbench.simulation.simulator.load_model_for", lambda c: f"model of {c}")

@@ -196,7 +196,10 @@ def test_sweep_and_reproduce_sections(result: dict[str, Any]) -> None:
         assert sweep[path]["runs"] == sweep[path]["seeds"] * sweep["experiments"]
     assert _positive(sweep["floor"]["physics_s"]) and _positive(sweep["floor"]["per_run_s"])
     assert rep["mcap_identical"] is True
+    assert len(rep["command_walls_s"]) == 1 and _positive(rep["command_walls_s"][0])  # the whole command
+    assert len(sweep["mid"]["command_walls_s"]) == 1 and _positive(sweep["mid"]["command_walls_s"][0])
     for path in ("old", "new"):
         assert _positive(rep[path]["wall_s"]) and set(rep[path]["stages"]) >= {"simulation", "mcap"}
     text = bench.format_bench(result)
     assert "[sweep]" in text and "[reproduce]" in text and "floor" in text
+    assert "fresh interpreter (make reproduce)" in text and "whole `testbench sweep` command" in text

@@ -118,6 +118,8 @@ class BenchSizes:
     sweep_mid_seeds: int | None = 100
     sweep_large_seeds: int = 1000
     sweep_duration_s: float | None = None
+    #: Runs of the whole ``run`` / ``sweep`` commands in a fresh interpreter.
+    command_repeats: int = 3
 
 
 FULL = BenchSizes(
@@ -150,6 +152,7 @@ QUICK = BenchSizes(
     sweep_mid_seeds=3,
     sweep_large_seeds=4,
     sweep_duration_s=25.0,
+    command_repeats=1,
 )
 
 
@@ -298,7 +301,7 @@ def run_bench(
         from testbench.application.bench_sweep import reproduce_by_stage, sweep_benchmarks
 
         report_progress(progress, "reproduce: testbench run experiments/paper.toml, parallel vs one process")
-        result["reproduce"] = reproduce_by_stage(workdir, sizes.paper_duration_s)
+        result["reproduce"] = reproduce_by_stage(workdir, sizes.paper_duration_s, sizes.command_repeats)
         report_progress(
             progress,
             f"sweep: {sizes.sweep_old_seeds} seeds old vs new path, then {sizes.sweep_mid_seeds} and "
@@ -311,6 +314,7 @@ def run_bench(
             workdir,
             sizes.sweep_duration_s,
             sizes.sweep_mid_seeds,
+            sizes.command_repeats,
         )
         result["memory"] = memory_benchmarks(
             sizes.memory_durations_s, sizes.memory_long_s if include_24h else None, workdir, progress

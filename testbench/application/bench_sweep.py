@@ -22,9 +22,18 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 import time
 from pathlib import Path
 from typing import Any
+
+
+def _paper_path() -> str:
+    from testbench.core.paths import experiments_dir
+
+    return str(experiments_dir() / "paper.toml")
 
 
 def _paper_suite(duration_s: float | None) -> Any:
@@ -66,6 +75,7 @@ def sweep_benchmarks(
     workdir: Path,
     duration_s: float | None = None,
     mid_seeds: int | None = None,
+    command_repeats: int = 0,
 ) -> dict[str, Any]:
     """Sweep throughput of the paper suite: old path, new path and floor (runs/s), then the new path
     end to end at ``mid_seeds`` (the 100-seed sweep) and ``large_seeds`` (the 1,000-seed sweep)."""
@@ -88,11 +98,14 @@ def sweep_benchmarks(
         t0 = time.perf_counter()
         run_sweep(mid_tasks, workdir / "sweep_mid", workers=workers, force=True)
         mid_s = time.perf_counter() - t0
+        sweep_args = ["sweep", _paper_path(), "--seeds", str(mid_seeds), "--workers", str(workers)]
+        sweep_args += ["--out", str(workdir / "sweep_command"), "--force", *_duration_args(duration_s)]
         mid = {
             "seeds": mid_seeds,
             "runs": len(mid_tasks),
             "wall_s": mid_s,
             "runs_per_s": len(mid_tasks) / mid_s,
+            "command_walls_s": command_walls(sweep_args, command_repeats),
         }
     large = plan(suite, large_seeds)
     t0 = time.perf_counter()
@@ -123,8 +136,33 @@ def sweep_benchmarks(
     }
 
 
-def reproduce_by_stage(workdir: Path, duration_s: float | None = None) -> dict[str, Any]:
-    """``testbench run experiments/paper.toml`` by stage: parallel (new) and in one process (old)."""
+def command_walls(args: list[str], repeats: int) -> list[float]:
+    """Wall times (s) of ``testbench ARGS`` in a fresh interpreter, as a user runs it (interpreter
+    start, imports, the command, exit; ``MPLBACKEND=Agg``), ``repeats`` times back to back."""
+    env = {**os.environ, "MPLBACKEND": "Agg"}
+    walls = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        subprocess.run(
+            [sys.executable, "-m", "testbench", *args],
+            check=True,
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+        walls.append(time.perf_counter() - t0)
+    return walls
+
+
+def _duration_args(duration_s: float | None) -> list[str]:
+    return [] if duration_s is None else ["--duration", repr(float(duration_s))]
+
+
+def reproduce_by_stage(
+    workdir: Path, duration_s: float | None = None, command_repeats: int = 0
+) -> dict[str, Any]:
+    """``testbench run experiments/paper.toml`` by stage: parallel (new) and in one process (old);
+    then, ``command_repeats`` times, the whole command in a fresh interpreter (``make reproduce``)."""
     import resource
 
     from testbench.application.runner import run_suite
@@ -147,6 +185,8 @@ def reproduce_by_stage(workdir: Path, duration_s: float | None = None) -> dict[s
         }
     a, b = workdir / "paper_old", workdir / "paper_new"
     out["mcap_identical"] = all((a / f.name).read_bytes() == f.read_bytes() for f in sorted(b.glob("*.mcap")))
+    run = ["run", _paper_path(), "--out", str(workdir / "paper_command"), "--force"]
+    out["command_walls_s"] = command_walls([*run, *_duration_args(duration_s)], command_repeats)
     return out
 
 
@@ -172,6 +212,8 @@ def format_sweep(sweep: dict[str, Any]) -> list[str]:
             f"  {mid['seeds']} seeds end to end (new path): {mid['runs']} runs in {mid['wall_s']:.1f} s = "
             f"{mid['runs_per_s']:.2f} runs/s (old path at its rate: {sweep['old_path_mid_estimate_s']:.0f} s)"
         )
+        if mid.get("command_walls_s"):
+            rows.append(f"    the whole `testbench sweep` command: {_walls(mid['command_walls_s'])}")
     rows += [
         f"  {sweep['large']['seeds']} seeds end to end (new path): {sweep['large']['runs']} runs in "
         f"{sweep['large']['wall_s']:.1f} s = {sweep['large']['runs_per_s']:.2f} runs/s "
@@ -198,4 +240,14 @@ def format_reproduce(rep: dict[str, Any]) -> list[str]:
             f"  {name.ljust(6)}{cells}{r['wall_s']:9.2f}  {r['cpu_main_s']:.1f} + {r['cpu_children_s']:.1f}"
         )
     out.append(f"  MCAP files identical: {rep['mcap_identical']}")
+    if rep.get("command_walls_s"):
+        out.append(
+            f"  the whole command in a fresh interpreter (make reproduce): {_walls(rep['command_walls_s'])}"
+        )
     return out
+
+
+def _walls(walls: list[float]) -> str:
+    ordered = sorted(walls)
+    listed = ", ".join(f"{w:.2f}" for w in walls)
+    return f"{listed} s (min {ordered[0]:.2f}, median {ordered[len(ordered) // 2]:.2f})"
