@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit
 
 # Motion classes of the adaptive filter (paper section 3.2, rules 1-3).
@@ -393,3 +394,52 @@ def pi_loop(state, gyro, accel, dt, cfg, out_q, out_bias, out_err, out_kp, out_a
         out_alpha[k] = alpha
         out_class[k] = mclass
         out_flags[k] = flags
+
+
+@njit(cache=True)
+def quat_via_dcm_loop(q, out):  # type: ignore[no-untyped-def]
+    """``out[k] = canonical(rotation_dcm_to_quat(quat_to_dcm(q[k])))`` (filters.conventions), row by
+    row in those functions' operation order: scipy's ``from_quat`` normalisation and ``as_matrix``
+    entries, then Shepperd's branch on the first largest of the diagonal and the trace, the
+    sequential norm of the four components, and ``w >= 0`` (tests/test_conventions.py: bit for bit)."""
+    m = np.empty((3, 3))
+    v = np.empty(4)
+    for r in range(q.shape[0]):
+        w, x, y, z = q[r, 0], q[r, 1], q[r, 2], q[r, 3]
+        norm = math.sqrt(x * x + y * y + z * z + w * w)
+        x, y, z, w = x / norm, y / norm, z / norm, w / norm
+        x2, y2, z2, w2 = x * x, y * y, z * z, w * w
+        m[0, 0] = x2 - y2 - z2 + w2
+        m[0, 1] = 2.0 * (x * y - z * w)
+        m[0, 2] = 2.0 * (x * z + y * w)
+        m[1, 0] = 2.0 * (x * y + z * w)
+        m[1, 1] = -x2 + y2 - z2 + w2
+        m[1, 2] = 2.0 * (y * z - x * w)
+        m[2, 0] = 2.0 * (x * z - y * w)
+        m[2, 1] = 2.0 * (y * z + x * w)
+        m[2, 2] = -x2 - y2 + z2 + w2
+        trace = m[0, 0] + m[1, 1] + m[2, 2]
+        choice, best = 0, m[0, 0]
+        for c in range(1, 3):
+            if m[c, c] > best:
+                choice, best = c, m[c, c]
+        if trace > best:
+            choice = 3
+        if choice < 3:
+            i = choice
+            j, k = (i + 1) % 3, (i + 2) % 3
+            v[i] = 1 - trace + 2 * m[i, i]
+            v[j] = m[j, i] + m[i, j]
+            v[k] = m[k, i] + m[i, k]
+            v[3] = m[k, j] - m[j, k]
+        else:
+            v[0] = m[2, 1] - m[1, 2]
+            v[1] = m[0, 2] - m[2, 0]
+            v[2] = m[1, 0] - m[0, 1]
+            v[3] = 1 + trace
+        n = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2] + v[3] * v[3])
+        sign = -1.0 if v[3] / n < 0.0 else 1.0
+        out[r, 0] = (v[3] / n) * sign
+        out[r, 1] = (v[0] / n) * sign
+        out[r, 2] = (v[1] / n) * sign
+        out[r, 3] = (v[2] / n) * sign

@@ -156,6 +156,23 @@ def rotation_dcm_to_quat(c: ArrayLike) -> FloatArray:
     return canonical(q[:, [3, 0, 1, 2]].reshape(c.shape[:-2] + (4,)))
 
 
+def quat_via_dcm(q: ArrayLike) -> FloatArray:
+    """``rotation_dcm_to_quat(quat_to_dcm(q))``: quaternion(s) ``(N, 4)`` through ``C_b^n`` and back,
+    normalised with ``w >= 0``, in one compiled pass with those functions' arithmetic (the same
+    bits; tests/test_conventions.py). How an estimate in another library's quaternion convention
+    comes back into ours when the frames coincide (the peers)."""
+    from filters._kernels import quat_via_dcm_loop
+
+    q = np.ascontiguousarray(_real(q, "q"))
+    if q.ndim != 2 or q.shape[1] != 4:
+        raise ValueError(f"Expected `quat` to have shape (N, 4), got {q.shape}.")
+    if not np.all(np.sqrt(q[:, 1] ** 2 + q[:, 2] ** 2 + q[:, 3] ** 2 + q[:, 0] ** 2) > 0.0):
+        raise ValueError("Found zero norm quaternions in `quat`.")
+    out = np.empty_like(q)
+    quat_via_dcm_loop(q, out)
+    return out
+
+
 #: Below this ``cos(pitch)`` (pitch within 1e-4 rad = 0.006 deg of +-90 deg) :func:`dcm_to_euler`
 #: switches from eq. (7) to its gimbal-lock-safe form.
 GIMBAL_LOCK_COS = 1e-4

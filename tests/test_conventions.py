@@ -126,6 +126,19 @@ def test_rotation_dcm_to_quat_is_scipys_from_matrix_bit_for_bit() -> None:
         cv.rotation_dcm_to_quat(np.eye(4))
 
 
+def test_quat_via_dcm_is_the_numpy_round_trip_bit_for_bit() -> None:
+    """The compiled round trip equals ``rotation_dcm_to_quat(quat_to_dcm(q))`` in every bit, over
+    every Shepperd branch, non-unit and negative-w inputs; a zero norm is refused."""
+    rng = np.random.default_rng(13)
+    q = rng.normal(size=(50000, 4)) * rng.uniform(0.5, 2.0, size=(50000, 1))
+    q[:4] = np.eye(4)[[1, 2, 3, 0]] * 0.9 + 0.01  # near-pure x, y, z and w turns
+    q[4:8] = np.eye(4)  # exact axes: ties in Shepperd's choice
+    ref = cv.rotation_dcm_to_quat(cv.quat_to_dcm(q))
+    np.testing.assert_array_equal(cv.quat_via_dcm(q), ref)
+    with pytest.raises(ValueError, match="zero norm"):
+        cv.quat_via_dcm(np.zeros((2, 4)))
+
+
 def test_eq7_extraction_erratum() -> None:
     """gamma = atan2(-T31, T33), psi = atan2(-T12, T22), theta = asin(T32) (erratum 4.2)."""
     roll, pitch, heading = 2.5, -0.4, -2.9  # quadrants where the printed arctan forms fail

@@ -89,6 +89,7 @@ keeps it in ``Mahony.b``), zero for Madgwick, the EKF and Fusion (their IMU mode
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -104,7 +105,7 @@ from filters.conventions import (
     euler_to_quat,
     quat_conjugate,
     quat_to_dcm,
-    rotation_dcm_to_quat,
+    quat_via_dcm,
     tilt_from_accel,
 )
 from testbench.core.errors import TestbenchError
@@ -273,6 +274,27 @@ def initial_quaternion(accel0: ArrayLike) -> FloatArray:
     return euler_to_quat([roll, pitch, 0.0])
 
 
+def _in_peer_frames(q_init: ArrayLike, body: ArrayLike, nav: ArrayLike, conjugate: bool) -> FloatArray:
+    """Our start ``q_b^n`` as the peer's quaternion: ``C' = nav C body^T`` (conjugated if it wants)."""
+    tb = np.asarray(body, dtype=np.float64)
+    tn = np.asarray(nav, dtype=np.float64)
+    q = np.asarray(q_init, dtype=np.float64)
+    q0_p = dcm_to_quat(tn @ quat_to_dcm(q / np.linalg.norm(q)) @ tb.T)
+    return quat_conjugate(q0_p) if conjugate else q0_p
+
+
+@functools.lru_cache(maxsize=16)
+def _start_in_peer_frames(
+    accel0: bytes, body: tuple[float, ...], nav: tuple[float, ...], conjugate: bool
+) -> FloatArray:
+    """:func:`_in_peer_frames` of :func:`initial_quaternion` of the first accelerometer sample (its
+    bytes; the frames flattened): every peer of a run starts from it, so it is computed once."""
+    start = initial_quaternion(np.frombuffer(accel0, dtype=np.float64))
+    q0_p = _in_peer_frames(start, np.reshape(body, (3, 3)), np.reshape(nav, (3, 3)), conjugate)
+    q0_p.setflags(write=False)
+    return q0_p
+
+
 class PeerFilter:
     """One peer kept alive across chunks: feeding consecutive chunks equals one batch call.
 
@@ -415,11 +437,12 @@ class PeerFilter:
         track_bias = self.peer == "mahony"
         first = 0
         if self._q_last is None:  # Q[0] = q0 in the peer's frames: C' = nav C body^T
-            q_init = initial_quaternion(a[0]) if self.q0 is None else self.q0
-            q_init = q_init / np.linalg.norm(q_init)
-            q0_p = dcm_to_quat(tn @ quat_to_dcm(q_init) @ tb.T)
-            if frames.peer_quaternion_is_nav_to_body:
-                q0_p = quat_conjugate(q0_p)
+            conj = bool(frames.peer_quaternion_is_nav_to_body)
+            if self.q0 is None:  # from the first accelerometer sample: the same for every peer of a run
+                key = (tuple(tb.ravel().tolist()), tuple(tn.ravel().tolist()), conj)
+                q0_p = _start_in_peer_frames(a[0].tobytes(), *key).copy()
+            else:
+                q0_p = _in_peer_frames(self.q0, tb, tn, conj)
             q_p[0] = q0_p
             if self.peer == FUSION:
                 self._step.start(q0_p)
@@ -441,13 +464,12 @@ class PeerFilter:
         # back to ours: C_b^n = nav^T C' body
         if frames.peer_quaternion_is_nav_to_body:
             q_p = quat_conjugate(q_p)
-        c = quat_to_dcm(q_p)
         if np.array_equal(tn, _EYE3) and np.array_equal(tb, _EYE3):
-            # identity frames: the einsum below would return c itself, and c (from unit quaternions)
+            # identity frames: the einsum below would return C' itself, and C' (from unit quaternions)
             # passes dcm_to_quat's determinant and orthogonality checks: skip both (same bytes)
-            q_ours = rotation_dcm_to_quat(c)
+            q_ours = quat_via_dcm(q_p)
         else:
-            q_ours = dcm_to_quat(np.einsum("ji,njk,kl->nil", tn, c, tb))
+            q_ours = dcm_to_quat(np.einsum("ji,njk,kl->nil", tn, quat_to_dcm(q_p), tb))
         return canonical(q_ours), b_p @ tb  # bias: body' -> body, v = body^T v'
 
 
