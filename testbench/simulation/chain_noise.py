@@ -40,7 +40,6 @@ import math
 import numpy as np
 from numba import njit
 from numpy.typing import NDArray
-from scipy import signal
 
 FloatArray = NDArray[np.float64]
 
@@ -110,6 +109,8 @@ CHAIN_DECAY = 1e-12
 
 def decay_length(sos: FloatArray) -> int:
     """Samples until the slowest pole of ``sos`` has decayed to :data:`CHAIN_DECAY`."""
+    from scipy import signal  # where used: it imports scipy.stats (see imu_model's imports)
+
     _, poles, _ = signal.sos2zpk(sos)
     r = float(np.max(np.abs(poles)))
     return int(math.ceil(math.log(CHAIN_DECAY) / math.log(r))) + 2 * sos.shape[0]

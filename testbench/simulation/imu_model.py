@@ -133,11 +133,13 @@ from typing import Any
 import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
-from scipy import signal
 
 from filters.conventions import nav_to_body
 from testbench.core.errors import ConfigError
 from testbench.simulation.chain_noise import CHAIN_DECAY, ChainNoise, decay_length
+
+# scipy.signal is imported in the functions that filter: importing it imports scipy.stats (about
+# 0.5 s), which a process that only validates configs and plans a sweep does not need (issue 13).
 
 FloatArray = NDArray[np.float64]
 Vec3 = tuple[float, float, float]
@@ -382,6 +384,8 @@ class SensorModel:
         """
         if self.internal_rate_hz is None or self.bandwidth_hz is None:
             return 0.0
+        from scipy import signal  # where used: it imports scipy.stats (see the module imports)
+
         _, poles, _ = signal.sos2zpk(lowpass_sos(self.bandwidth_hz, self.filter_order, self.internal_rate_hz))
         tc = -1.0 / (self.internal_rate_hz * math.log(float(np.max(np.abs(poles)))))
         return max(1.0 / output_rate_hz, ALLAN_TIME_CONSTANTS * tc)
@@ -536,6 +540,8 @@ def lowpass_sos(bandwidth_hz: float, order: int, fs_hz: float) -> FloatArray:
 
 @functools.lru_cache(maxsize=64)
 def _lowpass_sos(bandwidth_hz: float, order: int, fs_hz: float) -> FloatArray:
+    from scipy import signal  # where used: it imports scipy.stats (see the module imports)
+
     return signal.butter(order, bandwidth_hz, btype="low", fs=fs_hz, output="sos")
 
 
@@ -559,6 +565,8 @@ def _impulse_response(bandwidth_hz: float, order: int, rate_hz: float) -> FloatA
     sos = lowpass_sos(bandwidth_hz, order, rate_hz)
     impulse = np.zeros(decay_length(sos))
     impulse[0] = 1.0
+    from scipy import signal  # where used: it imports scipy.stats (see the module imports)
+
     return signal.sosfilt(sos, impulse)
 
 
@@ -1062,6 +1070,8 @@ class ImuSimulator:
     def _filter_channel(ch: _SensorChain, name: str, c: FloatArray, pos: NDArray[np.int64]) -> FloatArray:
         """Low-pass (state from the first sample's steady state), latency and the output instants."""
         if ch.sos is not None:
+            from scipy import signal  # where used: it imports scipy.stats (see the module imports)
+
             zi = ch.zi.get(name)
             if zi is None:  # steady state of the first sample: no start transient of the signal
                 zi = signal.sosfilt_zi(ch.sos)[:, :, None] * c[0][None, None, :]
