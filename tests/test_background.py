@@ -51,27 +51,26 @@ def test_parallel_run_writes_the_bytes_of_the_one_process_run(tmp_path, writer_p
     assert figures == sorted(p.name for p in (b / "figures").iterdir())
 
 
-def test_the_figures_import_runs_in_a_thread_and_leaves_errors_to_the_main_import(tmp_path, capsys):
-    """The background import loads the module; a failing one adds no traceback (the main thread's
-    own import raises it), and the thread always ends."""
+def test_the_warm_up_thread_loads_the_kernels_and_figures_and_keeps_errors_to_the_run(capsys, monkeypatch):
+    """The warm-up (while the first truth is simulated) loads matplotlib and the estimators' kernels
+    without writing anything; a failing warm-up adds no traceback (the run meets the error itself)."""
     import sys
 
     from testbench.application import runner
+    from testbench.evaluation import estimators
 
-    runner._import_in_background(runner.FIGURES_MODULE).join(timeout=60)
-    assert runner.FIGURES_MODULE in sys.modules
-    (tmp_path / "broken_figures_probe.py").write_text("raise ImportError('broken on purpose')\n")
-    sys.path.insert(0, str(tmp_path))
-    try:
-        thread = runner._import_in_background("broken_figures_probe")
-        thread.join(timeout=60)
-        assert not thread.is_alive()
-        assert "Traceback" not in capsys.readouterr().err
-        with pytest.raises(ImportError, match="broken on purpose"):
-            __import__("broken_figures_probe")
-    finally:
-        sys.path.remove(str(tmp_path))
-        sys.modules.pop("broken_figures_probe", None)
+    config = load_suite(ROOT / "experiments" / "paper.toml", duration_s=25.0).experiments[0]
+    thread = runner._warm_in_background(config, figures=True)
+    thread.join(timeout=120)
+    assert not thread.is_alive() and "testbench.evaluation.figures" in sys.modules
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("broken on purpose")
+
+    monkeypatch.setattr(estimators, "warm_up", broken)
+    thread = runner._warm_in_background(config, figures=True)
+    thread.join(timeout=60)
+    assert not thread.is_alive() and "Traceback" not in capsys.readouterr().err
 
 
 def test_the_study_worker_simulates_its_own_truth_before_waiting_for_the_main_ones(monkeypatch):

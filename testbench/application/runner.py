@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import importlib
 import json
 import os
 import shutil
@@ -261,20 +260,26 @@ def run_suite(
     return outputs, timings
 
 
-#: The module that draws the figures (matplotlib: about 0.9 s of imports).
-FIGURES_MODULE = "testbench.evaluation.figures"
-
-
-def _import_in_background(module: str) -> threading.Thread:
-    """Import ``module`` in a thread, started now: MuJoCo releases the GIL while it steps the physics,
-    so the import overlaps the first truth instead of delaying it (issue 13). An import error is left
-    for the main thread's own import of the module to raise; join the thread before exiting."""
+def _warm_in_background(config: ExperimentConfig, figures: bool) -> threading.Thread:
+    """Load what the run needs after its first truth, in a thread started now: the estimators'
+    compiled kernels (:func:`~testbench.evaluation.estimators.warm_up`) and, with ``figures``,
+    matplotlib and its first drawing (:func:`~testbench.evaluation.figures.warm_up`). MuJoCo releases
+    the GIL while it steps the physics, so this overlaps the truth instead of following it (issue 13).
+    Nothing of it reaches the outputs; an error is left for the run itself to meet and report.
+    Join the thread before the run uses either.
+    """
 
     def load() -> None:
         with contextlib.suppress(Exception):
-            importlib.import_module(module)
+            from testbench.evaluation.estimators import warm_up
 
-    thread = threading.Thread(target=load, name=f"import {module}", daemon=True)
+            warm_up(config.estimation, gravity=config.gravity, dt=1.0 / config.output_rate_hz)
+            if figures:
+                from testbench.evaluation.figures import warm_up as warm_up_figures
+
+                warm_up_figures()
+
+    thread = threading.Thread(target=load, name="warm-up", daemon=True)
     thread.start()
     return thread
 
@@ -307,8 +312,6 @@ def _run_staged(
         writer_process = writer_process_default()
     study_job = writer = None
     with contextlib.ExitStack() as cleanup:
-        if figures:
-            cleanup.callback(_import_in_background(FIGURES_MODULE).join)
         if parallel and writer_process:
             writer = take_prewarmed("writer") or WriterProcess()
             cleanup.callback(writer.close)  # every file final (or aborted) before returning
@@ -317,6 +320,10 @@ def _run_staged(
 
             study_job = start_study(suite.study, suite.experiments)
             cleanup.callback(study_job.cancel)
+        warming = None
+        if study_job is not None:  # the truths come whole (not streamed): warm up while they do
+            warming = _warm_in_background(suite.experiments[0], figures)
+            cleanup.callback(warming.join)
         for config, table in zip(suite.experiments, tables, strict=True):
             path = staged.path(f"{config.name}.mcap")
             memory = MemorySink()
@@ -326,6 +333,8 @@ def _run_staged(
             if study_job is not None:  # the physics once, shared with the study
                 with timings.stage("simulation"):
                     recording = experiment_recording(config, table, study_job, stop=stop, progress=bar)
+                if warming is not None:
+                    warming.join()
             outcome = run_experiment(
                 config,
                 [sink, memory, *_live_sinks(live, stop)],

@@ -498,3 +498,26 @@ def run_estimators(
     """
     bank = EstimatorBank(estimation, gravity=gravity, rng=rng)
     return bank.process(recording, recording.dt if dt is None else dt)
+
+
+def warm_up(estimation: EstimationConfig, *, gravity: float, dt: float, n: int = 64) -> None:
+    """Run every denoiser and estimator of ``estimation`` once on ``n`` samples of a resting, level
+    IMU and discard the result: their compiled kernels are loaded (numba's cache) before the run
+    needs them. ``testbench run`` does it in a thread while MuJoCo steps the first truth (issue 13);
+    nothing of it reaches the run (its own generator, its own filter objects).
+    """
+    rest = np.zeros((n, 3))
+    level = np.zeros((n, 3))
+    level[:, 2] = gravity
+    rec = Recording(
+        time_ns=np.arange(n, dtype=np.int64) * int(round(dt * 1e9)),
+        quaternion=np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)),
+        body_rate=rest,
+        specific_force=level,
+        joint_angle=np.zeros((n, 2)),
+        joint_rate=np.zeros((n, 2)),
+        joint_reference=np.zeros((n, 2)),
+        gyro=rest + 1e-3,  # not exactly zero: the peers' zero-rate trap would skip their updates
+        accel=level.copy(),
+    )
+    EstimatorBank(estimation, gravity=gravity, rng=np.random.default_rng(0)).process(rec, dt)

@@ -499,3 +499,19 @@ def _experiment_figures(
     if diag is not None:
         paths.append(_save(diag, out / names["diag"]))
     return paths
+
+
+def warm_up() -> None:
+    """Draw a small figure into memory and discard it: matplotlib's first drawing (fonts, the Agg
+    renderer, the PNG writer) is paid before the run's figures (``testbench run`` does it in a
+    thread while MuJoCo steps the first truth; nothing is written)."""
+    fig, ax = plt.subplots(figsize=(2.0, 1.5), dpi=DPI)
+    try:
+        ax.plot([0.0, 1.0], [0.0, 1.0], lw=0.6, label="warm-up")
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel("x")
+        ax.set_title("warm-up")
+        ax.legend(fontsize=7)
+        fig.savefig(io.BytesIO(), format="png", dpi=DPI, pil_kwargs={"compress_level": PNG_COMPRESS_LEVEL})
+    finally:
+        plt.close(fig)
