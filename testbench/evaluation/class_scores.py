@@ -32,6 +32,7 @@ from numpy.typing import ArrayLike, NDArray
 from filters.conventions import EULER_NAMES, STANDARD_GRAVITY
 from filters.gains import H_DEFAULT, accel_beta
 from testbench.core.results import RunResult
+from testbench.evaluation.score_kernels import class_stats
 
 #: Motion classes by code 0, 1, 2 (rules 1-3); the same names as the ACF's ``motion_class``.
 CLASS_NAMES = ("static", "low", "high")
@@ -151,22 +152,22 @@ def class_scores(
     counts = {label: int(bounds[c + 1] - bounds[c]) for c, label in enumerate(CLASS_NAMES)}
     rows = np.flatnonzero(mask)[order]
     angles = [(i, angle) for i, angle in enumerate(EULER_NAMES) if angle in CLASS_ANGLES]
+    columns = np.array([i for i, _ in angles], dtype=np.int64)
     per_est: dict[str, dict[str, Any]] = {}
     for name in run.estimates:
         given = None if errors_deg is None else errors_deg.get(name)
-        err = (np.degrees(run.attitude_error(name)) if given is None else np.asarray(given))[rows]
+        err = np.degrees(run.attitude_error(name)) if given is None else np.asarray(given, dtype=np.float64)
+        # rmse, mean, max |e| per class and angle: NumPy's bits in one compiled pass
+        stats_of = np.empty((len(CLASS_NAMES), len(angles), 3))
+        class_stats(np.ascontiguousarray(err), rows, bounds, columns, stats_of)
         entry: dict[str, Any] = {}
         for code, label in enumerate(CLASS_NAMES):
             stats: dict[str, Any] = {"n": counts[label]}
-            for i, angle in angles:
-                e = err[bounds[code] : bounds[code + 1], i]
+            for a, (_, angle) in enumerate(angles):
+                rmse, mean, max_abs = stats_of[code, a]
                 stats[angle] = (
-                    {
-                        "rmse": _json(np.sqrt(np.mean(e * e))),
-                        "mean": _json(np.mean(e)),
-                        "max_abs": _json(np.max(np.abs(e))),
-                    }
-                    if e.size
+                    {"rmse": _json(rmse), "mean": _json(mean), "max_abs": _json(max_abs)}
+                    if counts[label]
                     else {"rmse": None, "mean": None, "max_abs": None}
                 )
             entry[label] = stats

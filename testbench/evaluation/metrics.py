@@ -20,6 +20,7 @@ from numpy.typing import ArrayLike, NDArray
 from filters.conventions import EULER_NAMES, euler_error
 from testbench.core.results import RAW, RunResult
 from testbench.evaluation.class_scores import class_scores
+from testbench.evaluation.score_kernels import angle_stats
 from testbench.simulation.imu_config import imu_si_summary
 
 FloatArray = NDArray[np.float64]
@@ -46,10 +47,14 @@ def time_to_stay_within(time: ArrayLike, error: ArrayLike, threshold: float) -> 
     """
     t = np.asarray(time, dtype=np.float64)
     outside = np.flatnonzero(np.abs(np.asarray(error, dtype=np.float64)) > threshold)
-    if outside.size == 0:
+    return _settle_time(t, int(outside[-1]) if outside.size else -1)
+
+
+def _settle_time(t: FloatArray, last_outside: int) -> float:
+    """:func:`time_to_stay_within` from the last sample outside the threshold (-1: none)."""
+    if last_outside < 0:
         return float(t[0])
-    last = outside[-1]
-    return float(t[last + 1]) if last + 1 < t.size else float("nan")
+    return float(t[last_outside + 1]) if last_outside + 1 < t.size else float("nan")
 
 
 @dataclass(frozen=True)
@@ -101,6 +106,19 @@ def attitude_stats_of_error(time: ArrayLike, err: ArrayLike, warmup_s: float) ->
     if not np.any(scored):
         raise ValueError(f"warm-up of {warmup_s:g} s leaves no samples to score")
     rows = scored_rows(scored)
+    if isinstance(rows, slice) and err.shape[1:] == (3,):  # the compiled pass: NumPy's bits
+        stats = np.empty((3, 5))
+        angle_stats(np.ascontiguousarray(err), rows.start, SETTLE_THRESHOLD_DEG, stats)
+        return {
+            name: AngleStats(
+                mean=float(stats[k, 0]),
+                rmse=float(stats[k, 1]),
+                max_abs=float(stats[k, 2]),
+                std=float(stats[k, 3]),
+                settle_s=_settle_time(t, int(stats[k, 4])),
+            )
+            for k, name in enumerate(EULER_NAMES)
+        }
     out = {}
     for k, name in enumerate(EULER_NAMES):
         e = err[rows, k]
