@@ -55,3 +55,24 @@ def test_an_interval_beyond_the_tie_band_is_inconclusive_not_a_tie() -> None:
     assert ratio_stats([0.5, 2.0, 1.2, 0.8]).verdict == INCONCLUSIVE
     assert ratio_stats([0.999, 1.001, 1.0, 1.0005]).verdict == TIE
     assert ratio_stats([29.8, 1.0, 60.0], log=True).verdict == INCONCLUSIVE
+
+
+def test_the_quantiles_are_scipy_stats_own_bit_for_bit() -> None:
+    """The intervals call scipy.special directly (scipy.stats is heavy to import): the same values
+    as ``scipy.stats.t.ppf`` and ``norm.ppf``, and summarize's half-width is the t interval's."""
+    import math
+
+    from testbench.evaluation.statistics import summarize, wilson_interval
+
+    rng = np.random.default_rng(4)
+    for n in (2, 3, 5, 10, 30, 100, 1000):
+        x = rng.normal(size=n).tolist()
+        s = summarize(x, 0.95)
+        half = float(stats.t.ppf(0.975, n - 1)) * float(np.std(x, ddof=1)) / math.sqrt(n)
+        assert (s.ci_low, s.ci_high) == (s.mean - half, s.mean + half)
+    z = float(stats.norm.ppf(0.975))
+    p, n = 7 / 20, 20
+    den = 1.0 + z * z / n
+    centre = (p + z * z / (2 * n)) / den
+    width = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    assert wilson_interval(7, 20, 0.95) == (max(0.0, centre - width), min(1.0, centre + width))

@@ -8,7 +8,7 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import stats
+from scipy import special
 
 from testbench.evaluation.formatting import fmt_share
 from testbench.evaluation.paper import FAILS, HOLDS, TIE, Claim, Verdict
@@ -45,7 +45,9 @@ def summarize(values: Iterable[float | None], confidence: float = CONFIDENCE) ->
         nan = float("nan")
         return Summary(1, mean, nan, nan, nan)
     std = float(np.std(x, ddof=1))
-    half = float(stats.t.ppf(0.5 + confidence / 2.0, n - 1)) * std / math.sqrt(n)
+    # Student's t quantile: scipy.stats.t.ppf(q, df) is special.stdtrit(df, q), called directly (the
+    # same value; importing scipy.stats costs a process about a second: the sweep's main process)
+    half = float(special.stdtrit(n - 1, 0.5 + confidence / 2.0)) * std / math.sqrt(n)
     return Summary(n, mean, std, mean - half, mean + half)
 
 
@@ -53,7 +55,7 @@ def wilson_interval(k: int, n: int, confidence: float = CONFIDENCE) -> tuple[flo
     """Wilson score interval of a binomial share ``k / n`` (NaN when ``n == 0``)."""
     if n == 0:
         return float("nan"), float("nan")
-    z = float(stats.norm.ppf(0.5 + confidence / 2.0))
+    z = float(special.ndtri(0.5 + confidence / 2.0))  # scipy.stats.norm.ppf's own function
     p = k / n
     den = 1.0 + z * z / n
     centre = (p + z * z / (2 * n)) / den
