@@ -78,3 +78,8 @@ def test_the_kernels_run_when_loaded_from_numbas_cache() -> None:
     )
     for _ in range(2):
         subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_warm_up_runs_the_kernels_with_the_scoring_types() -> None:
+    sk.warm_up()  # no error, and the dispatchers now hold the signatures scoring calls with
+    assert len(sk.angle_stats.signatures) >= 1 and len(sk.class_stats.signatures) >= 1

@@ -28,6 +28,7 @@ before any output exists) or here.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import json
 import time
@@ -413,6 +414,18 @@ class Outcome:
     header: RunHeader
     samples: int
     speeds: dict[str, float]
+
+
+def warm_up_run(config: ExperimentConfig) -> None:
+    """Load the compiled kernels a run of ``config`` calls (estimators, scores), discarding what
+    they compute: the first run then does not pay for them (issue 13). Errors are left for the
+    run itself to meet and report."""
+    with contextlib.suppress(Exception):
+        from testbench.evaluation import score_kernels
+        from testbench.evaluation.estimators import warm_up
+
+        warm_up(config.estimation, gravity=config.gravity, dt=1.0 / config.output_rate_hz)
+        score_kernels.warm_up()
 
 
 def run_experiment(

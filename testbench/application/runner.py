@@ -40,6 +40,7 @@ from testbench.application.pipeline import (
     Timings,
     preflight,
     run_experiment,
+    warm_up_run,
 )
 from testbench.application.progress import ProgressCallback, ProgressFactory
 from testbench.core.errors import ConfigError, TestbenchError, TruncatedMcapError
@@ -261,8 +262,9 @@ def run_suite(
 
 
 def _warm_in_background(config: ExperimentConfig, figures: bool) -> threading.Thread:
-    """Load what the run needs after its first truth, in a thread started now: the estimators'
-    compiled kernels (:func:`~testbench.evaluation.estimators.warm_up`) and, with ``figures``,
+    """Load what the run needs after its first truth, in a thread started now: the estimators' and
+    the scores' compiled kernels (:func:`~testbench.application.pipeline.warm_up_run`) and, with
+    ``figures``,
     matplotlib and its first drawing (:func:`~testbench.evaluation.figures.warm_up`). MuJoCo releases
     the GIL while it steps the physics, so this overlaps the truth instead of following it (issue 13).
     Nothing of it reaches the outputs; an error is left for the run itself to meet and report.
@@ -271,9 +273,7 @@ def _warm_in_background(config: ExperimentConfig, figures: bool) -> threading.Th
 
     def load() -> None:
         with contextlib.suppress(Exception):
-            from testbench.evaluation.estimators import warm_up
-
-            warm_up(config.estimation, gravity=config.gravity, dt=1.0 / config.output_rate_hz)
+            warm_up_run(config)
             if figures:
                 from testbench.evaluation.figures import warm_up as warm_up_figures
 

@@ -25,6 +25,7 @@ is set); numpy and the simulator are imported inside the functions.
 from __future__ import annotations
 
 import json
+import threading
 from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
@@ -92,6 +93,7 @@ def physics_job(job: PhysicsJob, store_dir: str | None = None) -> Any:
 
     The file is written to a temporary name and renamed, so a reader never sees half of it.
     """
+    from testbench.application.pipeline import warm_up_run
     from testbench.application.sweep import RunFailed, run_label
     from testbench.core.errors import TestbenchError
     from testbench.simulation.simulator import load_model_for, save_trace, simulate_truth
@@ -99,7 +101,12 @@ def physics_job(job: PhysicsJob, store_dir: str | None = None) -> Any:
     try:
         config = _config(job.task)
         table = load_model_for(config)
-        trace = simulate_truth(config, table=table)
+        warming = threading.Thread(target=warm_up_run, args=(config,), name="warm-up", daemon=True)
+        warming.start()  # MuJoCo releases the GIL while it steps: the kernels load meanwhile
+        try:
+            trace = simulate_truth(config, table=table)
+        finally:
+            warming.join()
     except TestbenchError as exc:
         raise RunFailed(f"physics of {run_label(job.task)}: {exc}", exc.exit_code) from exc
     except Exception as exc:

@@ -158,4 +158,14 @@ def class_stats(err, rows, bounds, columns, out):  # type: ignore[no-untyped-def
             out[c, a, 2] = tmp[2]
 
 
-__all__ = ["PW_BLOCKSIZE", "angle_stats", "class_stats", "pairwise_sum"]
+def warm_up() -> None:
+    """Call the kernels once on a few zeros, with the argument types scoring uses: numba loads them
+    from its cache now rather than in the first run's scores (a run or sweep worker does it while
+    MuJoCo steps the physics)."""
+    err = np.zeros((9, 3))
+    angle_stats(err, 1, 0.1, np.empty((3, 5)))
+    rows, bounds = np.arange(8, dtype=np.int64), np.array([0, 4, 8, 8])
+    class_stats(err, rows, bounds, np.array([0, 1]), np.empty((3, 2, 3)))
+
+
+__all__ = ["PW_BLOCKSIZE", "angle_stats", "class_stats", "pairwise_sum", "warm_up"]
