@@ -264,11 +264,10 @@ def run_suite(
 def _warm_in_background(config: ExperimentConfig, figures: bool) -> threading.Thread:
     """Load what the run needs after its first truth, in a thread started now: the estimators' and
     the scores' compiled kernels (:func:`~testbench.application.pipeline.warm_up_run`) and, with
-    ``figures``,
-    matplotlib and its first drawing (:func:`~testbench.evaluation.figures.warm_up`). MuJoCo releases
-    the GIL while it steps the physics, so this overlaps the truth instead of following it (issue 13).
-    Nothing of it reaches the outputs; an error is left for the run itself to meet and report.
-    Join the thread before the run uses either.
+    ``figures``, matplotlib and its first drawing (:func:`~testbench.evaluation.figures.warm_up`).
+    MuJoCo releases the GIL while it steps the physics, so this overlaps the truth instead of
+    following it (issue 13). Nothing of it reaches the outputs; an error is left for the run itself
+    to meet and report. Join the thread before the run uses either.
     """
 
     def load() -> None:
