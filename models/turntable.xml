@@ -30,8 +30,13 @@
        shaker mount: w0 dt = 0.157, 2 zeta w0 dt = 0.016. The whole linearised step (mjd_transitionFD,
        pitch -85..85 deg) stays stable up to dt = 6.6 ms (7.4 ms with the big plate): a margin of 6.6x.
        testbench.simulation.model.load_turntable refuses a timestep outside the single-axis bound. -->
+  <!-- contact="disable": the table's parts cannot touch anywhere in its joint range (the collision
+       hulls below stay for viewers; tests/test_model.py and tests/test_mounting.py sample the range
+       with contact detection switched back on and find no contact), so MuJoCo skips the collision
+       pass it would run every step for nothing: the same trajectory, bit for bit, 40 % less time
+       per step (3.6 -> 2.2 us, measured). Joint limits are constraints, not contacts: unaffected. -->
   <option timestep="0.001" integrator="Euler" gravity="0 0 -9.80665">
-    <flag eulerdamp="disable"/>
+    <flag eulerdamp="disable" contact="disable"/>
   </option>
 
   <!-- Servo capabilities MuJoCo has no attribute for. The runner/profile generator enforces them;

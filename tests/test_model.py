@@ -193,8 +193,12 @@ def test_lever_arm(table: Turntable) -> None:
 
 
 def test_no_contacts_anywhere_in_range() -> None:
+    """The shipped model skips contact detection (its parts cannot touch): checked here with the
+    detection switched back on, over the whole joint range."""
     for name in ("turntable.xml", "scene.xml"):
         m = mujoco.MjModel.from_xml_path(str(models_dir() / name))
+        assert m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_CONTACT  # what the physics runs with
+        m.opt.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
         d = mujoco.MjData(m)
         rng = np.random.default_rng(3)
         for _ in range(300):

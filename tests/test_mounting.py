@@ -98,6 +98,8 @@ def test_plate_mass_and_inertia_are_an_aluminium_plate() -> None:
 def test_no_contacts_with_the_largest_mounting() -> None:
     table = load_turntable(mounting=Mounting(position_m=tuple(ARM), platform_size_m=tuple(PLATE)))
     m = table.model
+    assert m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_CONTACT  # the physics skips detection
+    m.opt.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_CONTACT)  # so check with it on
     d = mujoco.MjData(m)
     rng = np.random.default_rng(5)
     for _ in range(200):
