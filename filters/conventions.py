@@ -166,7 +166,7 @@ def quat_via_dcm(q: ArrayLike) -> FloatArray:
     q = np.ascontiguousarray(_real(q, "q"))
     if q.ndim != 2 or q.shape[1] != 4:
         raise ValueError(f"Expected `quat` to have shape (N, 4), got {q.shape}.")
-    if not np.all(np.sqrt(q[:, 1] ** 2 + q[:, 2] ** 2 + q[:, 3] ** 2 + q[:, 0] ** 2) > 0.0):
+    if not np.all(np.linalg.norm(q, axis=1) > 0.0):
         raise ValueError("Found zero norm quaternions in `quat`.")
     out = np.empty_like(q)
     quat_via_dcm_loop(q, out)

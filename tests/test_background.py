@@ -56,11 +56,11 @@ def test_the_warm_up_thread_loads_the_kernels_and_figures_and_keeps_errors_to_th
     without writing anything; a failing warm-up adds no traceback (the run meets the error itself)."""
     import sys
 
-    from testbench.application import runner
+    from testbench.application.pipeline import warm_up_in_background
     from testbench.evaluation import estimators
 
     config = load_suite(ROOT / "experiments" / "paper.toml", duration_s=25.0).experiments[0]
-    thread = runner._warm_in_background(config, figures=True)
+    thread = warm_up_in_background(config, figures=True)
     thread.join(timeout=120)
     assert not thread.is_alive() and "testbench.evaluation.figures" in sys.modules
 
@@ -68,7 +68,7 @@ def test_the_warm_up_thread_loads_the_kernels_and_figures_and_keeps_errors_to_th
         raise RuntimeError("broken on purpose")
 
     monkeypatch.setattr(estimators, "warm_up", broken)
-    thread = runner._warm_in_background(config, figures=True)
+    thread = warm_up_in_background(config, figures=True)
     thread.join(timeout=60)
     assert not thread.is_alive() and "Traceback" not in capsys.readouterr().err
 

@@ -31,6 +31,7 @@ from __future__ import annotations
 import contextlib
 import functools
 import json
+import threading
 import time
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
@@ -416,16 +417,31 @@ class Outcome:
     speeds: dict[str, float]
 
 
-def warm_up_run(config: ExperimentConfig) -> None:
-    """Load the compiled kernels a run of ``config`` calls (estimators, scores), discarding what
-    they compute: the first run then does not pay for them (issue 13). Errors are left for the
-    run itself to meet and report."""
-    with contextlib.suppress(Exception):
-        from testbench.evaluation import score_kernels
-        from testbench.evaluation.estimators import warm_up
+def warm_up_in_background(config: ExperimentConfig, *, figures: bool = False) -> threading.Thread:
+    """Load, in a thread started now, the compiled kernels a run of ``config`` calls (estimators,
+    scores: their outputs discarded) and, with ``figures``, matplotlib and its first drawing
+    (:func:`~testbench.evaluation.figures.warm_up`), so that the first run does not pay for them.
 
-        warm_up(config.estimation, gravity=config.gravity, dt=1.0 / config.output_rate_hz)
-        score_kernels.warm_up()
+    Started before a truth is simulated: MuJoCo releases the GIL while it steps the physics, so
+    this overlaps the truth instead of following it (issue 13). Nothing of it reaches the outputs;
+    an error is left for the run itself to meet and report. Join the thread before the run.
+    """
+
+    def load() -> None:
+        with contextlib.suppress(Exception):
+            from testbench.evaluation import score_kernels
+            from testbench.evaluation.estimators import warm_up
+
+            warm_up(config.estimation, gravity=config.gravity, dt=1.0 / config.output_rate_hz)
+            score_kernels.warm_up()
+            if figures:
+                from testbench.evaluation.figures import warm_up as warm_up_figures
+
+                warm_up_figures()
+
+    thread = threading.Thread(target=load, name="warm-up", daemon=True)
+    thread.start()
+    return thread
 
 
 def run_experiment(

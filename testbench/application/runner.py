@@ -19,7 +19,6 @@ import dataclasses
 import json
 import os
 import shutil
-import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -40,7 +39,7 @@ from testbench.application.pipeline import (
     Timings,
     preflight,
     run_experiment,
-    warm_up_run,
+    warm_up_in_background,
 )
 from testbench.application.progress import ProgressCallback, ProgressFactory
 from testbench.core.errors import ConfigError, TestbenchError, TruncatedMcapError
@@ -261,28 +260,6 @@ def run_suite(
     return outputs, timings
 
 
-def _warm_in_background(config: ExperimentConfig, figures: bool) -> threading.Thread:
-    """Load what the run needs after its first truth, in a thread started now: the estimators' and
-    the scores' compiled kernels (:func:`~testbench.application.pipeline.warm_up_run`) and, with
-    ``figures``, matplotlib and its first drawing (:func:`~testbench.evaluation.figures.warm_up`).
-    MuJoCo releases the GIL while it steps the physics, so this overlaps the truth instead of
-    following it (issue 13). Nothing of it reaches the outputs; an error is left for the run itself
-    to meet and report. Join the thread before the run uses either.
-    """
-
-    def load() -> None:
-        with contextlib.suppress(Exception):
-            warm_up_run(config)
-            if figures:
-                from testbench.evaluation.figures import warm_up as warm_up_figures
-
-                warm_up_figures()
-
-    thread = threading.Thread(target=load, name="warm-up", daemon=True)
-    thread.start()
-    return thread
-
-
 def _run_staged(
     suite: Suite,
     tables: list[Turntable],
@@ -321,7 +298,7 @@ def _run_staged(
             cleanup.callback(study_job.cancel)
         warming = None
         if study_job is not None:  # the truths come whole (not streamed): warm up while they do
-            warming = _warm_in_background(suite.experiments[0], figures)
+            warming = warm_up_in_background(suite.experiments[0], figures=figures)
             cleanup.callback(warming.join)
         for config, table in zip(suite.experiments, tables, strict=True):
             path = staged.path(f"{config.name}.mcap")

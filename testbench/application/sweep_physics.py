@@ -25,7 +25,6 @@ is set); numpy and the simulator are imported inside the functions.
 from __future__ import annotations
 
 import json
-import threading
 from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
@@ -93,7 +92,7 @@ def physics_job(job: PhysicsJob, store_dir: str | None = None) -> Any:
 
     The file is written to a temporary name and renamed, so a reader never sees half of it.
     """
-    from testbench.application.pipeline import warm_up_run
+    from testbench.application.pipeline import warm_up_in_background
     from testbench.application.sweep import RunFailed, run_label
     from testbench.core.errors import TestbenchError
     from testbench.simulation.simulator import load_model_for, save_trace, simulate_truth
@@ -101,8 +100,7 @@ def physics_job(job: PhysicsJob, store_dir: str | None = None) -> Any:
     try:
         config = _config(job.task)
         table = load_model_for(config)
-        warming = threading.Thread(target=warm_up_run, args=(config,), name="warm-up", daemon=True)
-        warming.start()  # MuJoCo releases the GIL while it steps: the kernels load meanwhile
+        warming = warm_up_in_background(config)  # the kernels load while MuJoCo steps
         try:
             trace = simulate_truth(config, table=table)
         finally:
