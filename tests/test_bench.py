@@ -196,10 +196,51 @@ def test_sweep_and_reproduce_sections(result: dict[str, Any]) -> None:
         assert sweep[path]["runs"] == sweep[path]["seeds"] * sweep["experiments"]
     assert _positive(sweep["floor"]["physics_s"]) and _positive(sweep["floor"]["per_run_s"])
     assert rep["mcap_identical"] is True
-    assert len(rep["command_walls_s"]) == 1 and _positive(rep["command_walls_s"][0])  # the whole command
-    assert len(sweep["mid"]["command_walls_s"]) == 1 and _positive(sweep["mid"]["command_walls_s"][0])
+    for command in (rep["command"], sweep["mid"]["command"]):  # the whole command, one run with its probe
+        assert len(command["walls_s"]) == len(command["probes_s"]) == bench.QUICK.command_repeats
+        assert all(_positive(x) for x in command["walls_s"] + command["probes_s"])
     for path in ("old", "new"):
         assert _positive(rep[path]["wall_s"]) and set(rep[path]["stages"]) >= {"simulation", "mcap"}
+    # every timed path: its repeats, a probe after each, and the best repeat as its figure
+    repeats = {"large": bench.QUICK.large_repeats}
+    timed = [(rep, "old"), (rep, "new"), (sweep, "old"), (sweep, "new"), (sweep, "mid"), (sweep, "large")]
+    for section, path in timed:
+        rec = section[path]
+        n = repeats.get(path, bench.QUICK.timing_repeats)
+        assert len(rec["walls_s"]) == len(rec["probes_s"]) == n, path
+        assert rec["wall_s"] == min(rec["walls_s"]) and all(_positive(p) for p in rec["probes_s"])
     text = bench.format_bench(result)
     assert "[sweep]" in text and "[reproduce]" in text and "floor" in text
     assert "fresh interpreter (make reproduce)" in text and "whole `testbench sweep` command" in text
+
+
+def test_interleaved_order_best_and_probe(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Repeats alternate between the paths; each path's figure is its shortest repeat and the result
+    returned is that repeat's; a probe follows every call."""
+    from testbench.application import bench_timing
+
+    calls: list[str] = []
+    probes = iter(range(1, 100))
+    monkeypatch.setattr(bench_timing, "machine_probe", lambda: float(next(probes)))
+    clock = iter([0.0, 3.0, 10.0, 11.0, 20.0, 21.0, 30.0, 35.0])  # walls: a 3, b 1, a 1, b 5
+    monkeypatch.setattr(bench_timing, "_clock", lambda: next(clock))
+
+    def fn(name: str) -> Any:
+        def call() -> str:
+            calls.append(name)
+            return f"{name}{len(calls)}"
+
+        return call
+
+    got = bench_timing.interleaved({"a": fn("a"), "b": fn("b")}, 2)
+    assert calls == ["a", "b", "a", "b"]
+    assert got["a"]["walls_s"] == [3.0, 1.0] and got["b"]["walls_s"] == [1.0, 5.0]
+    assert got["a"]["probes_s"] == [1.0, 3.0] and got["b"]["probes_s"] == [2.0, 4.0]
+    assert (got["a"]["best_s"], got["a"]["best_probe_s"], got["a"]["result"]) == (1.0, 3.0, "a3")
+    assert (got["b"]["best_s"], got["b"]["best_probe_s"], got["b"]["result"]) == (1.0, 2.0, "b2")
+
+
+def test_machine_probe_is_a_positive_time() -> None:
+    from testbench.application import bench_timing
+
+    assert _positive(bench_timing.machine_probe())

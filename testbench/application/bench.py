@@ -120,6 +120,11 @@ class BenchSizes:
     sweep_duration_s: float | None = None
     #: Runs of the whole ``run`` / ``sweep`` commands in a fresh interpreter.
     command_repeats: int = 3
+    #: Interleaved repeats of the reproduce section's two paths and of the sweep's old/new and
+    #: ``sweep_mid_seeds`` sweeps (the best repeat is the figure: :mod:`.bench_sweep`).
+    timing_repeats: int = 3
+    #: Repeats of the ``sweep_large_seeds`` sweep.
+    large_repeats: int = 2
 
 
 FULL = BenchSizes(
@@ -153,6 +158,8 @@ QUICK = BenchSizes(
     sweep_large_seeds=4,
     sweep_duration_s=25.0,
     command_repeats=1,
+    timing_repeats=2,
+    large_repeats=1,
 )
 
 
@@ -301,7 +308,9 @@ def run_bench(
         from testbench.application.bench_sweep import reproduce_by_stage, sweep_benchmarks
 
         report_progress(progress, "reproduce: testbench run experiments/paper.toml, parallel vs one process")
-        result["reproduce"] = reproduce_by_stage(workdir, sizes.paper_duration_s, sizes.command_repeats)
+        result["reproduce"] = reproduce_by_stage(
+            workdir, sizes.paper_duration_s, sizes.command_repeats, sizes.timing_repeats
+        )
         report_progress(
             progress,
             f"sweep: {sizes.sweep_old_seeds} seeds old vs new path, then {sizes.sweep_mid_seeds} and "
@@ -315,6 +324,8 @@ def run_bench(
             sizes.sweep_duration_s,
             sizes.sweep_mid_seeds,
             sizes.command_repeats,
+            sizes.timing_repeats,
+            sizes.large_repeats,
         )
         result["memory"] = memory_benchmarks(
             sizes.memory_durations_s, sizes.memory_long_s if include_24h else None, workdir, progress

@@ -18,6 +18,13 @@
     ``testbench run experiments/paper.toml`` (``make reproduce``) by stage, with the run's
     processes (MCAP writer, readings study worker) and without (``parallel=False``: everything in
     one process, the old path), in the same bench run.
+
+Drift: the VM this project is measured on changes speed by up to 75 % within minutes (a neighbour's
+load, throttling). So the old and the new path run interleaved (old, new, old, new, ...), each figure
+is the best of its repeats, and every repeat is printed with a machine probe read right after it
+(:func:`~testbench.application.bench_timing.machine_probe`, a fixed pure-Python loop): a reader sees
+whether a figure was taken on a fast or a slow machine, and the old/new ratio comes from the same
+stretches of time.
 """
 
 from __future__ import annotations
@@ -68,6 +75,19 @@ def sweep_floor(tasks: list[Any], workers: int) -> dict[str, float]:
     }
 
 
+def _timed_record(rec: dict[str, Any], runs: int, seeds: int) -> dict[str, Any]:
+    """A path's figure from :func:`~.bench_timing.interleaved`: the best wall, its rate, every repeat
+    with its machine probe."""
+    return {
+        "seeds": seeds,
+        "runs": runs,
+        "wall_s": rec["best_s"],
+        "runs_per_s": runs / rec["best_s"],
+        "walls_s": rec["walls_s"],
+        "probes_s": rec["probes_s"],
+    }
+
+
 def sweep_benchmarks(
     old_seeds: int,
     large_seeds: int,
@@ -76,41 +96,47 @@ def sweep_benchmarks(
     duration_s: float | None = None,
     mid_seeds: int | None = None,
     command_repeats: int = 0,
+    repeats: int = 1,
+    large_repeats: int = 1,
 ) -> dict[str, Any]:
     """Sweep throughput of the paper suite: old path, new path and floor (runs/s), then the new path
-    end to end at ``mid_seeds`` (the 100-seed sweep) and ``large_seeds`` (the 1,000-seed sweep)."""
+    end to end at ``mid_seeds`` (the 100-seed sweep) and ``large_seeds`` (the 1,000-seed sweep).
+
+    The old and the new path run ``repeats`` times interleaved (old, new, old, new, ...), the
+    ``mid_seeds`` sweep ``repeats`` times and the ``large_seeds`` sweep ``large_repeats`` times; each
+    figure is the best repeat, printed with every repeat and the machine probe after it
+    (:func:`~.bench_timing.interleaved`)."""
+    from testbench.application.bench_timing import interleaved
     from testbench.application.sweep import plan, run_sweep, run_sweep_old
     from testbench.application.sweep_table import format_csv
 
     suite = _paper_suite(duration_s)
     tasks = plan(suite, old_seeds)
-    t0 = time.perf_counter()
-    old_rows = run_sweep_old(tasks, workers=workers)
-    old_s = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    csv = run_sweep(tasks, workdir / "sweep_small", workers=workers, force=True)
-    new_s = time.perf_counter() - t0
-    identical = csv.read_text() == format_csv(old_rows)
+    small = interleaved(
+        {
+            "old": lambda: run_sweep_old(tasks, workers=workers),
+            "new": lambda: run_sweep(tasks, workdir / "sweep_small", workers=workers, force=True),
+        },
+        repeats,
+    )
+    identical = small["new"]["result"].read_text() == format_csv(small["old"]["result"])
+    old = _timed_record(small["old"], len(tasks), old_seeds)
     floor = sweep_floor(plan(suite, 2), workers)
     mid = None
     if mid_seeds:
         mid_tasks = plan(suite, mid_seeds)
-        t0 = time.perf_counter()
-        run_sweep(mid_tasks, workdir / "sweep_mid", workers=workers, force=True)
-        mid_s = time.perf_counter() - t0
+        timed = interleaved(
+            {"mid": lambda: run_sweep(mid_tasks, workdir / "sweep_mid", workers=workers, force=True)}, repeats
+        )
         sweep_args = ["sweep", _paper_path(), "--seeds", str(mid_seeds), "--workers", str(workers)]
         sweep_args += ["--out", str(workdir / "sweep_command"), "--force", *_duration_args(duration_s)]
-        mid = {
-            "seeds": mid_seeds,
-            "runs": len(mid_tasks),
-            "wall_s": mid_s,
-            "runs_per_s": len(mid_tasks) / mid_s,
-            "command_walls_s": command_walls(sweep_args, command_repeats),
-        }
+        mid = _timed_record(timed["mid"], len(mid_tasks), mid_seeds)
+        mid["command"] = command_walls(sweep_args, command_repeats)
     large = plan(suite, large_seeds)
-    t0 = time.perf_counter()
-    run_sweep(large, workdir / "sweep_large", workers=workers, force=True)
-    large_s = time.perf_counter() - t0
+    timed = interleaved(
+        {"large": lambda: run_sweep(large, workdir / "sweep_large", workers=workers, force=True)},
+        large_repeats,
+    )
     n_exp = len(suite.experiments)
 
     def floor_s(runs: int) -> float:
@@ -120,29 +146,31 @@ def sweep_benchmarks(
         "workers": workers,
         "experiments": n_exp,
         "duration_s": duration_s,
-        "old": {"seeds": old_seeds, "runs": len(tasks), "wall_s": old_s, "runs_per_s": len(tasks) / old_s},
-        "new": {"seeds": old_seeds, "runs": len(tasks), "wall_s": new_s, "runs_per_s": len(tasks) / new_s},
+        "old": old,
+        "new": _timed_record(small["new"], len(tasks), old_seeds),
         "rows_identical": identical,
         "floor": {**floor, "wall_s_small": floor_s(len(tasks)), "wall_s_large": floor_s(len(large))},
-        "large": {
-            "seeds": large_seeds,
-            "runs": len(large),
-            "wall_s": large_s,
-            "runs_per_s": len(large) / large_s,
-        },
+        "large": _timed_record(timed["large"], len(large), large_seeds),
         "mid": mid,
-        "old_path_large_estimate_s": len(large) / (len(tasks) / old_s),
-        "old_path_mid_estimate_s": (mid["runs"] / (len(tasks) / old_s)) if mid else None,
+        "old_path_large_estimate_s": len(large) / old["runs_per_s"],
+        "old_path_mid_estimate_s": (mid["runs"] / old["runs_per_s"]) if mid else None,
     }
 
 
-def command_walls(args: list[str], repeats: int) -> list[float]:
+def command_walls(args: list[str], repeats: int) -> dict[str, list[float]]:
     """Wall times (s) of ``testbench ARGS`` in a fresh interpreter, as a user runs it (interpreter
-    start, imports, the command, exit; ``MPLBACKEND=Agg``), ``repeats`` times back to back."""
+    start, imports, the command, exit; ``MPLBACKEND=Agg``), ``repeats`` times back to back.
+
+    Returns
+    -------
+    dict
+        ``walls_s`` (each run) and ``probes_s`` (the machine probe after each run).
+    """
+    from testbench.application.bench_timing import interleaved
+
     env = {**os.environ, "MPLBACKEND": "Agg"}
-    walls = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
+
+    def once() -> None:
         subprocess.run(
             [sys.executable, "-m", "testbench", *args],
             check=True,
@@ -150,8 +178,11 @@ def command_walls(args: list[str], repeats: int) -> list[float]:
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
         )
-        walls.append(time.perf_counter() - t0)
-    return walls
+
+    if repeats <= 0:
+        return {"walls_s": [], "probes_s": []}
+    rec = interleaved({"command": once}, repeats)["command"]
+    return {"walls_s": rec["walls_s"], "probes_s": rec["probes_s"]}
 
 
 def _duration_args(duration_s: float | None) -> list[str]:
@@ -159,72 +190,82 @@ def _duration_args(duration_s: float | None) -> list[str]:
 
 
 def reproduce_by_stage(
-    workdir: Path, duration_s: float | None = None, command_repeats: int = 0
+    workdir: Path, duration_s: float | None = None, command_repeats: int = 0, repeats: int = 1
 ) -> dict[str, Any]:
-    """``testbench run experiments/paper.toml`` by stage: parallel (new) and in one process (old);
-    then, ``command_repeats`` times, the whole command in a fresh interpreter (``make reproduce``)."""
+    """``testbench run experiments/paper.toml`` by stage: parallel (new) and in one process (old),
+    ``repeats`` times interleaved (the best repeat of each is its figure, with every repeat and the
+    machine probe after it); then, ``command_repeats`` times, the whole command in a fresh
+    interpreter (``make reproduce``)."""
     import resource
 
+    from testbench.application.bench_timing import interleaved
     from testbench.application.runner import run_suite
 
-    out: dict[str, Any] = {}
-    for name, parallel in (("old", False), ("new", True)):
+    def path(name: str, parallel: bool) -> dict[str, Any]:
         suite = _paper_suite(duration_s)
         cpu0 = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
-        t0 = time.perf_counter()
         _, timings = run_suite(suite, workdir / f"paper_{name}", force=True, parallel=parallel)
-        wall = time.perf_counter() - t0
         cpu1 = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
-        main_cpu = cpu1[0].ru_utime + cpu1[0].ru_stime - cpu0[0].ru_utime - cpu0[0].ru_stime
-        child_cpu = cpu1[1].ru_utime + cpu1[1].ru_stime - cpu0[1].ru_utime - cpu0[1].ru_stime
-        out[name] = {
-            "wall_s": wall,
-            "stages": dict(timings.seconds),
-            "cpu_main_s": main_cpu,
-            "cpu_children_s": child_cpu,
-        }
+        main_cpu, child_cpu = (
+            (b.ru_utime + b.ru_stime) - (a.ru_utime + a.ru_stime) for a, b in zip(cpu0, cpu1, strict=True)
+        )
+        return {"stages": dict(timings.seconds), "cpu_main_s": main_cpu, "cpu_children_s": child_cpu}
+
+    timed = interleaved({"old": lambda: path("old", False), "new": lambda: path("new", True)}, repeats)
+    out: dict[str, Any] = {}
+    for name, rec in timed.items():
+        out[name] = {"wall_s": rec["best_s"], **rec["result"]}
+        out[name].update(walls_s=rec["walls_s"], probes_s=rec["probes_s"])
     a, b = workdir / "paper_old", workdir / "paper_new"
     out["mcap_identical"] = all((a / f.name).read_bytes() == f.read_bytes() for f in sorted(b.glob("*.mcap")))
     run = ["run", _paper_path(), "--out", str(workdir / "paper_command"), "--force"]
-    out["command_walls_s"] = command_walls([*run, *_duration_args(duration_s)], command_repeats)
+    out["command"] = command_walls([*run, *_duration_args(duration_s)], command_repeats)
     return out
 
 
 def format_sweep(sweep: dict[str, Any]) -> list[str]:
-    """Plain-text lines of the sweep section."""
+    """Plain-text lines of the sweep section (each figure the best repeat; every repeat and the
+    machine probe after it in brackets)."""
     f = sweep["floor"]
     w = sweep["workers"]
+    old, new = sweep["old"], sweep["new"]
     rows = [
         f"sweep of experiments/paper.toml on {w} local workers "
-        f"(runs = seeds x {sweep['experiments']} experiments)",
-        f"  old path (physics per run): {sweep['old']['runs']} runs in {sweep['old']['wall_s']:.1f} s = "
-        f"{sweep['old']['runs_per_s']:.2f} runs/s",
-        f"  new path (physics once):    {sweep['new']['runs']} runs in {sweep['new']['wall_s']:.1f} s = "
-        f"{sweep['new']['runs_per_s']:.2f} runs/s (rows identical to the old path: "
-        f"{sweep['rows_identical']})",
+        f"(runs = seeds x {sweep['experiments']} experiments; best repeat [every repeat / machine probe "
+        f"after it, {PROBE_NOTE}])",
+        f"  old path (physics per run): {old['runs']} runs in {old['wall_s']:.1f} s = "
+        f"{old['runs_per_s']:.2f} runs/s {_repeats(old)}",
+        f"  new path (physics once):    {new['runs']} runs in {new['wall_s']:.1f} s = "
+        f"{new['runs_per_s']:.2f} runs/s {_repeats(new)}",
+        f"    rows identical to the old path: {sweep['rows_identical']}",
         f"  floor: physics {f['physics_s']:.2f} s + {f['per_run_s']:.3f} s per run / {w} workers = "
-        f"{f['wall_s_small']:.1f} s for {sweep['old']['runs']} runs, {f['wall_s_large']:.1f} s for "
+        f"{f['wall_s_small']:.1f} s for {old['runs']} runs, {f['wall_s_large']:.1f} s for "
         f"{sweep['large']['runs']}",
     ]
     mid = sweep.get("mid")
     if mid:
         rows.append(
             f"  {mid['seeds']} seeds end to end (new path): {mid['runs']} runs in {mid['wall_s']:.1f} s = "
-            f"{mid['runs_per_s']:.2f} runs/s (old path at its rate: {sweep['old_path_mid_estimate_s']:.0f} s)"
+            f"{mid['runs_per_s']:.2f} runs/s {_repeats(mid)}; old path at its rate: "
+            f"{sweep['old_path_mid_estimate_s']:.0f} s"
         )
-        if mid.get("command_walls_s"):
-            rows.append(f"    the whole `testbench sweep` command: {_walls(mid['command_walls_s'])}")
+        if mid["command"]["walls_s"]:
+            rows.append(f"    the whole `testbench sweep` command: {_command(mid['command'])}")
+    large = sweep["large"]
     rows += [
-        f"  {sweep['large']['seeds']} seeds end to end (new path): {sweep['large']['runs']} runs in "
-        f"{sweep['large']['wall_s']:.1f} s = {sweep['large']['runs_per_s']:.2f} runs/s "
-        f"(old path at its rate: {sweep['old_path_large_estimate_s']:.0f} s)",
+        f"  {large['seeds']} seeds end to end (new path): {large['runs']} runs in "
+        f"{large['wall_s']:.1f} s = {large['runs_per_s']:.2f} runs/s {_repeats(large)}; "
+        f"old path at its rate: {sweep['old_path_large_estimate_s']:.0f} s",
     ]
     return rows
 
 
 def format_reproduce(rep: dict[str, Any]) -> list[str]:
     """Plain-text lines of the reproduce section."""
-    out = ["testbench run experiments/paper.toml (make reproduce), by stage (s)"]
+    out = [
+        "testbench run experiments/paper.toml (make reproduce), by stage (s), best repeat of each path "
+        f"(every repeat / machine probe after it, {PROBE_NOTE})"
+    ]
     stages = list(rep["new"]["stages"])
     out.append(
         "  "
@@ -239,15 +280,24 @@ def format_reproduce(rep: dict[str, Any]) -> list[str]:
         out.append(
             f"  {name.ljust(6)}{cells}{r['wall_s']:9.2f}  {r['cpu_main_s']:.1f} + {r['cpu_children_s']:.1f}"
         )
+    for name in ("old", "new"):
+        out.append(f"  {name} repeats: {_repeats(rep[name])}")
     out.append(f"  MCAP files identical: {rep['mcap_identical']}")
-    if rep.get("command_walls_s"):
-        out.append(
-            f"  the whole command in a fresh interpreter (make reproduce): {_walls(rep['command_walls_s'])}"
-        )
+    if rep["command"]["walls_s"]:
+        out.append(f"  the whole command in a fresh interpreter (make reproduce): {_command(rep['command'])}")
     return out
 
 
-def _walls(walls: list[float]) -> str:
+#: How the probe is described beside the figures.
+PROBE_NOTE = "the probe is a fixed pure-Python loop: a higher probe is a slower machine"
+
+
+def _repeats(rec: dict[str, Any]) -> str:
+    pairs = ", ".join(f"{w:.2f}/{p:.2f}" for w, p in zip(rec["walls_s"], rec["probes_s"], strict=True))
+    return f"[{pairs} s]"
+
+
+def _command(rec: dict[str, list[float]]) -> str:
+    walls = rec["walls_s"]
     ordered = sorted(walls)
-    listed = ", ".join(f"{w:.2f}" for w in walls)
-    return f"{listed} s (min {ordered[0]:.2f}, median {ordered[len(ordered) // 2]:.2f})"
+    return f"min {ordered[0]:.2f} s, median {ordered[len(ordered) // 2]:.2f} s {_repeats(rec)}"
