@@ -59,8 +59,67 @@ P_SIGMA_G, P_SIGMA_B, P_SIGMA_A, P_GRAVITY, P_GATE, P_REJECT = range(6)
 
 
 @njit(cache=True, inline="always")
+def _propagate_cov(r, dt, p, out, tmp):  # pragma: no cover - compiled
+    """``out = Phi P Phi^T`` for ``Phi = [[r, -I dt], [0, I]]`` (``r``: the 3x3 rotation block).
+
+    The dense 6x6 product summed ``k = 0 .. 5`` in order; here the terms whose ``Phi`` entry is
+    zero are left out and ``1 x`` is ``x``. Each sum starts at +0.0 and, rounding to nearest, never
+    becomes -0.0, so adding a zero product leaves it unchanged: the same bits as the dense loop for
+    a finite ``P`` (tests/test_filters_ekf.py compares the two on random inputs), at a quarter of
+    the multiplications.
+    """
+    for i in range(3):  # rows 0-2 of Phi P: r P_top - dt P_bottom
+        for j in range(6):
+            acc = 0.0
+            acc += r[i, 0] * p[0, j]
+            acc += r[i, 1] * p[1, j]
+            acc += r[i, 2] * p[2, j]
+            acc += -dt * p[3 + i, j]
+            tmp[i, j] = acc
+    for i in range(3):  # rows 3-5: P_bottom
+        for j in range(6):
+            tmp[3 + i, j] = 0.0 + p[3 + i, j]
+    for i in range(6):
+        for j in range(3):  # columns 0-2 of (Phi P) Phi^T
+            acc = 0.0
+            acc += tmp[i, 0] * r[j, 0]
+            acc += tmp[i, 1] * r[j, 1]
+            acc += tmp[i, 2] * r[j, 2]
+            acc += tmp[i, 3 + j] * -dt
+            out[i, j] = acc
+        for j in range(3):  # columns 3-5
+            out[i, 3 + j] = 0.0 + tmp[i, 3 + j]
+
+
+@njit(cache=True, inline="always")
+def _joseph_cov(ikh, p, out, tmp):  # pragma: no cover - compiled
+    """``out = (I - K H) P (I - K H)^T`` for ``I - K H = [[A, 0], [B, I]]`` (``H = [[h]x, 0]``);
+    ``ikh`` holds the whole 6x6. The zero terms of the dense product left out, as in
+    :func:`_propagate_cov` (the same bits for a finite ``P``)."""
+    for i in range(6):
+        for j in range(6):
+            acc = 0.0
+            acc += ikh[i, 0] * p[0, j]
+            acc += ikh[i, 1] * p[1, j]
+            acc += ikh[i, 2] * p[2, j]
+            if i >= 3:
+                acc += p[i, j]
+            tmp[i, j] = acc
+    for i in range(6):
+        for j in range(6):
+            acc = 0.0
+            acc += tmp[i, 0] * ikh[j, 0]
+            acc += tmp[i, 1] * ikh[j, 1]
+            acc += tmp[i, 2] * ikh[j, 2]
+            if j >= 3:
+                acc += tmp[i, j]
+            out[i, j] = acc
+
+
+@njit(cache=True)
 def _sandwich(a, p, out, tmp):  # pragma: no cover - compiled
-    """``out = a @ p @ a.T`` for 6x6 ``a`` and ``p`` (scratch ``tmp``), written out as loops."""
+    """``out = a @ p @ a.T`` for 6x6 ``a`` and ``p`` (scratch ``tmp``), every term summed in order:
+    the reference :func:`_propagate_cov` and :func:`_joseph_cov` are tested against."""
     for i in range(6):
         for j in range(6):
             acc = 0.0
@@ -81,10 +140,10 @@ def _ekf_loop(gyro, accel, dts, state, cov, params, out_q, out_b, out_used, out_
 
     Every product is written out as loops over preallocated scratch (no per-sample allocation and
     no BLAS call on 3x3/6x6 blocks); ``H = [[h]x, 0]`` and ``Phi = [[R, -I dt], [0, I]]`` enter
-    through their non-zero blocks. tests/test_filters_ekf.py checks it against the matrix form.
+    through their non-zero blocks (:func:`_propagate_cov`, :func:`_joseph_cov`). tests/test_filters_ekf.py checks it against the matrix form.
     """
     sg, sb, sa, grav, gate, reject = params[0], params[1], params[2], params[3], params[4], params[5]
-    phi = np.zeros((6, 6))
+    rot = np.zeros((3, 3))  # the top-left block of Phi
     tmp = np.zeros((6, 6))
     new = np.zeros((6, 6))
     hp = np.zeros((3, 6))  # H P
@@ -125,21 +184,16 @@ def _ekf_loop(gyro, accel, dts, state, cov, params, out_q, out_b, out_used, out_
                     c2 = 0.0
                 # exp(-[k]x) = I - c1 [k]x + c2 [k]x^2, [k]x^2 = k k^T - |k|^2 I
                 kk = kx * kx + ky * ky + kz * kz
-                phi[0, 0] = 1.0 + c2 * (kx * kx - kk)
-                phi[0, 1] = c1 * kz + c2 * kx * ky
-                phi[0, 2] = -c1 * ky + c2 * kx * kz
-                phi[1, 0] = -c1 * kz + c2 * ky * kx
-                phi[1, 1] = 1.0 + c2 * (ky * ky - kk)
-                phi[1, 2] = c1 * kx + c2 * ky * kz
-                phi[2, 0] = c1 * ky + c2 * kz * kx
-                phi[2, 1] = -c1 * kx + c2 * kz * ky
-                phi[2, 2] = 1.0 + c2 * (kz * kz - kk)
-                for j in range(3):
-                    for m in range(3):
-                        phi[j, 3 + m] = -dt if j == m else 0.0
-                        phi[3 + j, m] = 0.0
-                        phi[3 + j, 3 + m] = 1.0 if j == m else 0.0
-                _sandwich(phi, cov, new, tmp)
+                rot[0, 0] = 1.0 + c2 * (kx * kx - kk)
+                rot[0, 1] = c1 * kz + c2 * kx * ky
+                rot[0, 2] = -c1 * ky + c2 * kx * kz
+                rot[1, 0] = -c1 * kz + c2 * ky * kx
+                rot[1, 1] = 1.0 + c2 * (ky * ky - kk)
+                rot[1, 2] = c1 * kx + c2 * ky * kz
+                rot[2, 0] = c1 * ky + c2 * kz * kx
+                rot[2, 1] = -c1 * kx + c2 * kz * ky
+                rot[2, 2] = 1.0 + c2 * (kz * kz - kk)
+                _propagate_cov(rot, dt, cov, new, tmp)
                 for j in range(6):
                     for m in range(6):
                         cov[j, m] = new[j, m]
@@ -193,7 +247,7 @@ def _ekf_loop(gyro, accel, dts, state, cov, params, out_q, out_b, out_used, out_
                             if m < 3:
                                 kh = gain[j, 0] * hs[0, m] + gain[j, 1] * hs[1, m] + gain[j, 2] * hs[2, m]
                             ikh[j, m] = (1.0 if j == m else 0.0) - kh
-                    _sandwich(ikh, cov, new, tmp)
+                    _joseph_cov(ikh, cov, new, tmp)
                     for j in range(6):
                         for m in range(6):
                             new[j, m] += r * (

@@ -166,3 +166,33 @@ def test_compiled_loop_equals_the_matrix_form(gyro_bias) -> None:
     np.testing.assert_allclose(res.quaternion, q, rtol=0, atol=1e-10)
     np.testing.assert_allclose(res.bias, b, rtol=0, atol=1e-11)
     np.testing.assert_allclose(res.tilt_std, tilt, rtol=1e-9, atol=0)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_block_covariance_products_equal_the_dense_sandwich_bit_for_bit(seed: int) -> None:
+    """The EKF's covariance products skip the zero blocks of ``Phi`` and ``I - K H``; on random
+    finite inputs (exact zeros and negative zeros in ``P`` included) they give the dense 6x6
+    loop's bits, so leaving the zero terms out changes no output."""
+    from filters.ekf import _joseph_cov, _propagate_cov, _sandwich
+
+    rng = np.random.default_rng(seed)
+    for _ in range(200):
+        a = rng.standard_normal((6, 6))
+        p = rng.standard_normal((6, 6)) * 10.0 ** rng.integers(-12, 3)
+        p = p @ p.T
+        p[rng.random((6, 6)) < 0.15] = 0.0
+        p[rng.random((6, 6)) < 0.05] = -0.0
+        dt = float(rng.uniform(1e-4, 0.1))
+        phi = np.zeros((6, 6))
+        phi[:3, :3] = a[:3, :3]
+        phi[:3, 3:] = -dt * np.eye(3)
+        phi[3:, 3:] = np.eye(3)
+        dense, got, tmp = np.empty((6, 6)), np.empty((6, 6)), np.empty((6, 6))
+        _sandwich(phi, p, dense, tmp)
+        _propagate_cov(np.ascontiguousarray(a[:3, :3]), dt, p, got, tmp)
+        assert np.array_equal(got.view(np.uint64), dense.view(np.uint64))
+        ikh = np.eye(6)
+        ikh[:, :3] -= a[:, :3] * 0.3
+        _sandwich(ikh, p, dense, tmp)
+        _joseph_cov(ikh, p, got, tmp)
+        assert np.array_equal(got.view(np.uint64), dense.view(np.uint64))
