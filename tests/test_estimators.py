@@ -89,6 +89,14 @@ def test_run_estimators_is_deterministic_and_feeds_each_filter_its_stream():
     assert a.estimates["cf"].motion_class[1:].max() == -1  # the CF does not classify
     assert set(np.unique(a.estimates["acf"].motion_class[1:])) <= {0, 1, 2}
     assert np.all(np.isfinite(a.estimates["acf"].kp))
+    # every track's Euler angles are quat_to_euler of its quaternion, bit for bit (the on-board
+    # AHRS hands over the ones its EKF computed; the others compute theirs on first use)
+    from filters.conventions import quat_to_euler
+
+    onboard = [n for n, t in a.estimates.items() if t.filter == "onboard"]
+    assert onboard and "euler" in vars(a.estimates[onboard[0]])
+    for track in a.estimates.values():
+        assert np.array_equal(track.euler, quat_to_euler(track.quaternion))
 
 
 def test_peer_estimators_run_in_the_bank_and_chunks_equal_one_shot():

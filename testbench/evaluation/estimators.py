@@ -227,6 +227,8 @@ class OnboardOutput:
     alpha: NDArray[np.float64]
     motion_class: NDArray[np.int8]
     flags: NDArray[np.uint16] | None = None
+    #: ``quat_to_euler(quaternion)``, which the EKF computes anyway (handed to the track's cache).
+    euler: NDArray[np.float64] | None = None
 
 
 class OnboardAHRS:
@@ -243,7 +245,9 @@ class OnboardAHRS:
         a = np.asarray(accel, dtype=np.float64)
         alpha = np.abs(np.linalg.norm(a, axis=1) / self.gravity - 1.0)
         n = len(a)
-        return OnboardOutput(res.quaternion, res.bias, np.zeros(n), alpha, np.full(n, -1, dtype=np.int8))
+        return OnboardOutput(
+            res.quaternion, res.bias, np.zeros(n), alpha, np.full(n, -1, dtype=np.int8), euler=res.euler
+        )
 
 
 #: ``accel_noise_std = "imu"``: the per-sample accelerometer white-noise sigma of the IMU model.
@@ -480,6 +484,9 @@ class EstimatorBank:
                 motion_class=np.asarray(att.motion_class, dtype=np.int8),
                 flags=None if att.flags is None else np.asarray(att.flags, dtype=np.uint16),
             )
+            if isinstance(att, OnboardOutput) and att.euler is not None:
+                # the track's cached_property slot: the same bits, not computed a second time
+                result.estimates[name].__dict__["euler"] = att.euler
         self.samples += len(recording) if timed else 0
         return result
 
