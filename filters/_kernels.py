@@ -396,6 +396,42 @@ def pi_loop(state, gyro, accel, dt, cfg, out_q, out_bias, out_err, out_kp, out_a
         out_flags[k] = flags
 
 
+@njit(cache=True, inline="always")
+def _dcm_into(w, x, y, z, m):  # type: ignore[no-untyped-def]
+    """``m = C_b^n`` (3x3) of the scalar-first quaternion ``(w, x, y, z)`` in scipy's arithmetic:
+    ``Rotation.from_quat``'s normalisation by ``sqrt(x^2 + y^2 + z^2 + w^2)``, then ``as_matrix``'s
+    entries (the norm must be positive: the callers check it)."""
+    norm = math.sqrt(x * x + y * y + z * z + w * w)
+    x, y, z, w = x / norm, y / norm, z / norm, w / norm
+    x2, y2, z2, w2 = x * x, y * y, z * z, w * w
+    m[0, 0] = x2 - y2 - z2 + w2
+    m[0, 1] = 2.0 * (x * y - z * w)
+    m[0, 2] = 2.0 * (x * z + y * w)
+    m[1, 0] = 2.0 * (x * y + z * w)
+    m[1, 1] = -x2 + y2 - z2 + w2
+    m[1, 2] = 2.0 * (y * z - x * w)
+    m[2, 0] = 2.0 * (x * z - y * w)
+    m[2, 1] = 2.0 * (y * z + x * w)
+    m[2, 2] = -x2 - y2 + z2 + w2
+
+
+@njit(cache=True)
+def dcm_entries_loop(q, which, out):  # type: ignore[no-untyped-def]
+    """``out[e, k] = C_b^n[which[e] // 3, which[e] % 3]`` of ``q[k]`` ((N, 4) -> (len(which), N),
+    one contiguous row per entry): :func:`_dcm_into` row by row, the arithmetic of
+    :func:`filters.conventions.quat_to_dcm`. Returns False, at the first quaternion whose norm is
+    not positive (zero or NaN), with the rest of ``out`` unwritten."""
+    m = np.empty((3, 3))
+    for r in range(q.shape[0]):
+        w, x, y, z = q[r, 0], q[r, 1], q[r, 2], q[r, 3]
+        if not math.sqrt(x * x + y * y + z * z + w * w) > 0.0:
+            return False
+        _dcm_into(w, x, y, z, m)
+        for e in range(which.shape[0]):
+            out[e, r] = m[which[e] // 3, which[e] % 3]
+    return True
+
+
 @njit(cache=True)
 def quat_via_dcm_loop(q, out):  # type: ignore[no-untyped-def]
     """``out[k] = canonical(rotation_dcm_to_quat(quat_to_dcm(q[k])))`` (filters.conventions), row by
@@ -405,19 +441,7 @@ def quat_via_dcm_loop(q, out):  # type: ignore[no-untyped-def]
     m = np.empty((3, 3))
     v = np.empty(4)
     for r in range(q.shape[0]):
-        w, x, y, z = q[r, 0], q[r, 1], q[r, 2], q[r, 3]
-        norm = math.sqrt(x * x + y * y + z * z + w * w)
-        x, y, z, w = x / norm, y / norm, z / norm, w / norm
-        x2, y2, z2, w2 = x * x, y * y, z * z, w * w
-        m[0, 0] = x2 - y2 - z2 + w2
-        m[0, 1] = 2.0 * (x * y - z * w)
-        m[0, 2] = 2.0 * (x * z + y * w)
-        m[1, 0] = 2.0 * (x * y + z * w)
-        m[1, 1] = -x2 + y2 - z2 + w2
-        m[1, 2] = 2.0 * (y * z - x * w)
-        m[2, 0] = 2.0 * (x * z - y * w)
-        m[2, 1] = 2.0 * (y * z + x * w)
-        m[2, 2] = -x2 - y2 + z2 + w2
+        _dcm_into(q[r, 0], q[r, 1], q[r, 2], q[r, 3], m)
         trace = m[0, 0] + m[1, 1] + m[2, 2]
         choice, best = 0, m[0, 0]
         for c in range(1, 3):
@@ -443,3 +467,20 @@ def quat_via_dcm_loop(q, out):  # type: ignore[no-untyped-def]
         out[r, 1] = (v[0] / n) * sign
         out[r, 2] = (v[1] / n) * sign
         out[r, 3] = (v[2] / n) * sign
+
+
+@njit(cache=True)
+def wrap_difference_loop(a, b, out):  # type: ignore[no-untyped-def]
+    """``out[k] = ((a[k] - b[k]) + pi) - pi`` where ``(a[k] - b[k]) + pi`` lies in ``[0, 2 pi)``:
+    :func:`filters.conventions.wrap_angle` of the difference, whose remainder is the identity there
+    (the same operations, so the same bits). Returns how many elements lie outside (NaN included);
+    their ``out`` is not the wrapped value, and the caller takes :func:`wrap_angle`'s own path."""
+    outside = 0
+    two_pi = 2.0 * math.pi
+    for k in range(a.shape[0]):
+        x = (a[k] - b[k]) + math.pi
+        if x >= 0.0 and x < two_pi:
+            out[k] = x - math.pi
+        else:
+            outside += 1
+    return outside

@@ -87,32 +87,23 @@ def quat_to_dcm(q: ArrayLike) -> FloatArray:
 
 
 def _dcm_entries(q: FloatArray, which: list[tuple[int, int]]) -> list[FloatArray]:
-    """Entries ``[i, j]`` (0-based) of ``C_b^n`` from quaternion(s) ``q`` (float64, scalar first).
+    """Entries ``[i, j]`` (0-based) of ``C_b^n`` from quaternion(s) ``q`` (float64, scalar first),
+    each a contiguous array of shape ``q.shape[:-1]``.
 
     scipy's own arithmetic (``Rotation.from_quat`` normalises by ``sqrt(x^2 + y^2 + z^2 + w^2)``,
-    then ``as_matrix``), written out: the same bits at a fifth of the cost (tests/test_conventions.py),
-    and only the entries asked for (:func:`quat_to_euler` needs five).
+    then ``as_matrix``), in one compiled pass (:func:`filters._kernels.dcm_entries_loop`): the same
+    bits (tests/test_conventions.py), and only the entries asked for (:func:`quat_to_euler` needs
+    five).
     """
+    from filters._kernels import dcm_entries_loop
+
     if q.shape[-1:] != (4,):
         raise ValueError(f"Expected `quat` to have shape (..., 4), got {q.shape}.")
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    norm = np.sqrt(x * x + y * y + z * z + w * w)
-    if not np.all(norm > 0.0):
+    flat = np.ascontiguousarray(q.reshape(-1, 4))
+    out = np.empty((len(which), flat.shape[0]))
+    if not dcm_entries_loop(flat, np.array([3 * i + j for i, j in which], dtype=np.int64), out):
         raise ValueError("Found zero norm quaternions in `quat`.")
-    x, y, z, w = x / norm, y / norm, z / norm, w / norm
-    x2, y2, z2, w2 = x * x, y * y, z * z, w * w
-    expression = {
-        (0, 0): lambda: x2 - y2 - z2 + w2,
-        (0, 1): lambda: 2.0 * (x * y - z * w),
-        (0, 2): lambda: 2.0 * (x * z + y * w),
-        (1, 0): lambda: 2.0 * (x * y + z * w),
-        (1, 1): lambda: -x2 + y2 - z2 + w2,
-        (1, 2): lambda: 2.0 * (y * z - x * w),
-        (2, 0): lambda: 2.0 * (x * z - y * w),
-        (2, 1): lambda: 2.0 * (y * z + x * w),
-        (2, 2): lambda: -x2 - y2 + z2 + w2,
-    }
-    return [expression[ij]() for ij in which]
+    return [row.reshape(q.shape[:-1]) for row in out]
 
 
 def dcm_to_quat(c: ArrayLike) -> FloatArray:
@@ -320,8 +311,21 @@ def wrap_angle(a: ArrayLike) -> FloatArray:
 
 
 def euler_error(estimate: ArrayLike, truth: ArrayLike) -> FloatArray:
-    """Euler error ``estimate - truth`` (rad), each angle wrapped to ``[-pi, pi)`` (heading wrap)."""
-    return wrap_angle(_real(estimate, "estimate") - _real(truth, "truth"))
+    """Euler error ``estimate - truth`` (rad), each angle wrapped to ``[-pi, pi)`` (heading wrap).
+
+    ``wrap_angle(estimate - truth)``; for two arrays of one shape the difference and the wrap are
+    one compiled pass (:func:`filters._kernels.wrap_difference_loop`, the same operations), which
+    hands over to :func:`wrap_angle` when an element needs its remainder (or is NaN): the same bits
+    either way (tests/test_conventions.py).
+    """
+    e, t = _real(estimate, "estimate"), _real(truth, "truth")
+    if e.shape == t.shape and e.ndim and e.size:
+        from filters._kernels import wrap_difference_loop
+
+        out = np.empty(e.shape)
+        if wrap_difference_loop(np.ravel(e), np.ravel(t), out.reshape(-1)) == 0:
+            return out
+    return wrap_angle(e - t)
 
 
 def tilt_from_accel(accel: ArrayLike) -> FloatArray:

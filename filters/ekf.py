@@ -140,7 +140,8 @@ def _ekf_loop(gyro, accel, dts, state, cov, params, out_q, out_b, out_used, out_
 
     Every product is written out as loops over preallocated scratch (no per-sample allocation and
     no BLAS call on 3x3/6x6 blocks); ``H = [[h]x, 0]`` and ``Phi = [[R, -I dt], [0, I]]`` enter
-    through their non-zero blocks (:func:`_propagate_cov`, :func:`_joseph_cov`). tests/test_filters_ekf.py checks it against the matrix form.
+    through their non-zero blocks (:func:`_propagate_cov`, :func:`_joseph_cov`).
+    tests/test_filters_ekf.py checks it against the matrix form.
     """
     sg, sb, sa, grav, gate, reject = params[0], params[1], params[2], params[3], params[4], params[5]
     rot = np.zeros((3, 3))  # the top-left block of Phi

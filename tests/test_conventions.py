@@ -219,3 +219,29 @@ def test_wrap_angle_is_the_plain_remainder_bit_for_bit() -> None:
             plain = (a + np.pi) % (2.0 * np.pi) - np.pi
             assert wrap_angle(a).tobytes() == plain.tobytes()
     assert float(wrap_angle(7.0)) == (7.0 + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def test_euler_error_is_the_plain_wrapped_difference_bit_for_bit() -> None:
+    """The compiled pass and its hand-over to ``wrap_angle`` (an element outside [-pi, pi), a NaN)
+    equal ``((a - b) + pi) % 2 pi - pi`` in every bit, for arrays of one shape, broadcast pairs and
+    scalars, and keep the shape and type of the plain form."""
+    rng = np.random.default_rng(3)
+    a = rng.uniform(-np.pi, np.pi, (5000, 3))
+    b = a + rng.normal(0.0, 1e-3, (5000, 3))
+    edges = np.array([[np.pi, -np.pi, 0.0], [-0.0, 0.0, np.nextafter(np.pi, 0)], [1e-300, -1e-300, 2.0]])
+    for x, y in (
+        (a, b),  # every element inside: the compiled pass alone
+        (a, rng.uniform(-np.pi, np.pi, (5000, 3))),  # wraps: handed over
+        (edges, edges[::-1]),
+        (a[:, ::2], b[:, ::2]),  # non-contiguous
+        (np.array([[np.nan, 0.0, 1.0]]), np.zeros((1, 3))),
+        (a, b[0]),  # broadcast
+        (0.5, -3.0),
+        (a.astype(np.float32), b.astype(np.float32)),
+    ):
+        with np.errstate(invalid="ignore"):
+            xx, yy = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
+            plain = ((xx - yy) + np.pi) % (2.0 * np.pi) - np.pi
+            got = cv.euler_error(x, y)
+        assert type(got) is type(plain) and np.shape(got) == np.shape(plain)
+        assert np.asarray(got).tobytes() == np.asarray(plain).tobytes()
