@@ -536,6 +536,23 @@ def test_scene_is_repeated_and_restamped(run_written: Path, run: RunResult, scen
     assert messages.scene_times(5, 10**12, None) == [5]
 
 
+def test_scene_messages_are_the_general_encoding_bit_for_bit(scene: dict[str, Any]) -> None:
+    """Re-stamping the once-encoded scene in place gives the serializer's own bytes at any time, for
+    the turntable's scene, one with deletions and one with no stamps; a pair of encodings that
+    differ elsewhere than in whole probe stamps is refused (every message is then encoded)."""
+    times = [0, 1, 999_999_999, 10**9, 1_765_000_000_123_456_789, 2**31 * 10**9 - 1]
+    deleted = {**scene, "deletions": [{"timestamp": chn.split_ns(0), "type": 1, "id": "x"}]}
+    for sc in (scene, deleted, {"entities": [], "deletions": []}):
+        want = [chn.encode_message(chn.SCENE_UPDATE, messages.restamp_scene(sc, t)) for t in times]
+        assert messages.scene_messages(sc, times) == want
+    assert messages.scene_messages(scene, []) == []
+    pa, pb = b"\x11" * 8, b"\x22" * 8
+    assert messages._stamp_offsets(b"ab" + pa + b"c", b"ab" + pb + b"c", pa, pb) == [2]
+    assert messages._stamp_offsets(b"ab" + pa + b"c", b"ab" + pb + b"d", pa, pb) is None  # another byte
+    assert messages._stamp_offsets(pa[:4] + b"zz" + pa, pb[:4] + b"zz" + pb, pa, pb) is None  # torn stamp
+    assert messages._stamp_offsets(b"a" + pa, b"a" + pb + b"x", pa, pb) is None  # lengths
+
+
 def test_read_run_of_a_recording_file_has_no_estimates(written: Path, rec: Recording) -> None:
     back = reader.read_run(written)
     assert back.estimates == {} and back.denoised == {} and back.settings == {}

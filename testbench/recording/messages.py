@@ -15,6 +15,7 @@ fixed CDR layout (:meth:`testbench.recording.channels.ChannelSpec.layout`); ``/s
 from __future__ import annotations
 
 import re
+import struct
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -241,9 +242,8 @@ def run_slots(
         all_t = np.asarray(rec.time_ns, dtype=np.int64)
         first = sl.indices(len(all_t))[0]
         lo = int(all_t[first - 1]) if first > 0 else -1
-        for t in scene_times(int(all_t[0]), int(t_ns[-1]), scene_period_s):
-            if t > lo:
-                extra.append((t, ch.TOPIC_SCENE, ch.encode_message(ch.SCENE_UPDATE, restamp_scene(scene, t))))
+        due = [t for t in scene_times(int(all_t[0]), int(t_ns[-1]), scene_period_s) if t > lo]
+        extra = [(t, ch.TOPIC_SCENE, data) for t, data in zip(due, scene_messages(scene, due), strict=True)]
     return slots, extra
 
 
@@ -301,6 +301,61 @@ def scene_times(first_ns: int, last_ns: int, period_s: float | None) -> list[int
         return [first_ns]
     period = int(round(period_s * 1_000_000_000))
     return list(range(first_ns, last_ns + 1, period))
+
+
+#: The two probe stamps of :func:`scene_messages` (``sec``, ``nanosec``): every byte differs.
+_PROBE_STAMPS = ((0x11111111, 0x11111111), (0x22222222, 0x22222222))
+_STAMP = struct.Struct("<iI")  # builtin_interfaces/Time in little-endian CDR: int32 sec, uint32 nanosec
+
+
+def scene_messages(scene: Mapping[str, Any], times: Sequence[int]) -> list[bytes]:
+    """``encode_message(SCENE_UPDATE, restamp_scene(scene, t))`` for each time ``t``, the same bytes.
+
+    The scene is encoded at two probe stamps whose every byte differs; the bytes where the two
+    encodings differ must then be whole stamps (8 bytes: ``int32 sec, uint32 nanosec``) holding the
+    probes, and each message is the first encoding with its stamps rewritten -- a stamp is a
+    fixed-size CDR field and nothing else of the message depends on it. When the probes do not show
+    exactly that, every message is encoded on its own. (The general serializer took about 2.7 ms
+    per message; the paper run writes about 47 per experiment.)
+    """
+    if not times:
+        return []
+
+    def encode(sec: int, nsec: int) -> bytes:
+        return ch.encode_message(ch.SCENE_UPDATE, restamp_scene(scene, sec * 1_000_000_000 + nsec))
+
+    (sa, na), (sb, nb) = _PROBE_STAMPS
+    a, b = encode(sa, na), encode(sb, nb)
+    offsets = _stamp_offsets(a, b, _STAMP.pack(sa, na), _STAMP.pack(sb, nb))
+    if offsets is None:
+        return [ch.encode_message(ch.SCENE_UPDATE, restamp_scene(scene, t)) for t in times]
+    out = []
+    for t in times:
+        stamp = ch.split_ns(t)
+        packed = _STAMP.pack(stamp["sec"], stamp["nanosec"])
+        data = bytearray(a)
+        for o in offsets:
+            data[o : o + _STAMP.size] = packed
+        out.append(bytes(data))
+    return out
+
+
+def _stamp_offsets(a: bytes, b: bytes, stamp_a: bytes, stamp_b: bytes) -> list[int] | None:
+    """Offsets of the stamps in which encodings ``a`` and ``b`` differ (``stamp_a`` in ``a``,
+    ``stamp_b`` in ``b``), or None unless they differ in exactly such whole stamps."""
+    if len(a) != len(b):
+        return None
+    diff = np.flatnonzero(np.frombuffer(a, np.uint8) != np.frombuffer(b, np.uint8))
+    size = len(stamp_a)
+    if diff.size % size:
+        return None
+    offsets = [int(o) for o in diff[::size]]
+    for k, o in enumerate(offsets):
+        if list(diff[k * size : (k + 1) * size]) != list(range(o, o + size)):
+            return None
+        if a[o : o + size] != stamp_a or b[o : o + size] != stamp_b:
+            return None
+    return offsets
 
 
 def restamp_scene(scene: Mapping[str, Any], time_ns: int) -> dict[str, Any]:
