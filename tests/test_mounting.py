@@ -342,3 +342,26 @@ def test_shaker_drive_carries_the_step_correction_and_a_too_stiff_mount_is_refus
     # (w0 dt)^2 + 4 zeta w0 dt = 6.3 + 0.5 > 4: semi-implicit Euler on the spring-damper is unstable.
     with pytest.raises(ModelError, match="shaker mount"):
         load_model_for(config_from_table(_table(_shaker(exc, natural_frequency_hz=400.0), {}, 1.0)))
+
+
+@pytest.mark.parametrize("sub_chunk", [1, 7, 1000])
+def test_rollout_sub_chunks_give_the_one_rollout_trace(
+    monkeypatch: pytest.MonkeyPatch, sub_chunk: int
+) -> None:
+    """``PhysicsRunner.advance`` rolls out in sub-chunks of ``ROLLOUT_CHUNK`` (controls, the driven
+    mount's force and the sensor rows made per sub-chunk, the full physics state carried): any size
+    gives the trace of one rollout over the whole run, bit for bit, with the shaker driving too."""
+    import dataclasses
+
+    from testbench.simulation import simulator
+
+    exc = [{"kind": "sweep", "start_s": 0.2, "stop_s": 1.8, "f_start_hz": 5.0, "f_stop_hz": 30.0,
+            "accel_g": 0.5, "ramp_s": 0.1}]  # fmt: skip
+    motion = {"main": {"profile": "swing", "amplitude_deg": 5.0, "peak_rate_deg_s": 20.0}}
+    cfg, whole = _trace(_shaker(exc), motion, duration=2.0)
+    assert simulator.ROLLOUT_CHUNK > len(whole.time)  # the reference: one rollout
+    monkeypatch.setattr(simulator, "ROLLOUT_CHUNK", sub_chunk)
+    parts = simulate_truth(cfg)
+    for f in dataclasses.fields(whole):
+        a, b = getattr(whole, f.name), getattr(parts, f.name)
+        assert a.shape == b.shape and a.tobytes() == b.tobytes(), f.name

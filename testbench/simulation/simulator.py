@@ -190,9 +190,11 @@ def _reference(
     config: PhysicsSpec, start: int, stop: int
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     t = np.arange(start, stop, dtype=np.float64) / config.physics_rate_hz
-    cols = [config.motion[j].evaluate(t) for j in JOINTS]
-    angle, rate, accel = (np.stack([c[k] for c in cols], axis=1) for k in range(3))
-    return t, angle, rate, accel
+    out = np.empty((3, t.size, len(JOINTS)))  # angle, rate, accel; one joint's profile at a time
+    for c, j in enumerate(JOINTS):
+        for k, col in enumerate(config.motion[j].evaluate(t)):
+            out[k, :, c] = col
+    return t, out[0], out[1], out[2]
 
 
 def check_motion(config: PhysicsSpec, table: Turntable, n_physics: int, block: int = 100_000) -> None:
@@ -267,32 +269,54 @@ class PhysicsRunner:
         accel: FloatArray,
         progress: Callable[[int], None] | None = None,
     ) -> PhysicsTrace:
-        """Roll out one step per reference row; truth at each step's starting instant."""
+        """Roll out one step per reference row; truth at each step's starting instant.
+
+        Each sub-chunk's controls and sensor rows are made and scattered into the output arrays as
+        it goes (the same values as one whole-run control and sensor array): a fresh process pays
+        for every page it touches first (about 27 us per 4 KiB page on this project's VM, 1 s
+        for the 180 MB the whole-run arrays took), so nothing run-long is allocated but the output.
+        """
         model = self.table.model
         n = angle.shape[0]
-        control = np.zeros((n, model.nu))
-        control[:, self.actuators] = servo_controls(self.table, angle, rate, accel)
-        if self.table.shaker is not None:
-            t = np.arange(self.steps, self.steps + n, dtype=np.float64) * model.opt.timestep
-            control[:, self.shaker] = self.table.shaker.force(t)
-        sensordata = np.empty((n, model.nsensordata))
+        s = self.table.sensor_slices
+        out = {
+            key: np.empty((n, s[key].stop - s[key].start)) for key in ("imu_quat", "imu_gyro", "imu_accel")
+        }
+        joint = np.empty((2, n, len(JOINTS)))  # angle, rate
+        m = min(ROLLOUT_CHUNK, n)
+        control = np.zeros((1, m, model.nu))
+        sensordata = np.empty((1, m, model.nsensordata))
+        state = np.empty((1, m, self.state.size))
         for start in range(0, n, ROLLOUT_CHUNK):
             stop = min(start + ROLLOUT_CHUNK, n)
-            st, sd = mujoco.rollout.rollout(model, self.data, self.state, control[None, start:stop])
-            sensordata[start:stop] = sd[0]
-            self.state = st[0, -1]
+            k = stop - start
+            ctrl = control[:, :k]
+            ctrl[0][:, self.actuators] = servo_controls(
+                self.table, angle[start:stop], rate[start:stop], accel[start:stop]
+            )
+            if self.table.shaker is not None:
+                first = self.steps + start
+                t = np.arange(first, first + k, dtype=np.float64) * model.opt.timestep
+                ctrl[0, :, self.shaker] = self.table.shaker.force(t)
+            sd, st = sensordata[:, :k], state[:, :k]
+            mujoco.rollout.rollout(model, self.data, self.state, ctrl, state=st, sensordata=sd)
+            self.state = st[0, -1].copy()
+            for key, arr in out.items():
+                arr[start:stop] = sd[0][:, s[key]]
+            for c, j in enumerate(JOINTS):
+                joint[0, start:stop, c] = sd[0][:, s[f"{j}_pos"]][:, 0]
+                joint[1, start:stop, c] = sd[0][:, s[f"{j}_vel"]][:, 0]
             if progress is not None:
-                progress(stop - start)
-        s = self.table.sensor_slices
+                progress(k)
         first = self.steps
         self.steps += n
         return PhysicsTrace(
             time=np.arange(first, first + n, dtype=np.float64) * model.opt.timestep,
-            quaternion=np.ascontiguousarray(sensordata[:, s["imu_quat"]]),
-            body_rate=np.ascontiguousarray(sensordata[:, s["imu_gyro"]]),
-            specific_force=np.ascontiguousarray(sensordata[:, s["imu_accel"]]),
-            joint_angle=np.stack([sensordata[:, s[f"{j}_pos"]][:, 0] for j in JOINTS], axis=1),
-            joint_rate=np.stack([sensordata[:, s[f"{j}_vel"]][:, 0] for j in JOINTS], axis=1),
+            quaternion=out["imu_quat"],
+            body_rate=out["imu_gyro"],
+            specific_force=out["imu_accel"],
+            joint_angle=joint[0],
+            joint_rate=joint[1],
             reference=angle,
         )
 
@@ -415,7 +439,7 @@ def simulate_truth(
     The physics does not depend on the seed (only the IMU errors and the RW-RLS weights do, see
     :data:`SEED_STREAMS`), so every seed of one physics configuration can share this trace:
     :func:`measure` draws one seed's IMU output from it, bit for bit what :func:`simulate` gives for
-    that seed. Memory: about 120 bytes per physics step (52 MB for the paper's 430 s at 1 kHz).
+    that seed. Memory: 136 bytes per physics step (58 MB for the paper's 430 s at 1 kHz).
     """
     if table is None:
         table = load_model_for(config)
