@@ -289,3 +289,28 @@ def test_shared_truth_measured_per_seed_equals_the_simulation_of_that_seed(prese
     assert angles[1] is angles[0]
     with pytest.raises(ValueError, match="read-only"):
         shared.adopt_euler(np.zeros((len(shared), 3)))  # writeable: refused
+
+
+def test_saved_truth_loads_back_bit_for_bit_mapped_copy_on_write(tmp_path):
+    """``load_trace`` maps the arrays ``save_trace`` wrote (no copy): the same bits and shapes as the
+    trace and as ``np.load``; writing to a loaded array changes neither the file nor another load."""
+    import dataclasses
+
+    from testbench.simulation.simulator import load_trace, save_trace, simulate_truth
+
+    cfg = make_config({"main": {"profile": "swing"}, "pitch": {"angle_deg": 3.0}}, duration=2.0)
+    trace = simulate_truth(cfg)
+    path = save_trace(trace, tmp_path / "truth.npz")
+    back = load_trace(path)
+    with np.load(path) as npz:
+        for f in dataclasses.fields(trace):
+            a, b = getattr(trace, f.name), getattr(back, f.name)
+            assert type(b) is np.ndarray and b.flags.writeable and b.flags.c_contiguous
+            assert (
+                a.shape == b.shape == npz[f.name].shape
+                and a.tobytes() == b.tobytes() == npz[f.name].tobytes()
+            )
+    back.quaternion[:] = 0.0
+    assert load_trace(path).quaternion.tobytes() == trace.quaternion.tobytes()
+    empty = dataclasses.replace(trace, reference=np.zeros((0, 2)))
+    assert load_trace(save_trace(empty, tmp_path / "empty.npz")).reference.shape == (0, 2)

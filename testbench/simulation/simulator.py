@@ -171,11 +171,45 @@ def save_trace(trace: PhysicsTrace, path: str | Path) -> Path:
 
 
 def load_trace(path: str | Path) -> PhysicsTrace:
-    """A truth trace written by :func:`save_trace`."""
-    import dataclasses
+    """A truth trace written by :func:`save_trace`, its arrays mapped from the file, copy on write.
 
-    with np.load(path) as npz:
-        return PhysicsTrace(**{f.name: npz[f.name] for f in dataclasses.fields(PhysicsTrace)})
+    The reader's arrays are the file's pages (already in the page cache: the producer just wrote
+    them) instead of fresh copies: on this project's VM a fresh process pays about 27 us for each
+    4 KiB page it touches first, 0.4 s for a 58 MB truth. Writing to an array changes only this
+    process's copy. The values are the file's bytes, so the same bits as :func:`np.load`.
+    """
+    import dataclasses
+    import zipfile
+
+    names = [f.name for f in dataclasses.fields(PhysicsTrace)]
+    arrays = {}
+    with zipfile.ZipFile(path) as zf, open(path, "rb") as fh:
+        for name in names:
+            info = zf.getinfo(f"{name}.npy")
+            if info.compress_type != zipfile.ZIP_STORED:  # not one of save_trace's files
+                raise ValueError(f"{path}: member {name}.npy is compressed")
+            fh.seek(info.header_offset)
+            local = fh.read(30)  # the local file header: its name and extra field lengths at 26, 28
+            fh.seek(
+                info.header_offset
+                + 30
+                + int.from_bytes(local[26:28], "little")
+                + int.from_bytes(local[28:30], "little")
+            )
+            version = np.lib.format.read_magic(fh)
+            read_header = (
+                np.lib.format.read_array_header_1_0
+                if version == (1, 0)
+                else np.lib.format.read_array_header_2_0
+            )
+            shape, fortran, dtype = read_header(fh)
+            if fortran or dtype.hasobject:
+                raise ValueError(f"{path}: member {name}.npy is not a C-ordered numeric array")
+            if int(np.prod(shape)) == 0:  # nothing to map
+                arrays[name] = np.empty(shape, dtype=dtype)
+                continue
+            arrays[name] = np.asarray(np.memmap(fh, dtype=dtype, mode="c", offset=fh.tell(), shape=shape))
+    return PhysicsTrace(**arrays)
 
 
 def joint_limits(table: Turntable) -> dict[str, JointLimits]:
