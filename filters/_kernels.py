@@ -397,11 +397,16 @@ def pi_loop(state, gyro, accel, dt, cfg, out_q, out_bias, out_err, out_kp, out_a
 
 
 @njit(cache=True, inline="always")
-def _dcm_into(w, x, y, z, m):  # type: ignore[no-untyped-def]
+def _quat_norm(w, x, y, z):  # type: ignore[no-untyped-def]
+    """``sqrt(x^2 + y^2 + z^2 + w^2)``, summed in ``Rotation.from_quat``'s order."""
+    return math.sqrt(x * x + y * y + z * z + w * w)
+
+
+@njit(cache=True, inline="always")
+def _dcm_into(w, x, y, z, norm, m):  # type: ignore[no-untyped-def]
     """``m = C_b^n`` (3x3) of the scalar-first quaternion ``(w, x, y, z)`` in scipy's arithmetic:
-    ``Rotation.from_quat``'s normalisation by ``sqrt(x^2 + y^2 + z^2 + w^2)``, then ``as_matrix``'s
-    entries (the norm must be positive: the callers check it)."""
-    norm = math.sqrt(x * x + y * y + z * z + w * w)
+    ``Rotation.from_quat``'s normalisation by ``norm`` (:func:`_quat_norm`, positive: the callers
+    check it), then ``as_matrix``'s entries."""
     x, y, z, w = x / norm, y / norm, z / norm, w / norm
     x2, y2, z2, w2 = x * x, y * y, z * z, w * w
     m[0, 0] = x2 - y2 - z2 + w2
@@ -424,9 +429,10 @@ def dcm_entries_loop(q, which, out):  # type: ignore[no-untyped-def]
     m = np.empty((3, 3))
     for r in range(q.shape[0]):
         w, x, y, z = q[r, 0], q[r, 1], q[r, 2], q[r, 3]
-        if not math.sqrt(x * x + y * y + z * z + w * w) > 0.0:
+        norm = _quat_norm(w, x, y, z)
+        if not norm > 0.0:
             return False
-        _dcm_into(w, x, y, z, m)
+        _dcm_into(w, x, y, z, norm, m)
         for e in range(which.shape[0]):
             out[e, r] = m[which[e] // 3, which[e] % 3]
     return True
@@ -441,7 +447,8 @@ def quat_via_dcm_loop(q, out):  # type: ignore[no-untyped-def]
     m = np.empty((3, 3))
     v = np.empty(4)
     for r in range(q.shape[0]):
-        _dcm_into(q[r, 0], q[r, 1], q[r, 2], q[r, 3], m)
+        w, x, y, z = q[r, 0], q[r, 1], q[r, 2], q[r, 3]
+        _dcm_into(w, x, y, z, _quat_norm(w, x, y, z), m)
         trace = m[0, 0] + m[1, 1] + m[2, 2]
         choice, best = 0, m[0, 0]
         for c in range(1, 3):
