@@ -107,6 +107,27 @@ def test_truth_classes_of_the_hand_run() -> None:
     np.testing.assert_array_equal(cls, np.repeat([0, 0, 1, 2], SEG))
 
 
+def test_truth_classes_come_from_the_true_specific_force_not_the_accelerometer() -> None:
+    """The hand run's accelerometer made realistic -- white noise of the run's sigma plus a
+    0.05 m/s^2 bias -- while its true specific force stays exact: the classes must still be the
+    segments', i.e. eq. (10) on the truth computed here with numpy (the noisy accelerometer alone
+    would put about every static sample above beta, in class low)."""
+    import dataclasses
+
+    run = hand_run()
+    f = run.recording.specific_force
+    accel = f + 0.05 + np.random.default_rng(4).normal(0.0, SIGMA, f.shape)
+    noisy = dataclasses.replace(run, recording=dataclasses.replace(run.recording, accel=accel))
+    cls, beta, h = truth_classes(noisy, "acf")
+    want = classify(np.abs(np.linalg.norm(f, axis=1) / G - 1.0), beta, h)
+    np.testing.assert_array_equal(want, np.repeat([0, 0, 1, 2], SEG))
+    np.testing.assert_array_equal(cls, want)
+    measured = classify(np.abs(np.linalg.norm(accel, axis=1) / G - 1.0), beta, h)
+    assert np.mean(measured[: SEG[0] + SEG[1]] == 1) > 0.9  # the premise: the accelerometer would move them
+    mc = class_scores(noisy, noisy.recording.time >= noisy.recording.time[0] + WARMUP, "acf")
+    assert mc["n_samples"] == dict(zip(CLASS_NAMES, SEG[1:], strict=True))
+
+
 def test_class_scores_per_class_by_hand() -> None:
     run = hand_run()
     scored = run.recording.time >= run.recording.time[0] + WARMUP

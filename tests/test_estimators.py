@@ -273,3 +273,38 @@ def test_bad_readings_name_their_key(tables, key):
     with pytest.raises(ConfigError) as info:
         cfg(**tables)
     assert info.value.key == key
+
+
+def test_the_bank_builds_every_filter_with_the_configs_gravity():
+    """A resting IMU at the equator (g = 9.78033 m/s^2, not the standard 9.80665) measures exactly
+    that g: every built filter's eq. (10) ``alpha = | |a|/g - 1 |`` must be the one computed here
+    with the run's g (about 1e-16, not the 2.7e-3 g of the standard constant), and the ACFs must
+    call every sample static (rule 1), the CFs and the on-board AHRS included in the alpha check.
+    Catches the bank building its filters with ``STANDARD_GRAVITY`` instead of ``gravity``."""
+    from filters.conventions import euler_to_quat, gravity_specific_force
+    from testbench.core.samples import Recording
+
+    g_run = 9.78033
+    n = 200
+    q = np.tile(euler_to_quat(np.deg2rad([4.0, -3.0, 0.0])), (n, 1))
+    f = gravity_specific_force(q) * (g_run / 9.80665)  # the tilted resting specific force of g_run
+    rec = Recording(
+        time_ns=np.arange(n, dtype=np.int64) * 50_000_000,
+        quaternion=q,
+        body_rate=np.zeros((n, 3)),
+        specific_force=f,
+        joint_angle=np.zeros((n, 2)),
+        joint_rate=np.zeros((n, 2)),
+        joint_reference=np.zeros((n, 2)),
+        gyro=np.full((n, 3), 1e-4),
+        accel=f.copy(),
+    )
+    est = cfg().estimation
+    res = run_estimators(est, rec, gravity=g_run, rng=np.random.default_rng(0), dt=0.05)
+    alpha = np.abs(np.linalg.norm(f, axis=1) / g_run - 1.0)
+    assert alpha.max() < 1e-15  # the premise: the run's g exactly, to rounding
+    assert set(res.estimates) >= {"cf", "acf", "rwrls_acf", "paper_cf", "onboard"}
+    for name, track in res.estimates.items():
+        np.testing.assert_allclose(track.alpha, alpha, rtol=0, atol=1e-12, err_msg=name)
+        if track.filter == "acf":
+            assert np.all(track.motion_class[1:] == 0), name

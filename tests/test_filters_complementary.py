@@ -417,3 +417,49 @@ def test_zero_norm_accel_sample_skips_correction() -> None:
 def test_parameter_validation(call, exc) -> None:  # noqa: ANN001
     with pytest.raises(exc):
         call()
+
+
+# ------------------------------------------------------------------ exact quantities (issue 28: mutants)
+@pytest.mark.parametrize("accel", [(7.5, 0.0, 10.0), (0.0, 4.5, 6.0)], ids=["above_1g", "below_1g"])
+def test_acf_class_at_alpha_exactly_h_is_low_with_the_integral_acting(accel: tuple[float, ...]) -> None:
+    """Rule 2's upper bound is closed (``beta < alpha <= h``): at ``alpha == h`` exactly the ACF is
+    in class 1, uses the accelerometer (``kp = 0`` there, so no ACCEL_REJECTED flag) and its bias
+    integral acts -- as the vectorised reference ``filters.adaptive_gain`` says. ``|a| = 12.5`` and
+    ``7.5`` m/s^2 with ``g = 10``: ``alpha = 0.25 = h`` exactly in floating point. Catches
+    ``alpha <= h`` read as ``alpha < h`` in the kernel (class 2, accelerometer rejected, integral
+    frozen on that sample)."""
+    g, h = 10.0, 0.25
+    f = filters.AdaptiveComplementaryFilter(0.01, h=h, gravity=g, initial_quaternion=[1.0, 0.0, 0.0, 0.0])
+    n = 4
+    r = f.run(np.zeros((n, 3)), np.tile(accel, (n, 1)), 0.01)
+    assert np.all(r.alpha[1:] == h)  # the premise: the boundary hit exactly
+    kp_ref, cls_ref = filters.adaptive_gain(r.alpha[1:], f.beta, f.h)
+    assert np.all(cls_ref == 1) and np.all(kp_ref == 0.0)
+    np.testing.assert_array_equal(r.motion_class[1:], cls_ref)
+    np.testing.assert_array_equal(r.kp[1:], kp_ref)
+    assert not np.any(r.flags[1:] & filters.Flag.ACCEL_REJECTED)
+    # the integral acts on every boundary sample: the bias moves each step (frozen would repeat it)
+    assert np.all(np.abs(np.diff(r.bias[:, :2], axis=0)).sum(axis=1) > 1e-6)
+
+
+@pytest.mark.parametrize("dt", [0.01, 0.002])
+def test_one_correction_step_is_eq_8_9_with_dt(dt: float) -> None:
+    """One PI step from a known 5 deg roll error, gyro zero, computed independently: the error
+    ``e = a/|a| x v(q)`` (``v`` the third row of ``C_b^n``), the bias integral
+    ``b1 = -ki e dt`` and the posterior ``q ⊗ exp((kp + ki dt) e dt)`` (scipy's rotation vector).
+    Catches a bias integral without ``dt`` (``b1`` off by ``1/dt``: 100x and 500x here) and a
+    correction gain or step without its ``dt``."""
+    from scipy.spatial.transform import Rotation
+
+    kp, ki = 1.3, 0.4
+    q0 = cv.euler_to_quat(np.deg2rad([5.0, 0.0, 0.0]))
+    f = filters.ComplementaryFilter(kp=kp, ki=ki, initial_quaternion=q0)
+    accel = np.tile([0.0, 0.0, G], (2, 1))
+    r = f.run(np.zeros((2, 3)), accel, np.array([0.05, dt]))  # row 0 initialises, row 1 corrects
+    e = np.cross(accel[1] / np.linalg.norm(accel[1]), cv.quat_to_dcm(q0)[2])
+    assert np.linalg.norm(e) > 0.08  # sin(5 deg): a real error to integrate
+    np.testing.assert_allclose(r.bias[1], -ki * e * dt, rtol=1e-12, atol=0)
+    np.testing.assert_allclose(f.error, e, rtol=1e-12, atol=1e-15)
+    rot = Rotation.from_quat(q0, scalar_first=True) * Rotation.from_rotvec((kp + ki * dt) * e * dt)
+    np.testing.assert_allclose(cv.canonical(r.quaternion[1]), cv.canonical(rot.as_quat(scalar_first=True)),
+                               rtol=0, atol=1e-15)  # fmt: skip

@@ -196,3 +196,32 @@ def test_block_covariance_products_equal_the_dense_sandwich_bit_for_bit(seed: in
         _sandwich(ikh, p, dense, tmp)
         _joseph_cov(ikh, p, got, tmp)
         assert np.array_equal(got.view(np.uint64), dense.view(np.uint64))
+
+
+@pytest.mark.parametrize("dt", [0.01, 0.002])
+def test_prediction_adds_the_process_noise_of_continuous_densities(dt: float) -> None:
+    """Pure prediction (gyro zero, accelerometer NaN so no update, attitude given): per axis the
+    error state ``(dtheta, db)`` has ``Phi = [[1, -dt], [0, 1]]`` and ``Q = diag(sg^2 dt, sb^2 dt)``,
+    so ``P`` follows a 2x2 scalar recursion, computed here independently of the compiled loop; the
+    bias block is also ``P_b0 + n sb^2 dt`` in closed form. Catches a process noise scaled by
+    ``dt^2`` (the gyro-noise increments ``dt`` times too small: 1 - dt of them missing) or by 1,
+    and a missing ``-I dt`` coupling block."""
+    sg, sb, n = 0.01, 1e-3, 400
+    # small priors (but heading's, fixed at pi^2): the tilt variance is mostly the process noise's
+    ekf = GravityAidedEKF(sg, SIGMA_A, gyro_bias_random_walk=sb, initial_tilt_std=1e-4, initial_bias_std=1e-5,
+                          initial_quaternion=[1.0, 0.0, 0.0, 0.0])  # fmt: skip
+    p0 = np.diag(ekf.covariance).copy()
+    res = ekf.run(np.zeros((n, 3)), np.full((n, 3), np.nan), dt)
+    assert not res.accel_used.any()
+    want = np.zeros((6, 6))
+    for axis in range(3):
+        a, c, d = p0[axis], 0.0, p0[3 + axis]  # P = [[a, c], [c, d]]
+        for _ in range(n):
+            a, c = a - 2.0 * dt * c + dt * dt * d + sg * sg * dt, c - dt * d
+            d = d + sb * sb * dt
+        want[axis, axis], want[3 + axis, 3 + axis] = a, d
+        want[axis, 3 + axis] = want[3 + axis, axis] = c
+    np.testing.assert_allclose(np.diag(want)[3:], p0[3:] + n * sb * sb * dt, rtol=1e-12)
+    np.testing.assert_allclose(ekf.covariance, want, rtol=1e-10, atol=1e-18)
+    assert want[0, 0] > 2.0 * p0[0]  # the premise: the prediction's own noise dominates the tilt block
+    np.testing.assert_allclose(res.tilt_std[-1], np.sqrt(np.diag(want)[:2]), rtol=1e-10)

@@ -218,3 +218,28 @@ def test_state_and_reset() -> None:
 def test_parameter_validation(call, exc) -> None:  # noqa: ANN001
     with pytest.raises(exc):
         call()
+
+
+def test_rwrls_bias_correction_adds_the_windowed_error() -> None:
+    """``reading="e_star_bias_correction"``: eq. (16) is the plain RLS recursion, and the output is
+    ``y(n) + e*(n)`` with ``e*`` eq. (21) over the plain RLS's own a-priori errors ``e = d - y``,
+    the Dirichlet weights ``v`` those of the same seed (newest error first). Computed here from the
+    numpy reference RLS. Catches the correction's sign (``y - e*``: off by ``2 e*``, about the
+    noise level), e* of the wrong errors (``y - d``) and a window or weight order off by one."""
+    rng = np.random.default_rng(3)
+    n, order, lam, nwin = 600, 3, 0.98, 10
+    data = rng.normal(size=(n, 3)) * 0.05 + np.sin(np.arange(n) * 0.1)[:, None]
+    den = filters.RandomWeightedRLSDenoiser(
+        order, lam, window=nwin, seed=5, p0=50.0, trace_max=1e3, reading="e_star_bias_correction"
+    )
+    out = den.run(data)
+    y = ref_rls(data, order, lam, 50.0, 1e3)  # the plain RLS: eq. (16) with e(n)
+    err = data - y
+    v = np.random.default_rng(5).standard_exponential((n, nwin))
+    e_star = np.empty_like(data)
+    for k in range(n):
+        m = min(k + 1, nwin)
+        window = err[k - np.arange(m)]  # newest first
+        e_star[k] = v[k, :m] @ window / v[k, :m].sum()
+    assert np.abs(e_star[50:]).mean() > 0.005  # the premise: a correction well above the tolerance
+    np.testing.assert_allclose(out, y + e_star, rtol=0, atol=1e-10)
