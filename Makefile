@@ -4,7 +4,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 OUT    ?= runs/paper
 
-.PHONY: reproduce experiments test test-slow test-all lint js clean
+.PHONY: reproduce experiments test test-slow test-all lint js clean mutate
 
 $(BIN)/testbench: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -38,6 +38,17 @@ test-slow: $(BIN)/testbench js
 	$(BIN)/python -m pytest -q -m slow; rc=$$?; [ $$rc -eq 0 ] || [ $$rc -eq 5 ]
 
 test-all: test test-slow
+
+## The standing mutation check (issue 28, mutation/modules.toml): cosmic-ray, installed into .venv
+## here, mutates each configured module and runs the tests that should kill its mutants; prints the
+## survivors and a score per module (runs/mutation/report.md). MUTATE_ARGS="--module ekf" runs one.
+COSMIC_RAY ?= cosmic-ray==8.7.0
+$(BIN)/cosmic-ray: $(BIN)/testbench
+	$(BIN)/python -m pip install --quiet '$(COSMIC_RAY)'
+	@touch $@
+
+mutate: $(BIN)/cosmic-ray
+	$(BIN)/python mutation/run.py $(MUTATE_ARGS)
 
 lint: $(BIN)/testbench
 	$(BIN)/ruff check .
