@@ -216,3 +216,45 @@ def test_diagnostics_figure_shows_kp_from_zero_and_class_shares() -> None:
     a_lo, a_hi = ax_alpha.get_ylim()
     assert a_lo < 3 * (SIGMA / G) ** 2 and a_hi > 0.3  # beta and h both in view
     plt.close(fig)
+
+
+def test_tilt_rmse_is_the_rms_of_roll_and_pitch_and_none_when_either_is_missing() -> None:
+    from testbench.evaluation.class_scores import tilt_rmse
+
+    assert tilt_rmse({"roll": {"rmse": 3.0}, "pitch": {"rmse": 4.0}}) == pytest.approx(
+        np.sqrt(12.5), rel=1e-15
+    )
+    assert tilt_rmse({"roll": {"rmse": None}, "pitch": {"rmse": 4.0}}) is None
+    assert tilt_rmse({"roll": {"rmse": 3.0}, "pitch": {"rmse": None}}) is None
+    assert tilt_rmse({}) is None
+
+
+def test_without_an_acf_the_classes_use_beta_0_and_the_default_h() -> None:
+    """No ACF in the run: beta = 0 and h = 0.3 g (filters.gains.H_DEFAULT) -- rest (alpha exactly 0)
+    is static, 1.1 g low, 1.5 g high."""
+    from filters.gains import H_DEFAULT
+
+    run = hand_run()
+    only_cf = RunResult(recording=run.recording, denoised={}, estimates={"cf": run.estimates["cf"]},
+                        settings=run.settings)  # fmt: skip
+    cls, beta, h = truth_classes(only_cf)
+    assert (beta, h) == (0.0, H_DEFAULT) and H_DEFAULT == 0.3
+    np.testing.assert_array_equal(cls, np.repeat([0, 0, 1, 2], SEG))
+
+
+def test_an_empty_scored_window_has_zero_fractions() -> None:
+    mc = class_scores(hand_run(), np.zeros(N, dtype=bool), "acf")
+    assert mc["n_samples"] == {"static": 0, "low": 0, "high": 0}
+    assert mc["fraction"] == {"static": 0.0, "low": 0.0, "high": 0.0}
+
+
+def test_k_sigma_norm_thresholds_default_to_k_3() -> None:
+    """beta_reading = "k_sigma_norm" without a beta_k key: beta = 3 sigma / g (equal sigmas)."""
+    from testbench.evaluation.class_scores import acf_thresholds
+
+    run = hand_run()
+    spec = json.loads(run.settings["estimators"])
+    spec["acf"]["beta_reading"] = "k_sigma_norm"
+    settings = {**run.settings, "estimators": json.dumps(spec)}
+    beta, h = acf_thresholds(RunResult(run.recording, {}, run.estimates, settings), "acf")
+    assert beta == pytest.approx(3.0 * SIGMA / G, rel=1e-12) and h == 0.3
