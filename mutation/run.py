@@ -147,6 +147,15 @@ def changed_line(diff: str) -> tuple[int | None, str, str]:
     return line, old, new
 
 
+def equivalence(module: Module, function: str, was: str, now: str, after: str) -> str | None:
+    """The reason a survivor is judged equivalent, if ``modules.toml`` lists it: its function, the
+    changed line before and after (stripped) and, where the line is not unique, the line after it."""
+    for e in module.equivalent:
+        if (e["function"], e["was"], e["now"]) == (function, was, now) and e.get("next", after) == after:
+            return e["reason"]
+    return None
+
+
 def run_module(module: Module, operators, number) -> Outcome:
     """One module's cosmic-ray session and its results."""
     from cosmic_ray.work_db import WorkDB, use_db
@@ -159,6 +168,7 @@ def run_module(module: Module, operators, number) -> Outcome:
     outcome = Outcome(module)
     source = ROOT / module.path
     original = source.read_bytes()
+    source_lines = original.decode().splitlines()
     try:
         t0 = time.perf_counter()
         base = subprocess.run(pytest_command(module), cwd=ROOT, env=env, capture_output=True, text=True)
@@ -206,9 +216,8 @@ def run_module(module: Module, operators, number) -> Outcome:
                     outcome.killed += 1
                     outcome.timeouts += result.output == "timeout"
                     continue
-                key = (m.definition_name, old, new)
-                same = (e["reason"] for e in module.equivalent if (e["function"], e["was"], e["now"]) == key)
-                reason = next(same, None)
+                after = source_lines[line].strip() if line is not None and line < len(source_lines) else ""
+                reason = equivalence(module, m.definition_name, old, new, after)
                 if reason is None:
                     outcome.survived.append(entry)
                 else:

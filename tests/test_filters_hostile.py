@@ -160,6 +160,21 @@ def test_saturated_accel_skips_the_correction(cls: type) -> None:
     np.testing.assert_array_equal(f.bias, b)
 
 
+@pytest.mark.parametrize("axis", [0, 1, 2])
+def test_a_reading_exactly_at_full_scale_is_saturated_on_every_axis(axis: int) -> None:
+    """A clipped sensor reads exactly its full-scale value, so ``|x_i| == range`` is saturated
+    (``>=``), on each axis and either sign (issue 28: ``>`` on one axis survived the suite)."""
+    f = _started(accel_range=2.0 * G, gyro_range=4.0)
+    a = [0.3, 0.2, 0.5 * G]
+    a[axis] = -2.0 * G
+    f.update([0.0, 0.0, 0.0], a, DT)
+    assert Flag.ACCEL_SATURATED in f.flags
+    w = [0.0, 0.0, 0.0]
+    w[axis] = 4.0
+    f.update(w, LEVEL, DT)
+    assert Flag.GYRO_SATURATED in f.flags and Flag.ACCEL_SATURATED not in f.flags
+
+
 def test_acf_rule3_sets_accel_rejected() -> None:
     f = _started(filters.AdaptiveComplementaryFilter)
     f.update([0, 0, 0], [0.0, 0.0, 1.5 * G], DT)
