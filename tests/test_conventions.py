@@ -245,3 +245,30 @@ def test_euler_error_is_the_plain_wrapped_difference_bit_for_bit() -> None:
             got = cv.euler_error(x, y)
         assert type(got) is type(plain) and np.shape(got) == np.shape(plain)
         assert np.asarray(got).tobytes() == np.asarray(plain).tobytes()
+
+
+def test_quat_multiply_broadcasts_over_stacks_of_any_depth() -> None:
+    """``p ⊗ q`` on (2, 3, 4) stacks, on a (4,) against a (3, 4) stack and on single quaternions is
+    scipy's composition element by element (as unit quaternions, up to the sign). Catches the
+    component axis taken as axis 1 instead of the last (the same for (N, 4) inputs only)."""
+    rng = np.random.default_rng(8)
+    p = rng.normal(size=(2, 3, 4))
+    q = rng.normal(size=(2, 3, 4))
+    p /= np.linalg.norm(p, axis=-1, keepdims=True)
+    q /= np.linalg.norm(q, axis=-1, keepdims=True)
+
+    def scipy_product(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        r = Rotation.from_quat(a.reshape(-1, 4), scalar_first=True) * Rotation.from_quat(
+            b.reshape(-1, 4), scalar_first=True
+        )
+        return cv.canonical(r.as_quat(scalar_first=True)).reshape(np.broadcast_shapes(a.shape, b.shape))
+
+    got = cv.quat_multiply(p, q)
+    assert got.shape == (2, 3, 4)
+    np.testing.assert_allclose(cv.canonical(got), scipy_product(p, q), atol=1e-14)
+    one = cv.quat_multiply(p[0, 0], q[1])
+    np.testing.assert_allclose(
+        cv.canonical(one), scipy_product(np.broadcast_to(p[0, 0], (3, 4)), q[1]), atol=1e-14
+    )
+    single = cv.quat_multiply(p[1, 2], q[0, 1])
+    np.testing.assert_allclose(cv.canonical(single), scipy_product(p[1, 2], q[0, 1]), atol=1e-14)
