@@ -243,3 +243,27 @@ def test_rwrls_bias_correction_adds_the_windowed_error() -> None:
         e_star[k] = v[k, :m] @ window / v[k, :m].sum()
     assert np.abs(e_star[50:]).mean() > 0.005  # the premise: a correction well above the tolerance
     np.testing.assert_allclose(out, y + e_star, rtol=0, atol=1e-10)
+
+
+def test_divergence_monitor_tracks_the_input_mean_and_variance() -> None:
+    """The divergence test compares the output error power with the input's variance (design.md
+    4.5); its exponentially weighted mean and variance (weight 1 / divergence_window, started at
+    the first sample) and error power are computed here by the textbook recursion from the input
+    and the denoiser's own output. A mean of 1 rad/s and sigma 0.1 make a sign error in the
+    deviation (``d + mean``) move the variance by orders of magnitude."""
+    from filters import _rls_kernels as rk
+
+    data = 1.0 + 0.1 * np.random.default_rng(6).standard_normal((1500, 3))
+    den = filters.RLSDenoiser(4, 0.995, divergence_window=50)
+    y = den.run(data)
+    a = 1.0 / 50
+    mean, var, power = data[0].copy(), np.zeros(3), (y[0] - data[0]) ** 2
+    for d, out in zip(data[1:], y[1:], strict=True):
+        delta = d - mean
+        mean, var = mean + a * delta, (1.0 - a) * (var + a * delta * delta)
+        power = power + a * ((out - d) ** 2 - power)
+    mon = den._mon
+    np.testing.assert_allclose(mon[:, rk.MON_MEAN], mean, rtol=1e-12)
+    np.testing.assert_allclose(mon[:, rk.MON_VAR], var, rtol=1e-9)
+    np.testing.assert_allclose(mon[:, rk.MON_ERR_POW], power, rtol=1e-9)
+    assert np.all(np.abs(var - 0.01) < 0.005)  # the premise: about sigma^2
