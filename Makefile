@@ -4,13 +4,35 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 OUT    ?= runs/paper
 
-.PHONY: reproduce experiments test test-slow test-all lint js clean
+.PHONY: reproduce experiments test test-slow test-all test-latest lint lock js versions clean
 
-$(BIN)/testbench: pyproject.toml
+# Every run-time and test dependency (and pip and setuptools) at the locked version with its hash,
+# then the project itself on top (editable, no dependency resolution of its own). `make lock`
+# refreshes the lock; `make test-latest` tests against the newest releases pyproject.toml allows.
+$(BIN)/testbench: pyproject.toml requirements.lock
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	$(BIN)/python -m pip install --quiet --require-hashes -r requirements.lock
+	$(BIN)/python -m pip install --quiet --no-deps --no-build-isolation -e .
 	@touch $@
+
+## Refresh requirements.lock (uv pip compile: one version per package for Python >= 3.11 on every
+## platform, with the hashes of every released file). uv runs from its own throw-away venv.
+UV_VERSION ?= 0.13.8
+lock:
+	$(PYTHON) -m venv .venv-uv
+	.venv-uv/bin/python -m pip install --quiet uv==$(UV_VERSION)
+	.venv-uv/bin/uv pip compile pyproject.toml requirements.in --extra dev --extra live --extra peers \
+	  --extra ros --extra sweep --universal --fork-strategy fewest --python-version 3.11 \
+	  --generate-hashes --quiet -o requirements.lock
+	rm -rf .venv-uv
+
+## The quick tier against the newest releases pyproject.toml's ranges allow (not the lock), in .venv-latest.
+test-latest: js
+	$(PYTHON) -m venv .venv-latest
+	.venv-latest/bin/python -m pip install --quiet --upgrade pip
+	.venv-latest/bin/python -m pip install --quiet --upgrade --upgrade-strategy eager -e '.[dev]'
+	.venv-latest/bin/python -m pip list --format=freeze
+	.venv-latest/bin/python -m pytest -q -m "not slow"
 
 # Independent MCAP reader (@mcap/core, the one Foxglove uses) and the official Foxglove schemas.
 tests/js/node_modules/.package-lock.json: tests/js/package-lock.json
@@ -43,5 +65,9 @@ lint: $(BIN)/testbench
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 
+## The resolved versions of everything in .venv (CI prints them).
+versions: $(BIN)/testbench
+	$(BIN)/python -m pip list --format=freeze
+
 clean:
-	rm -rf $(VENV) tests/js/node_modules runs
+	rm -rf $(VENV) .venv-latest tests/js/node_modules runs
