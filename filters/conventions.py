@@ -19,6 +19,22 @@ Conventions (design.md section 3, pinned by ``tests/test_conventions.py``)
   Heading is positive counter-clockwise seen from above.
 - Euler arrays are ordered ``[roll, pitch, heading]`` (the order of the paper's tables), radians.
 - Accelerometer reads specific force ``f = C_n^b (a - g_vec)``: ``+g`` on body z when level.
+
+Foreign conventions (recordings in, users' estimators)
+------------------------------------------------------
+Other software presents the same physics in other frames; these maps are exact (signed axis
+permutations, no rounding), so data taken out into a foreign frame and back are bit for bit ours.
+
+- Body frames (:data:`BODY_FRAMES`): ``rfu`` (ours: x right, y forward, z up; alias ``ours``),
+  ``flu`` (ROS REP-103: x forward, y left, z up), ``frd`` (aerospace, PX4: x forward, y right,
+  z down). A body vector in frame ``f`` is ours as ``v_ours = P_f v_f``.
+- Navigation frames (:data:`NAV_FRAMES`): ``enu`` (ours, ROS) and ``ned``; ``v_ours = N_m v_m``.
+- An attitude ``C_f^m`` (foreign body in foreign nav) is ours as ``C_b^n = N_m C_f^m P_f^T``
+  (:func:`attitude_to_ours`).
+- Quaternion order (:data:`QUATERNION_ORDERS`): ``wxyz`` (ours, MuJoCo, ahrs, Fusion) or ``xyzw``
+  (scipy, ROS messages, Eigen's coeffs()); what it maps (:data:`QUATERNION_MAPS`): ``body_to_nav``
+  (ours, ``v^n = C(q) v^b``) or ``nav_to_body`` (its conjugate). :func:`quaternion_to_ours` undoes
+  both, then the frames.
 """
 
 from __future__ import annotations
@@ -326,6 +342,121 @@ def euler_error(estimate: ArrayLike, truth: ArrayLike) -> FloatArray:
         if wrap_difference_loop(np.ravel(e), np.ravel(t), out.reshape(-1)) == 0:
             return out
     return wrap_angle(e - t)
+
+
+# --------------------------------------------------------------------------------------------------
+# Foreign conventions (module docstring): exact maps between other software's frames and ours
+
+#: Body frames: ``(source axis, sign)`` for each of our axes x (right), y (forward), z (up).
+BODY_FRAMES: dict[str, tuple[tuple[int, float], tuple[int, float], tuple[int, float]]] = {
+    "rfu": ((0, 1.0), (1, 1.0), (2, 1.0)),  # ours: taken as is
+    "flu": ((1, -1.0), (0, 1.0), (2, 1.0)),  # ROS REP-103: right = -left, forward = x
+    "frd": ((1, 1.0), (0, 1.0), (2, -1.0)),  # aerospace: right = y, forward = x, up = -down
+}
+#: Other names of a body frame (``ours`` is ``rfu``).
+BODY_FRAME_ALIASES = {"ours": "rfu"}
+#: Navigation frames: the same form, for our nav axes x (east), y (north), z (up).
+NAV_FRAMES: dict[str, tuple[tuple[int, float], tuple[int, float], tuple[int, float]]] = {
+    "enu": ((0, 1.0), (1, 1.0), (2, 1.0)),  # ours and ROS REP-103
+    "ned": ((1, 1.0), (0, 1.0), (2, -1.0)),  # east = y, north = x, up = -down
+}
+#: Component orders of a quaternion array: scalar first (ours) or scalar last.
+QUATERNION_ORDERS = ("wxyz", "xyzw")
+#: What a quaternion rotates: body vectors into nav (ours, ``q_b^n``) or nav vectors into body.
+QUATERNION_MAPS = ("body_to_nav", "nav_to_body")
+
+
+def body_frame_name(frame: str) -> str:
+    """The canonical name of body frame ``frame`` (``ours`` -> ``rfu``); ``ValueError`` if unknown."""
+    name = BODY_FRAME_ALIASES.get(frame, frame)
+    if name not in BODY_FRAMES:
+        known = ", ".join([*BODY_FRAMES, *BODY_FRAME_ALIASES])
+        raise ValueError(f"unknown body frame {frame!r} (known: {known})")
+    return name
+
+
+def _axes_matrix(axes: tuple[tuple[int, float], ...]) -> FloatArray:
+    m = np.zeros((3, 3))
+    for row, (col, sign) in enumerate(axes):
+        m[row, col] = sign
+    return m
+
+
+def body_to_ours(v: ArrayLike, frame: str) -> FloatArray:
+    """Body vectors ``(N, 3)`` given in ``frame`` (:data:`BODY_FRAMES`) as our body axes, exactly."""
+    v = _real(v, "v")
+    axes = BODY_FRAMES[body_frame_name(frame)]
+    out = np.empty_like(v, dtype=np.float64)
+    for row, (col, sign) in enumerate(axes):
+        out[..., row] = v[..., col] if sign > 0 else -v[..., col]
+    return out
+
+
+def body_from_ours(v: ArrayLike, frame: str) -> FloatArray:
+    """The inverse of :func:`body_to_ours`: our body vectors ``(N, 3)`` in frame ``frame``, exactly."""
+    v = _real(v, "v")
+    axes = BODY_FRAMES[body_frame_name(frame)]
+    out = np.empty_like(v, dtype=np.float64)
+    for row, (col, sign) in enumerate(axes):
+        out[..., col] = v[..., row] if sign > 0 else -v[..., row]
+    return out
+
+
+def attitude_to_ours(q: ArrayLike, body: str, nav: str) -> FloatArray:
+    """Attitudes ``q_f^m`` (N, 4, scalar first) of body frame ``body`` in nav ``nav`` as our ``q_b^n``:
+    ``C_b^n = N_m C_f^m P_f^T``."""
+    p = _axes_matrix(BODY_FRAMES[body_frame_name(body)])
+    n = _axes_matrix(NAV_FRAMES[nav])
+    return dcm_to_quat(n @ quat_to_dcm(_real(q, "q")) @ p.T)
+
+
+def attitude_from_ours(q: ArrayLike, body: str, nav: str) -> FloatArray:
+    """The inverse of :func:`attitude_to_ours`: our ``q_b^n`` as ``q_f^m`` (scalar first)."""
+    p = _axes_matrix(BODY_FRAMES[body_frame_name(body)])
+    n = _axes_matrix(NAV_FRAMES[nav])
+    return dcm_to_quat(n.T @ quat_to_dcm(_real(q, "q")) @ p)
+
+
+def is_our_convention(body: str, nav: str, order: str, maps: str) -> bool:
+    """Whether these are exactly our frames and quaternion convention (then nothing is converted)."""
+    return body_frame_name(body) == "rfu" and nav == "enu" and order == "wxyz" and maps == "body_to_nav"
+
+
+def quaternion_to_ours(q: ArrayLike, *, body: str, nav: str, order: str, maps: str) -> FloatArray:
+    """Quaternions (N, 4) in a foreign convention as our ``q_b^n`` ``[w, x, y, z]``.
+
+    ``order`` (:data:`QUATERNION_ORDERS`) is undone first (``xyzw`` -> ``wxyz``), then ``maps``
+    (:data:`QUATERNION_MAPS`; ``nav_to_body`` is conjugated into ``q_f^m``), then the frames
+    (:func:`attitude_to_ours`). Our own convention is returned as given (the same array, no copy).
+    """
+    if order not in QUATERNION_ORDERS:
+        raise ValueError(f"unknown quaternion order {order!r} (known: {', '.join(QUATERNION_ORDERS)})")
+    if maps not in QUATERNION_MAPS:
+        raise ValueError(f"unknown quaternion map {maps!r} (known: {', '.join(QUATERNION_MAPS)})")
+    if nav not in NAV_FRAMES:
+        raise ValueError(f"unknown navigation frame {nav!r} (known: {', '.join(NAV_FRAMES)})")
+    q = _real(q, "q")
+    if is_our_convention(body, nav, order, maps):
+        return q
+    if order == "xyzw":
+        q = q[..., [3, 0, 1, 2]]
+    if maps == "nav_to_body":
+        q = quat_conjugate(q)
+    if body_frame_name(body) == "rfu" and nav == "enu":
+        return np.array(q)
+    return attitude_to_ours(q, body, nav)
+
+
+def quaternion_from_ours(q: ArrayLike, *, body: str, nav: str, order: str, maps: str) -> FloatArray:
+    """The inverse of :func:`quaternion_to_ours` (our ``q_b^n`` in a foreign convention)."""
+    q = _real(q, "q")
+    if is_our_convention(body, nav, order, maps):
+        return q
+    if not (body_frame_name(body) == "rfu" and nav == "enu"):
+        q = attitude_from_ours(q, body, nav)
+    if maps == "nav_to_body":
+        q = quat_conjugate(q)
+    return np.array(q[..., [1, 2, 3, 0]] if order == "xyzw" else q)
 
 
 def tilt_from_accel(accel: ArrayLike) -> FloatArray:

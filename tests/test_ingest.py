@@ -18,10 +18,9 @@ from scipy.spatial.transform import Rotation
 sys.path.insert(0, str(Path(__file__).parent))
 from ingest_bags import write_csv, write_ros2_mcap, write_ros2_sqlite  # noqa: E402
 
-from filters.conventions import quat_to_euler, tilt_from_accel  # noqa: E402
+from filters.conventions import attitude_to_ours, body_from_ours, body_to_ours, quat_to_euler, tilt_from_accel  # noqa: E402  # noqa: E402
 from testbench.application.cli import main  # noqa: E402
 from testbench.recording.ingest import CsvOptions, IngestError, load_recording  # noqa: E402
-from testbench.recording.ingest_frames import attitude_to_ours, body_from_ours, body_to_ours  # noqa: E402
 from testbench.recording.reader import read_run  # noqa: E402
 
 G = 9.80665

@@ -11,11 +11,11 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 from ingest_bags import write_csv, write_ros2_mcap  # noqa: E402
 
+from filters.conventions import attitude_from_ours, body_from_ours  # noqa: E402
 from testbench.application.config import load_config  # noqa: E402
 from testbench.application.pipeline import MemorySink, run_experiment  # noqa: E402
 from testbench.application.process import process_file  # noqa: E402
 from testbench.core.paths import resolve_experiment  # noqa: E402
-from testbench.recording.ingest_frames import attitude_from_ours, body_from_ours  # noqa: E402
 from testbench.recording.writer import write_recording_file  # noqa: E402
 
 T0 = 1_700_000_000_000_000_000

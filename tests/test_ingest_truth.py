@@ -22,10 +22,10 @@ from scipy.spatial.transform import Rotation
 sys.path.insert(0, str(Path(__file__).parent))
 from ingest_bags import write_ros2_mcap  # noqa: E402
 
+from filters.conventions import attitude_to_ours, body_to_ours  # noqa: E402
 from testbench.application.cli import main  # noqa: E402
 from testbench.core.samples import TRUTH_NONE, TRUTH_REFERENCE  # noqa: E402
 from testbench.recording import channels as chn  # noqa: E402
-from testbench.recording.ingest_frames import attitude_to_ours, body_to_ours  # noqa: E402
 from testbench.recording.reader import read_channel, read_recording, read_run  # noqa: E402
 
 G = 9.80665

@@ -39,10 +39,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from filters.conventions import BODY_FRAMES, NAV_FRAMES, attitude_to_ours, body_to_ours
 from testbench.core.errors import TestbenchError
 from testbench.core.samples import TRUTH_NONE, TRUTH_REFERENCE, Recording
 from testbench.recording import channels as ch
-from testbench.recording.ingest_frames import BODY_FRAMES, NAV_FRAMES, attitude_to_ours, body_to_ours
 
 FloatArray = NDArray[np.float64]
 
