@@ -332,17 +332,22 @@ def config_from_table(
     model_path = _resolve_model(string(sim["model"], "simulation.model"), base_dir)
     if mounting is not None:
         check_mounting(model_path, mounting)  # ConfigError naming the mounting.* key that does not fit
-    estimation = estimation_from_config(
-        top, imu, denoisers_given="denoisers" in table, estimators_given="estimators" in table
-    )
-    for section, specs in (("denoisers", estimation.denoisers), ("estimators", estimation.estimators)):
-        for key in specs:
-            plain_name(key, f"{section}.{key[:40]}")
     gravity = number(sim["gravity_m_s2"], "simulation.gravity_m_s2", positive=True)
     if gravity > MAX_GRAVITY:
         raise ConfigError(
             "simulation.gravity_m_s2", f"must be at most {MAX_GRAVITY:g} m/s^2, got {gravity:g}"
         )
+    estimation = estimation_from_config(
+        top,
+        imu,
+        denoisers_given="denoisers" in table,
+        estimators_given="estimators" in table,
+        base_dir=base_dir,
+        gravity=gravity,
+    )
+    for section, specs in (("denoisers", estimation.denoisers), ("estimators", estimation.estimators)):
+        for key in specs:
+            plain_name(key, f"{section}.{key[:40]}")
     return ExperimentConfig(
         name=plain_name(exp["name"], "experiment.name"),
         description=string(exp["description"], "experiment.description"),

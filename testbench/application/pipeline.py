@@ -538,10 +538,17 @@ def run_experiment(
             written += len(chunk)
             if stop is not None and stop.signum is not None:
                 break
+        if bank is not None and not (stop is not None and stop.signum is not None):
+            with timings.stage("filters"):
+                bank.close()  # a user's program: its exit checked before the sinks are finished
     except BaseException:
+        if bank is not None:
+            bank.abort()
         for sink in begun:
             sink.abort()
         raise
+    if bank is not None and stop is not None and stop.signum is not None:
+        bank.abort()
     interrupted = stop is not None and stop.signum is not None
     reason = f"{stop.signal_name()} after {written} of {config.n_output} samples" if interrupted else None
     _finish(begun, reason, timings)

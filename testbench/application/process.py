@@ -147,7 +147,12 @@ def stream_recording(
                 written = stop_at
                 if stop.signum is not None:
                     break
+            if stop.signum is None:
+                bank.close()  # a user's program: its exit checked before the sinks are finished
+            else:
+                bank.abort()
         except BaseException:
+            bank.abort()
             for sink in begun:
                 sink.abort()
             raise

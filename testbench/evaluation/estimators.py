@@ -40,6 +40,7 @@ import time
 import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
+from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
@@ -60,6 +61,7 @@ from testbench.core.errors import ConfigError
 from testbench.core.results import RAW, EstimateTrack, RunResult
 from testbench.core.samples import Recording
 from testbench.core.validate import integer, number, string, take_keys
+from testbench.evaluation.plugins import PluginFilter, PluginSpec, is_plugin_filter, plugin_spec_from_table
 from testbench.simulation.imu_model import ImuModel
 
 DENOISER_KINDS = ("rls", "rwrls")
@@ -294,7 +296,8 @@ class EstimationConfig:
     """Denoisers, estimators and scoring of one experiment."""
 
     denoisers: dict[str, DenoiserSpec] = field(default_factory=dict)
-    estimators: dict[str, EstimatorSpec] = field(default_factory=dict)
+    #: ours (:class:`EstimatorSpec`) and users' (:class:`~testbench.evaluation.plugins.PluginSpec`)
+    estimators: dict[str, EstimatorSpec | PluginSpec] = field(default_factory=dict)
     warmup_s: float = DEFAULT_WARMUP_S
 
     def as_settings(self) -> dict[str, str]:
@@ -330,14 +333,30 @@ def _entry(
     v = take_keys(table, config_defaults(spec), path)
     kind = string(v[kind_key], f"{path}.{kind_key}")
     if kind not in kinds:
-        raise ConfigError(f"{path}.{kind_key}", f"unknown {what} {kind!r} (known: {', '.join(kinds)})")
+        hint = (
+            ", or your own: 'module:attribute', 'program', an installed entry point"
+            if what == "filter"
+            else ""
+        )
+        raise ConfigError(f"{path}.{kind_key}", f"unknown {what} {kind!r} (known: {', '.join(kinds)}{hint})")
     return path, v, kind
 
 
 def estimation_from_config(
-    top: Mapping[str, Any], imu: ImuModel, *, denoisers_given: bool, estimators_given: bool
+    top: Mapping[str, Any],
+    imu: ImuModel,
+    *,
+    denoisers_given: bool,
+    estimators_given: bool,
+    base_dir: Path | None = None,
+    gravity: float = STANDARD_GRAVITY,
 ) -> EstimationConfig:
-    """Validate ``[denoisers]``, ``[estimators]`` and ``[scoring]`` (defaults: the paper's chains)."""
+    """Validate ``[denoisers]``, ``[estimators]`` and ``[scoring]`` (defaults: the paper's chains).
+
+    A ``filter`` that is not one of ours but an import path (``module:attribute``), ``program`` or an
+    installed entry point is a user's estimator (:mod:`testbench.evaluation.plugins`), validated and
+    built once here (``base_dir``: the experiment's directory, its import fallback; ``gravity``: the
+    experiment's, passed to a callable that takes it)."""
     den_table = top["denoisers"] if denoisers_given else DEFAULT_DENOISERS
     est_table = top["estimators"] if estimators_given else DEFAULT_ESTIMATORS
     if not isinstance(den_table, Mapping):
@@ -378,6 +397,13 @@ def estimation_from_config(
     gyro_n = max(float(np.mean(imu.gyro.noise_density)), ONBOARD_GYRO_NOISE_FLOOR)
     estimators: dict[str, EstimatorSpec] = {}
     for name, table in est_table.items():
+        kind_value = table.get("filter") if isinstance(table, Mapping) else None
+        if isinstance(kind_value, str) and kind_value not in FILTER_KINDS and is_plugin_filter(kind_value):
+            path = f"estimators.{name}"
+            _name(name, path)
+            streams = (RAW, *denoisers)
+            estimators[name] = plugin_spec_from_table(name, table, path, streams, base_dir, gravity)
+            continue
         path, v, kind = _entry("estimators", name, table, EstimatorSpec, "filter", FILTER_KINDS, "filter")
         gyro = string(v["gyro"], f"{path}.gyro")
         if gyro != RAW and gyro not in denoisers:
@@ -450,6 +476,18 @@ class EstimatorBank:
         self.seconds = dict.fromkeys([*self.denoisers, *self.filters], 0.0)
         self.samples = 0  # samples in the timed chunks
         self._chunks = 0
+
+    def close(self) -> None:
+        """Close every user estimator that holds a resource (a program: its exit is checked)."""
+        for f in self.filters.values():
+            if isinstance(f, PluginFilter):
+                f.close()
+
+    def abort(self) -> None:
+        """Stop every user estimator without checking it (a run that failed or was stopped)."""
+        for f in self.filters.values():
+            if isinstance(f, PluginFilter):
+                f.abort()
 
     def speeds(self) -> dict[str, float]:
         """Samples per second of each denoiser and filter (wall time of its own stage).
