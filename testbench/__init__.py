@@ -2,6 +2,37 @@
 
 The simulation side: turntable model, motion profiles, IMU error model, runner, MCAP I/O and the
 ``testbench`` command line. The estimators live in the separate :mod:`filters` package.
+
+The public Python API (:mod:`testbench.api`; loaded on first use, so ``import testbench`` stays
+cheap for the command line)::
+
+    testbench.simulate(experiment, *, seed=None, duration=None, imu=None) -> testbench.Recording
+    testbench.score(estimate, recording, *, warmup_s=None) -> testbench.Scores
+    testbench.run(config_or_path, out=None, *, force=False) -> testbench.RunOutput
 """
 
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
 __version__ = "0.1.0"
+
+_API = ("Recording", "RunOutput", "Scores", "TestbenchError", "Truth", "run", "score", "simulate")
+
+if TYPE_CHECKING:
+    from testbench.api import Recording, RunOutput, Scores, TestbenchError, Truth, run, score, simulate
+
+
+def __getattr__(name: str) -> Any:
+    if name in _API:
+        from testbench import api
+
+        return getattr(api, name)
+    raise AttributeError(f"module 'testbench' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_API])
+
+
+__all__ = ["Recording", "RunOutput", "Scores", "TestbenchError", "Truth", "run", "score", "simulate"]

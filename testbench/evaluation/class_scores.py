@@ -81,7 +81,12 @@ def beta_unit(run: RunResult, name: str) -> str:
 
 def reference_acf(run: RunResult, acf_role: str | None = None) -> str | None:
     """The ACF whose thresholds define the classes: ``acf_role`` if it is an ACF, else the first."""
-    acfs = [n for n, e in run.estimates.items() if e.filter == "acf"]
+    return reference_acf_of({n: e.filter for n, e in run.estimates.items()}, acf_role)
+
+
+def reference_acf_of(filters: Mapping[str, str], acf_role: str | None = None) -> str | None:
+    """:func:`reference_acf` of estimator name -> filter kind (in run order)."""
+    acfs = [n for n, kind in filters.items() if kind == "acf"]
     if acf_role in acfs:
         return acf_role
     return acfs[0] if acfs else None
@@ -100,8 +105,19 @@ def truth_alpha(specific_force: ArrayLike, gravity: float) -> NDArray[np.float64
 
 
 def truth_classes(run: RunResult, acf_role: str | None = None) -> tuple[NDArray[np.int8], float, float]:
-    """Per-sample class of the run (see the module docstring) and the ``beta``, ``h`` used."""
-    name = reference_acf(run, acf_role)
+    """Per-sample class of the run (see the module docstring) and the ``beta``, ``h`` used.
+
+    The run's estimates only name the reference ACF; a run without estimates yet (the public API's
+    recording) gives the same classes through ``run.settings`` and :func:`truth_classes_of`.
+    """
+    return truth_classes_of(run, {n: e.filter for n, e in run.estimates.items()}, acf_role)
+
+
+def truth_classes_of(
+    run: RunResult, filters: Mapping[str, str], acf_role: str | None = None
+) -> tuple[NDArray[np.int8], float, float]:
+    """:func:`truth_classes` with the estimators (name -> filter kind, in run order) given apart."""
+    name = reference_acf_of(filters, acf_role)
     beta, h = acf_thresholds(run, name) if name else (None, None)
     beta = 0.0 if beta is None else beta
     h = H_DEFAULT if h is None else h

@@ -19,7 +19,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from filters.conventions import EULER_NAMES, euler_error
 from testbench.core.results import RAW, RunResult
-from testbench.evaluation.class_scores import class_scores
+from testbench.evaluation.attitude_scores import attitude_scores, heading_drift_rate
+from testbench.evaluation.class_scores import class_scores, truth_classes
 from testbench.evaluation.score_kernels import angle_stats
 from testbench.simulation.imu_config import imu_si_summary
 
@@ -172,21 +173,6 @@ def _ratio(num: float | None, den: float | None) -> float | None:
     return _json_float(num / den)
 
 
-def heading_drift_rate(time: ArrayLike, heading_error_deg: ArrayLike) -> float:
-    """Least-squares slope (deg/s) of a heading error track.
-
-    Without a magnetometer heading is unobservable, so a complementary filter's heading error is
-    the integral of its residual gyro error: the slope is the effective z-rate bias it kept.
-    """
-    t = np.asarray(time, dtype=np.float64)
-    e = np.asarray(heading_error_deg, dtype=np.float64)
-    if t.size < 2:
-        return float("nan")
-    tc = t - t.mean()
-    den = float(np.dot(tc, tc))
-    return float(np.dot(tc, e - e.mean()) / den) if den > 0.0 else float("nan")
-
-
 def score_run(
     run: RunResult, warmup_s: float | None = None, *, roles: Mapping[str, str] | None = None
 ) -> dict[str, Any]:
@@ -217,7 +203,9 @@ def score_run(
           ``kp_mean``, ``motion_class_fraction`` (ACF only: share of scored samples in each class
           ``static``/``low``/``high``; None for the CF), and angle -> ``mean``, ``rmse``,
           ``max_abs``, ``std`` (deg) and ``settle_s`` (s; None if the error never stays within the
-          threshold). ``mean`` is the paper's Table 3/5 statistic;
+          threshold). ``mean`` is the paper's Table 3/5 statistic; ``scores``: the frame-free
+          scores of :mod:`testbench.evaluation.attitude_scores` (``tilt_rmse_deg``, ...), what
+          :func:`testbench.score` gives for the same estimate;
         - ``motion_classes``: error statistics per motion class, the class of each sample from rules
           1-3 on the truth's specific force with the reference ACF's beta and h
           (:func:`testbench.evaluation.class_scores.class_scores`: samples per class, roll/pitch
@@ -260,6 +248,7 @@ def score_run(
     t_scored = t[rows]
 
     onboard = next((n for n, tr in run.estimates.items() if tr.filter == "onboard"), None)
+    classes = truth_classes(run, role["acf"])[0]
     attitude: dict[str, dict[str, Any]] = {}
     errors_deg: dict[str, NDArray[np.float64]] = {}  # formed once, read by the class scores too
     for name, track in run.estimates.items():
@@ -279,6 +268,16 @@ def score_run(
         }
         for angle, s in stats.items():
             entry[angle] = {k: _json_float(v) for k, v in s.as_dict().items()}
+        # frame-free scores (tilt, heading, roll/pitch where defined): testbench.score's numbers
+        entry["scores"] = attitude_scores(
+            t,
+            track.quaternion,
+            rec.quaternion,
+            warmup_s=warmup_s,
+            classes=classes,
+            true_euler=rec.euler,
+            est_euler=track.euler,
+        ).json_dict()
         if onboard is not None and name != onboard:
             # scored like the paper: against the on-board AHRS on the same raw data (design.md 4.10)
             err = np.degrees(euler_error(track.euler[rows], run.estimates[onboard].euler[rows]))

@@ -26,7 +26,8 @@ from filters import Flag
 from filters.conventions import EULER_NAMES, euler_to_quat, quat_multiply, quat_to_euler, wrap_angle
 from testbench.core.outputs import atomic_write
 from testbench.core.results import RunResult
-from testbench.evaluation.metrics import attitude_stats, heading_drift_rate
+from testbench.evaluation.attitude_scores import heading_drift_rate
+from testbench.evaluation.metrics import attitude_stats
 from testbench.recording.ingest import IngestReport, Reference
 
 AXES = ("x", "y", "z")
