@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
-__version__ = "0.1.0"
+from testbench.core.version import __version__
 
 _API = ("Recording", "RunOutput", "Scores", "TestbenchError", "Truth", "run", "score", "simulate")
 
@@ -35,4 +35,14 @@ def __dir__() -> list[str]:
     return sorted([*globals(), *_API])
 
 
-__all__ = ["Recording", "RunOutput", "Scores", "TestbenchError", "Truth", "run", "score", "simulate"]
+__all__ = [
+    "__version__",
+    "Recording",
+    "RunOutput",
+    "Scores",
+    "TestbenchError",
+    "Truth",
+    "run",
+    "score",
+    "simulate",
+]

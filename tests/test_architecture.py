@@ -29,8 +29,11 @@ PACKAGES = ("testbench", "filters")
 STAGES = ("core", "simulation", "recording", "evaluation", "application")
 #: Modules of the ``testbench`` package itself (outside the stage subpackages) and their stage.
 ROOT_MODULES = {
-    "testbench": "core",  # __init__: the version only
+    # __init__: the version, and the public API loaded on first attribute access (testbench.api)
+    "testbench": "application",
     "testbench.__main__": "application",  # ``python -m testbench`` -> the CLI
+    "testbench.api": "application",  # the public Python API: simulate, score, run
+    "testbench.pytest_plugin": "application",  # the pytest11 plugin: fixtures over the API
 }
 
 MAX_LINES = 700

@@ -23,7 +23,7 @@ def package_versions(dists: tuple[str, ...] = DEFAULT_DISTRIBUTIONS) -> dict[str
     The testbench version is the package's own ``__version__`` (right for a checkout too); every other
     version comes from the installed distribution's metadata.
     """
-    from testbench import __version__
+    from testbench.core.version import __version__
 
     versions = {"testbench": __version__, "python": platform.python_version()}
     versions.update({d: distribution_version(d) for d in dists})
