@@ -9,6 +9,7 @@ cheap for the command line)::
     testbench.simulate(experiment, *, seed=None, duration=None, imu=None) -> testbench.Recording
     testbench.score(estimate, recording, *, warmup_s=None) -> testbench.Scores
     testbench.run(config_or_path, out=None, *, force=False) -> testbench.RunOutput
+    testbench.run_filter(filter_object, recording, **conventions) -> (N, 4) q_b^n, as the bench runs it
 """
 
 from __future__ import annotations
@@ -17,10 +18,30 @@ from typing import TYPE_CHECKING, Any
 
 from testbench.core.version import __version__
 
-_API = ("Recording", "RunOutput", "Scores", "TestbenchError", "Truth", "run", "score", "simulate")
+_API = (
+    "Recording",
+    "RunOutput",
+    "Scores",
+    "TestbenchError",
+    "Truth",
+    "run",
+    "run_filter",
+    "score",
+    "simulate",
+)
 
 if TYPE_CHECKING:
-    from testbench.api import Recording, RunOutput, Scores, TestbenchError, Truth, run, score, simulate
+    from testbench.api import (
+        Recording,
+        RunOutput,
+        Scores,
+        TestbenchError,
+        Truth,
+        run,
+        run_filter,
+        score,
+        simulate,
+    )
 
 
 def __getattr__(name: str) -> Any:
@@ -43,6 +64,7 @@ __all__ = [
     "TestbenchError",
     "Truth",
     "run",
+    "run_filter",
     "score",
     "simulate",
 ]

@@ -274,6 +274,48 @@ def score(estimate: ArrayLike | Any, recording: Recording, *, warmup_s: float | 
     )
 
 
+def run_filter(
+    filter_object: Any,
+    recording: Recording,
+    *,
+    name: str = "estimate",
+    body_frame: str | None = None,
+    nav_frame: str | None = None,
+    quaternion_order: str | None = None,
+    quaternion_maps: str | None = None,
+) -> FloatArray:
+    """Run a user's estimator object on ``recording`` exactly as the bench runs it; our ``q_b^n``.
+
+    The object is the one a ``[estimators.<name>]`` callable returns (``run(gyro, accel, dt)``,
+    :mod:`testbench.evaluation.plugins`): the inputs go in its frames (the keywords, else its own
+    attributes, else ours), read-only, in the bench's chunks of
+    :data:`~testbench.application.pipeline.CHUNK_SAMPLES`; its quaternions are checked and come
+    back in ours. Raises :class:`~testbench.evaluation.plugins.PluginError` as the bench would.
+    """
+    from testbench.application.pipeline import CHUNK_SAMPLES
+    from testbench.evaluation.plugins import PluginFilter
+
+    given = {
+        k: v
+        for k, v in (
+            ("body_frame", body_frame),
+            ("nav_frame", nav_frame),
+            ("quaternion_order", quaternion_order),
+            ("quaternion_maps", quaternion_maps),
+        )
+        if v is not None
+    }
+    adapter = PluginFilter(name, filter_object, given)
+    parts = []
+    for start in range(0, len(recording), CHUNK_SAMPLES):
+        stop = min(start + CHUNK_SAMPLES, len(recording))
+        parts.append(
+            adapter.run(recording.gyro[start:stop], recording.accel[start:stop], recording.dt).quaternion
+        )
+    adapter.close()
+    return np.concatenate(parts)
+
+
 @dataclass(frozen=True)
 class RunOutput:
     """What :func:`run` returns: each experiment's result and the metrics (``metrics.json``'s
@@ -318,4 +360,14 @@ def run(
     return RunOutput(results, metrics, None if out is None else Path(out))
 
 
-__all__ = ["Recording", "RunOutput", "Scores", "TestbenchError", "Truth", "run", "score", "simulate"]
+__all__ = [
+    "Recording",
+    "RunOutput",
+    "Scores",
+    "TestbenchError",
+    "Truth",
+    "run",
+    "run_filter",
+    "score",
+    "simulate",
+]

@@ -34,6 +34,7 @@ ROOT_MODULES = {
     "testbench.__main__": "application",  # ``python -m testbench`` -> the CLI
     "testbench.api": "application",  # the public Python API: simulate, score, run
     "testbench.pytest_plugin": "application",  # the pytest11 plugin: fixtures over the API
+    "testbench.testing": "application",  # assert_scores: limits on scores, a table on failure
 }
 
 MAX_LINES = 700
