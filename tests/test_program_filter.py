@@ -387,6 +387,7 @@ def test_nan_and_non_unit_quaternions(programs, protocol, unit):
 def test_unparsable_and_overlong_lines(programs):
     prefix = f"estimator 'mine': program {programs['misbehaving']}"
     assert _fails(_mis(programs, "garbage")) == f"{prefix} output line 4 is not 'qw,qx,qy,qz': 'hello world'"
+    assert _fails(_mis(programs, "badnum")) == f"{prefix} output line 4 is not 'qw,qx,qy,qz': '1,0,0,1e'"
     assert _fails(_mis(programs, "huge")) == f"{prefix} output line 4 is longer than {MAX_LINE_BYTES} bytes"
 
 

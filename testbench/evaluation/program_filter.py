@@ -659,18 +659,24 @@ class ProgramFilter:
         return q
 
     def _parse(self, data: bytes, base: int) -> np.ndarray:
+        """The (n, 4) numbers of ``data`` (n complete lines), as Python's ``float`` reads them."""
         lines = data.split(b"\n")[:-1]
-        out = np.empty((len(lines), OUT_FIELDS))
+        if all(line.count(b",") == OUT_FIELDS - 1 for line in lines):
+            try:  # all at once; a bad number sends us to the line-by-line search for it
+                flat = data.replace(b"\n", b",").split(b",")[:-1]
+                return np.array(list(map(float, flat)), dtype=np.float64).reshape(-1, OUT_FIELDS)
+            except ValueError:
+                pass
         for i, line in enumerate(lines):
             parts = line.split(b",")
             try:
                 if len(parts) != OUT_FIELDS:
                     raise ValueError
-                out[i] = [float(p) for p in parts]
+                [float(p) for p in parts]
             except ValueError:
                 text = _printable(line.decode("utf-8", errors="replace"))
                 self._fail(f"output line {base + i + 1} is not 'qw,qx,qy,qz': {text!r}")
-        return out
+        raise AssertionError("unreachable: some line failed to parse")  # pragma: no cover
 
     def _validate(self, q: np.ndarray, rec: np.ndarray, base: int) -> None:
         unit = "line" if self.protocol == "text" else "record"

@@ -5,8 +5,9 @@
  *   cf [--binary] [--kp KP] [--ki KI] [--gravity G] [--max-dt S] [--h H]
  *
  * Text protocol (default): one line "t,gx,gy,gz,ax,ay,az" in per sample, one line
- * "qw,qx,qy,qz" (%.17g, exact) out per sample, line buffered. Binary (--binary, or
- * TESTBENCH_PROTOCOL=binary): 7 little-endian float64 in, 4 out per sample, answered as read.
+ * "qw,qx,qy,qz" (%.17g, exact) out per sample. Binary (--binary, or TESTBENCH_PROTOCOL=binary):
+ * 7 little-endian float64 in, 4 out per sample. Both answer everything read(2) returned with one
+ * write(2) before reading more (the protocol's rule: answer all you have read before blocking).
  *
  * The port follows _pi_step operation for operation (same order, no fast-math, no FMA
  * contraction: compile with -ffp-contract=off), for the default InputPolicy of the CF: free-fall
@@ -218,24 +219,67 @@ static int run_binary(void) {
     return 0;
 }
 
+/* parse "t,gx,gy,gz,ax,ay,az" into r; 0 on success */
+static int parse_line(const char *line, double *r) {
+    const char *p = line;
+    char *end;
+    for (int i = 0; i < 7; i++) {
+        r[i] = strtod(p, &end);
+        if (end == p || (i < 6 && *end != ',')) return -1;
+        p = end + 1;
+    }
+    return 0;
+}
+
+/* text: like binary, answer every complete line read before blocking on the next read, with one
+ * write (the simplest correct program is fgets + printf with setvbuf(stdout, NULL, _IOLBF, 0): one
+ * write per answer, slower) */
 static int run_text(void) {
-    char line[4096];
-    setvbuf(stdout, NULL, _IOLBF, 0); /* one answer per line, flushed at once */
-    while (fgets(line, sizeof line, stdin)) {
-        double r[7];
-        char *p = line, *end;
-        for (int i = 0; i < 7; i++) {
-            r[i] = strtod(p, &end);
-            if (end == p || (i < 6 && *end != ',')) {
-                fprintf(stderr, "cf: bad input line: %s", line);
+    enum { CAP = 1 << 16 };
+    static char in[CAP + 1], out[CAP / 8 * 128];
+    size_t have = 0;
+    for (;;) {
+        ssize_t r = read(0, in + have, CAP - have);
+        if (r < 0) {
+            if (errno == EINTR) continue;
+            perror("cf: read");
+            return 1;
+        }
+        if (r == 0) break;
+        have += (size_t)r;
+        size_t start = 0, used = 0;
+        for (size_t i = 0; i < have; i++) {
+            if (in[i] != '\n') continue;
+            in[i] = '\0';
+            double rec[7];
+            if (parse_line(in + start, rec) != 0) {
+                fprintf(stderr, "cf: bad input line: %s\n", in + start);
                 return 1;
             }
-            p = end + 1;
+            quat q = sample(rec);
+            used += (size_t)snprintf(out + used, 128, "%.17g,%.17g,%.17g,%.17g\n", q.w, q.x, q.y, q.z);
+            start = i + 1;
+            if (used + 128 > sizeof out) {
+                if (write_all(out, used) != 0) return 1;
+                used = 0;
+            }
         }
-        quat q = sample(r);
-        if (printf("%.17g,%.17g,%.17g,%.17g\n", q.w, q.x, q.y, q.z) < 0) return 1;
+        if (write_all(out, used) != 0) {
+            perror("cf: write");
+            return 1;
+        }
+        memmove(in, in + start, have - start);
+        have -= start;
+        if (have == CAP) {
+            fprintf(stderr, "cf: input line longer than %d bytes\n", CAP);
+            return 1;
+        }
     }
-    return ferror(stdin) ? 1 : 0;
+    if (have != 0) {
+        fprintf(stderr, "cf: input ended inside a line\n");
+        return 1;
+    }
+    return 0;
 }
 
 int main(int argc, char **argv) {

@@ -13,6 +13,7 @@
  *   nan      answer sample K with a NaN quaternion
  *   nonunit  answer sample K with (1.5, 0, 0, 0)
  *   garbage  answer sample K with "hello world"
+ *   badnum   answer sample K with "1,0,0,1e" (four fields, one not a number)
  *   hang     stop at sample K and sleep forever
  *   noexit   answer everything, then ignore the end of input and sleep forever
  *   stderr   answer everything, and write one stderr line per sample
@@ -137,6 +138,8 @@ int main(int argc, char **argv) {
                 write_all("1,0,", 4);
             }
             return 0;
+        } else if (strcmp(mode, "badnum") == 0) {
+            write_all("1,0,0,1e\n", 9);
         } else if (strcmp(mode, "hang") == 0) {
             sleep_forever();
         } else if (strcmp(mode, "huge") == 0) {
