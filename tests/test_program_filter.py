@@ -512,6 +512,9 @@ def test_close_is_idempotent_and_a_closed_run_refuses_more(programs):
     p = _mis(programs, "ok")
     p.close()  # never started: nothing to do
     p = _mis(programs, "ok")
+    assert p.run(GYRO[:0], ACCEL[:0], 0.05, last=True).shape == (0, 4)  # no samples: nothing started
+    assert p.pid is None
+    p = _mis(programs, "ok")
     p.run(GYRO, ACCEL, 0.05)
     p.close()
     p.close()

@@ -96,7 +96,23 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike
 
-from testbench.core.errors import TestbenchError
+from testbench.evaluation.program_wire import (
+    IN_FIELDS,
+    MAX_LINE_BYTES,
+    NORM_TOLERANCE,
+    OUT_FIELDS,
+    PROTOCOLS,
+    RECORD_OUT,
+    ProgramError,
+    ProgramStderrWarning,
+    encode,
+    input_records,
+    invalid_answer,
+    kill_group,
+    parse_text,
+    printable,
+    signal_name,
+)
 
 __all__ = [
     "PROTOCOLS",
@@ -107,67 +123,10 @@ __all__ = [
     "ProgramFilter",
 ]
 
-#: The two wire formats.
-PROTOCOLS = ("text", "binary")
-#: Default bound on ``|1 - |q||`` of an answer.
-NORM_TOLERANCE = 1e-6
-#: Longest accepted text output line (bytes, without its newline).
-MAX_LINE_BYTES = 4096
-#: Fields per input and per output sample.
-IN_FIELDS, OUT_FIELDS = 7, 4
-_RECORD_OUT = 8 * OUT_FIELDS
 _READ_BLOCK = 1 << 20
 _WRITE_BLOCK = 1 << 20
 _PIPE_SIZE = 1 << 20  # asked for with F_SETPIPE_SZ (Linux' unprivileged maximum by default)
 _POLL_S = 0.05  # exit polling period when pidfd_open is not available
-_STDERR_QUOTE = 200  # characters of stderr quoted in a message
-
-
-class ProgramError(TestbenchError):
-    """An external program broke the protocol; ``str()`` is the one-line message (exit code 2)."""
-
-    def __init__(self, message: str) -> None:
-        super().__init__(message)
-        self.message = message
-
-    def __reduce__(self) -> tuple[type, tuple[str]]:  # picklable across worker processes
-        return (type(self), (self.message,))
-
-
-class ProgramStderrWarning(UserWarning):
-    """A program that succeeded wrote on stderr (the message is one line quoting its first line)."""
-
-
-def _kill_group(proc: subprocess.Popen[bytes], pidfd: list[int]) -> None:
-    """SIGKILL ``proc``'s process group (while ``proc`` is unreaped, its pid cannot be reused), reap it,
-    close its pipes and the pidfd. Safe to call twice; also the garbage-collection finaliser."""
-    if proc.returncode is None:
-        try:
-            os.killpg(proc.pid, signal.SIGKILL)
-        except (ProcessLookupError, PermissionError):
-            pass
-        proc.wait()
-    for pipe in (proc.stdin, proc.stdout, proc.stderr):
-        if pipe is not None:
-            try:
-                pipe.close()
-            except OSError:
-                pass
-    while pidfd:
-        os.close(pidfd.pop())
-
-
-def _printable(line: str) -> str:
-    """``line`` stripped, control characters replaced, at most :data:`_STDERR_QUOTE` characters."""
-    s = "".join(c if c.isprintable() else "?" for c in line.strip())
-    return s if len(s) <= _STDERR_QUOTE else s[: _STDERR_QUOTE - 3] + "..."
-
-
-def _signal_name(number: int) -> str:
-    try:
-        return signal.Signals(number).name
-    except ValueError:
-        return "unknown"
 
 
 class ProgramFilter:
@@ -285,6 +244,7 @@ class ProgramFilter:
 
     @property
     def samples_sent(self) -> int:
+        """Samples given to the program so far (all chunks)."""
         return self._sent
 
     # ------------------------------------------------------------------ context manager
@@ -328,7 +288,7 @@ class ProgramFilter:
         except OSError as exc:
             self._fail_early(f"{self._prefix} could not be started: {exc.strerror or exc}")
         self._proc = proc
-        self._finalizer = weakref.finalize(self, _kill_group, proc, self._pidfd)
+        self._finalizer = weakref.finalize(self, kill_group, proc, self._pidfd)
         try:
             self._pidfd.append(os.pidfd_open(proc.pid))
         except (AttributeError, OSError):
@@ -354,44 +314,6 @@ class ProgramFilter:
         self._closed = True
         raise ProgramError(message)
 
-    # ------------------------------------------------------------------ inputs
-    def _inputs(self, gyro: ArrayLike, accel: ArrayLike, dt: float | ArrayLike) -> np.ndarray:
-        """The (N, 7) float64 records ``t, gyro, accel`` (``t`` continuing the previous chunk)."""
-        g = np.asarray(gyro, dtype=np.float64)
-        a = np.asarray(accel, dtype=np.float64)
-        if g.ndim != 2 or g.shape[1] != 3 or a.shape != g.shape:
-            raise ValueError(f"gyro and accel must both be (N, 3), got {g.shape} and {a.shape}")
-        n = g.shape[0]
-        d = np.asarray(dt, dtype=np.float64)
-        if d.ndim == 0:
-            d = np.full(n, float(d))
-        elif d.shape != (n,):
-            raise ValueError(f"dt must be a scalar or an ({n},) array, got shape {d.shape}")
-        bad = np.flatnonzero(~np.isfinite(d))
-        if bad.size:
-            raise ValueError(f"dt[{bad[0]}] = {float(d[bad[0]])!r} is not finite")
-        rec = np.empty((n, IN_FIELDS), dtype="<f8")
-        if n:
-            steps = d.copy()
-            start = self._t
-            if self._sent == 0:
-                steps[0] = 0.0  # t_0 = 0: the step ending at the first sample is not used
-                start = 0.0
-            # t_k = t_{k-1} + dt_k, sequentially (np.add.accumulate is a left-to-right loop), so
-            # chunked calls send the bits one batch call sends
-            rec[:, 0] = np.add.accumulate(np.concatenate(([start], steps)))[1:]
-            rec[:, 1:4] = g
-            rec[:, 4:7] = a
-        return rec
-
-    def _encode(self, rec: np.ndarray) -> bytes | memoryview:
-        if self.protocol == "binary":
-            return memoryview(np.ascontiguousarray(rec)).cast("B")
-        lines = [
-            f"{t!r},{gx!r},{gy!r},{gz!r},{ax!r},{ay!r},{az!r}\n" for t, gx, gy, gz, ax, ay, az in rec.tolist()
-        ]
-        return "".join(lines).encode("ascii")
-
     # ------------------------------------------------------------------ the run
     def run(
         self, gyro: ArrayLike, accel: ArrayLike, dt: float | ArrayLike, *, last: bool = False
@@ -415,14 +337,16 @@ class ProgramFilter:
             The program broke the protocol (the process is killed; later calls raise it again).
         """
         self._check_usable()
-        rec = self._inputs(gyro, accel, dt)
+        rec = input_records(gyro, accel, dt, self._t if self._sent else None)
         n = rec.shape[0]
-        if n == 0 and not last:
+        if n == 0 and (not last or self._proc is None):
+            if last:
+                self._closed = True  # a run of no samples: nothing to start
             return np.empty((0, OUT_FIELDS))
         try:
             if self._proc is None:
                 self._start()
-            out = self._exchange(self._encode(rec), rec, last)
+            out = self._exchange(encode(rec, self.protocol), rec, last)
         except ProgramError:
             raise
         except BaseException:  # KeyboardInterrupt, MemoryError, a bug: the child must not survive
@@ -460,7 +384,7 @@ class ProgramFilter:
     def kill(self) -> None:
         """Kill the program (and its process group) now, without checks; idempotent."""
         if self._proc is not None:
-            _kill_group(self._proc, self._pidfd)
+            kill_group(self._proc, self._pidfd)
         if self._sel is not None:
             self._sel.close()
             self._sel = None
@@ -502,7 +426,7 @@ class ProgramFilter:
         lines = [ln for ln in self.stderr_text.splitlines() if ln.strip()]
         if not lines:
             return "", 0
-        return _printable(lines[0]), len(lines) - 1
+        return printable(lines[0]), len(lines) - 1
 
     def _abort(self, message: str) -> None:
         if self._failed is None:
@@ -535,14 +459,14 @@ class ProgramFilter:
         self._reap()
         rc = self._proc.returncode
         if rc is not None and rc < 0:
-            return f"was killed by signal {-rc} ({_signal_name(-rc)}) {self._progress()}"
+            return f"was killed by signal {-rc} ({signal_name(-rc)}) {self._progress()}"
         if rc:
             return f"exited with status {rc} {self._progress()}"
         unit = "lines" if self.protocol == "text" else "records"
         cut = ""
         if self._end is None:
             tail = (
-                len(self._buf) % _RECORD_OUT
+                len(self._buf) % RECORD_OUT
                 if self.protocol == "binary"
                 else len(self._buf) - (self._buf.rfind(b"\n") + 1)
             )
@@ -635,7 +559,7 @@ class ProgramFilter:
         if self._end is not None:
             return n
         if self.protocol == "binary":
-            return len(self._buf) // _RECORD_OUT
+            return len(self._buf) // RECORD_OUT
         return self._lines
 
     def _answers(self, rec: np.ndarray, base: int, last: bool) -> np.ndarray:
@@ -659,42 +583,17 @@ class ProgramFilter:
         return q
 
     def _parse(self, data: bytes, base: int) -> np.ndarray:
-        """The (n, 4) numbers of ``data`` (n complete lines), as Python's ``float`` reads them."""
-        lines = data.split(b"\n")[:-1]
-        if all(line.count(b",") == OUT_FIELDS - 1 for line in lines):
-            try:  # all at once; a bad number sends us to the line-by-line search for it
-                flat = data.replace(b"\n", b",").split(b",")[:-1]
-                return np.array(list(map(float, flat)), dtype=np.float64).reshape(-1, OUT_FIELDS)
-            except ValueError:
-                pass
-        for i, line in enumerate(lines):
-            parts = line.split(b",")
-            try:
-                if len(parts) != OUT_FIELDS:
-                    raise ValueError
-                [float(p) for p in parts]
-            except ValueError:
-                text = _printable(line.decode("utf-8", errors="replace"))
-                self._fail(f"output line {base + i + 1} is not 'qw,qx,qy,qz': {text!r}")
-        raise AssertionError("unreachable: some line failed to parse")  # pragma: no cover
+        parsed = parse_text(data)
+        if isinstance(parsed, int):
+            line = data.split(b"\n")[parsed].decode("utf-8", errors="replace")
+            self._fail(f"output line {base + parsed + 1} is not 'qw,qx,qy,qz': {printable(line)!r}")
+        return parsed
 
     def _validate(self, q: np.ndarray, rec: np.ndarray, base: int) -> None:
-        unit = "line" if self.protocol == "text" else "record"
-        finite = np.isfinite(q).all(axis=1)
-        if not finite.all():
-            i = int(np.flatnonzero(~finite)[0])
-            self._fail(
-                f"output {unit} {base + i + 1} (t = {rec[i, 0]:g} s) is not a finite quaternion: "
-                + ",".join(f"{v:g}" for v in q[i])
-            )
-        norm = np.sqrt(np.sum(q * q, axis=1))
-        bad = np.abs(1.0 - norm) > self.norm_tolerance
-        if bad.any():
-            i = int(np.flatnonzero(bad)[0])
-            self._fail(
-                f"output {unit} {base + i + 1} (t = {rec[i, 0]:g} s) is not a unit quaternion: "
-                f"|q| = {float(norm[i])!r} (tolerance |1 - |q|| <= {self.norm_tolerance:g})"
-            )
+        bad = invalid_answer(q, rec[:, 0], self.norm_tolerance)
+        if bad is not None:
+            unit = "line" if self.protocol == "text" else "record"
+            self._fail(f"output {unit} {base + bad[0] + 1} {bad[1]}")
 
     def _close_stdin(self) -> None:
         proc = self._proc
@@ -751,8 +650,8 @@ class ProgramFilter:
         start = len(self._buf)
         self._buf += data
         if self.protocol == "binary":
-            if len(self._buf) >= n * _RECORD_OUT:
-                self._end = n * _RECORD_OUT
+            if len(self._buf) >= n * RECORD_OUT:
+                self._end = n * RECORD_OUT
                 if len(self._buf) > self._end:
                     self._too_many()
             return True
