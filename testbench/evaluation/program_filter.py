@@ -574,11 +574,11 @@ class ProgramFilter:
             if self.protocol == "binary" and len(self._buf) > (self._end or 0):
                 self._too_many()
         assert self._end is not None
-        data = bytes(self._buf[: self._end])
         if self.protocol == "text":
-            q = self._parse(data, base)
-        else:
-            q = np.frombuffer(data, "<f8").reshape(-1, OUT_FIELDS).astype(np.float64)
+            q = self._parse(bytes(self._buf[: self._end]), base)
+        else:  # one copy out of the read buffer, native float64
+            wire = np.frombuffer(self._buf, "<f8", count=self._end // 8)
+            q = wire.reshape(-1, OUT_FIELDS).astype(np.float64)
         self._validate(q, rec, base)
         return q
 

@@ -168,16 +168,14 @@ def parse_text(data: bytes) -> np.ndarray | int:
 def invalid_answer(q: np.ndarray, t: np.ndarray, tolerance: float) -> tuple[int, str] | None:
     """``(row, problem)`` of the first answer that is not finite or not unit
     (``|1 - |q|| > tolerance``), None if all are good; ``t`` gives each row's time in the text."""
-    finite = np.isfinite(q).all(axis=1)
-    if not finite.all():
-        i = int(np.flatnonzero(~finite)[0])
+    norm = np.sqrt(np.einsum("ij,ij->i", q, q))  # NaN or inf for a row that is not finite
+    bad = ~(np.abs(1.0 - norm) <= tolerance)
+    if not bad.any():
+        return None
+    i = int(np.flatnonzero(bad)[0])
+    if not np.isfinite(q[i]).all():
         return i, f"(t = {t[i]:g} s) is not a finite quaternion: " + ",".join(f"{v:g}" for v in q[i])
-    norm = np.sqrt(np.sum(q * q, axis=1))
-    bad = np.abs(1.0 - norm) > tolerance
-    if bad.any():
-        i = int(np.flatnonzero(bad)[0])
-        return i, (
-            f"(t = {t[i]:g} s) is not a unit quaternion: |q| = {float(norm[i])!r}"
-            f" (tolerance |1 - |q|| <= {tolerance:g})"
-        )
-    return None
+    return i, (
+        f"(t = {t[i]:g} s) is not a unit quaternion: |q| = {float(norm[i])!r}"
+        f" (tolerance |1 - |q|| <= {tolerance:g})"
+    )
