@@ -44,8 +44,9 @@ there, answer the complete records with one ``write(1, ...)``. A program that ke
 stdio buffer is reported as not answering (a hang). Writes on stderr are free (logging): collected
 up to ``max_stderr_bytes`` and never mixed into the bench's output.
 
-End: after the last sample the bench closes stdin; the program must then exit with status 0 within
-the remaining time limit, having written nothing more.
+End: after the last sample the bench closes stdin (:meth:`ProgramFilter.close`, or
+``run(..., last=True)``); the program must then exit with status 0 within the remaining time limit,
+having written nothing more.
 
 Failures
 --------
@@ -75,6 +76,9 @@ too, so a helper process the program left behind does not survive the bench eith
 killed with SIGKILL itself cannot clean up: the program then sees end of input and a broken pipe.)
 
 Running a program runs the user's code with the user's rights, like running their tests.
+
+The wire-level pieces (records and their ``t``, encoding, parsing, the quaternion checks, the error
+classes) are in :mod:`testbench.evaluation.program_wire`; this module runs the process.
 """
 
 from __future__ import annotations
