@@ -88,7 +88,6 @@ import math
 import os
 import select
 import selectors
-import shutil
 import signal
 import subprocess
 import time
@@ -116,6 +115,7 @@ from testbench.evaluation.program_wire import (
     parse_text,
     printable,
     signal_name,
+    startup_problem,
 )
 
 __all__ = [
@@ -204,7 +204,10 @@ class ProgramFilter:
         self._max_stderr = max_stderr_bytes
         self._max_output = max_output_bytes
         self._prefix = f"estimator {name!r}: program {self.command[0]}"
-        self._check_executable()
+        self._stopped = f"{self._prefix} was stopped by the bench"
+        problem = startup_problem(self.command[0], self.cwd)
+        if problem is not None:
+            raise ProgramError(f"{self._prefix}{problem}")
         self._proc: subprocess.Popen[bytes] | None = None
         self._pidfd: list[int] = []  # [fd] when pidfd_open works (a list, shared with the finaliser)
         self._sel: selectors.BaseSelector | None = None
@@ -262,19 +265,6 @@ class ProgramFilter:
             self.kill()
 
     # ------------------------------------------------------------------ start
-    def _check_executable(self) -> None:
-        if self.cwd is not None and not os.path.isdir(self.cwd):
-            raise ProgramError(f"{self._prefix}: working directory {self.cwd} does not exist")
-        exe = self.command[0]
-        if os.sep in exe:
-            path = exe if os.path.isabs(exe) else os.path.join(self.cwd or os.getcwd(), exe)
-            if not os.path.isfile(path):
-                raise ProgramError(f"{self._prefix} not found")
-            if not os.access(path, os.X_OK):
-                raise ProgramError(f"{self._prefix} is not executable")
-        elif shutil.which(exe) is None:
-            raise ProgramError(f"{self._prefix} not found (no such program on PATH)")
-
     def _start(self) -> None:
         env = dict(os.environ)
         env.update(self._env)
@@ -286,11 +276,11 @@ class ProgramFilter:
                 cwd=self.cwd, env=env, bufsize=0, close_fds=True, start_new_session=True,
             )  # fmt: skip
         except FileNotFoundError:
-            self._fail_early(f"{self._prefix} not found")
+            self._fail_early("not found")
         except PermissionError:
-            self._fail_early(f"{self._prefix} is not executable")
+            self._fail_early("is not executable")
         except OSError as exc:
-            self._fail_early(f"{self._prefix} could not be started: {exc.strerror or exc}")
+            self._fail_early(f"could not be started: {exc.strerror or exc}")
         self._proc = proc
         self._finalizer = weakref.finalize(self, kill_group, proc, self._pidfd)
         try:
@@ -313,10 +303,9 @@ class ProgramFilter:
         self._sel = sel
         self._stdin_open = self._stdout_open = True
 
-    def _fail_early(self, message: str) -> None:
-        self._failed = message
-        self._closed = True
-        raise ProgramError(message)
+    def _fail_early(self, problem: str) -> None:
+        self._abort(f"{self._prefix} {problem}")
+        raise ProgramError(f"{self._prefix} {problem}")
 
     # ------------------------------------------------------------------ the run
     def run(
@@ -354,7 +343,7 @@ class ProgramFilter:
         except ProgramError:
             raise
         except BaseException:  # KeyboardInterrupt, MemoryError, a bug: the child must not survive
-            self._abort(f"{self._prefix} was stopped by the bench")
+            self._abort(self._stopped)
             raise
         if last:
             self._finish()
@@ -381,7 +370,7 @@ class ProgramFilter:
         except ProgramError:
             raise
         except BaseException:
-            self._abort(f"{self._prefix} was stopped by the bench")
+            self._abort(self._stopped)
             raise
         self._finish()
 
@@ -443,9 +432,7 @@ class ProgramFilter:
         The group is killed and reaped first; what the program wrote on stderr before it died is still
         in the pipe and is read before the pipes are closed."""
         self._reap()
-        if self._sel is not None:
-            while self._read_stderr():
-                pass
+        self._drain_stderr()
         self.kill()
         first, more = self._stderr_summary()
         message = f"{self._prefix} {problem}"
@@ -627,11 +614,9 @@ class ProgramFilter:
 
     def _drain(self) -> None:
         """Read what the exited program left in its pipes (non-blocking)."""
-        base = self._answered
-        while self._stdout_open and self._read_stdout(base):
+        while self._stdout_open and self._read_stdout(self._answered):
             pass
-        while self._read_stderr():
-            pass
+        self._drain_stderr()
 
     def _read_stdout(self, base: int) -> bool:
         """One read of stdout into the exchange's buffer; False when nothing was there or at EOF."""
@@ -682,6 +667,10 @@ class ProgramFilter:
             f"wrote more than {self._sent} output {unit} for the {self._sent} samples it was sent"
             f" (too many {unit}: one per sample)"
         )
+
+    def _drain_stderr(self) -> None:
+        while self._sel is not None and self._read_stderr():
+            pass
 
     def _read_stderr(self) -> bool:
         assert self._proc is not None and self._proc.stderr is not None and self._sel is not None

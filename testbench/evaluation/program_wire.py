@@ -9,6 +9,7 @@ their encoding, the parsing of text answers and the validation of quaternions --
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import subprocess
 
@@ -29,6 +30,7 @@ __all__ = [
     "kill_group",
     "printable",
     "signal_name",
+    "startup_problem",
     "input_records",
     "encode",
     "parse_text",
@@ -93,6 +95,24 @@ def signal_name(number: int) -> str:
         return signal.Signals(number).name
     except ValueError:
         return "unknown"
+
+
+def startup_problem(exe: str, cwd: str | None) -> str | None:
+    """Why ``exe`` cannot be started from ``cwd`` (a message tail: ``" not found"``, ...), or None.
+
+    A name with a slash is a path relative to ``cwd`` (as ``subprocess`` resolves it), any other
+    name is looked up on ``PATH``."""
+    if cwd is not None and not os.path.isdir(cwd):
+        return f": working directory {cwd} does not exist"
+    if os.sep in exe:
+        path = exe if os.path.isabs(exe) else os.path.join(cwd or os.getcwd(), exe)
+        if not os.path.isfile(path):
+            return " not found"
+        if not os.access(path, os.X_OK):
+            return " is not executable"
+    elif shutil.which(exe) is None:
+        return " not found (no such program on PATH)"
+    return None
 
 
 def input_records(
