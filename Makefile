@@ -4,7 +4,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 OUT    ?= runs/paper
 
-.PHONY: reproduce experiments test test-slow test-all lint js clean
+.PHONY: reproduce experiments test test-slow test-all test-other-cpu lint js clean
 
 $(BIN)/testbench: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -38,6 +38,17 @@ test-slow: $(BIN)/testbench js
 	$(BIN)/python -m pytest -q -m slow; rc=$$?; [ $$rc -eq 0 ] || [ $$rc -eq 5 ]
 
 test-all: test test-slow
+
+## The numeric tests again on another code path for the compiled and vectorised kernels (tests/README.md):
+## numba compiled for a generic x86-64 (its cache is keyed by CPU, so it recompiles) and NumPy's
+## dispatched SIMD groups disabled (baseline X86_V2 loops only). OpenBLAS is left as the machine sets it.
+OTHER_CPU := NUMBA_CPU_NAME=generic NPY_DISABLE_CPU_FEATURES="X86_V3 X86_V4 AVX512_ICL AVX512_SPR"
+test-other-cpu: $(BIN)/testbench js
+	$(OTHER_CPU) $(BIN)/python -c "import numpy, numba; from numpy._core._multiarray_umath import \
+	__cpu_features__ as f; on = [k for k in ('X86_V3', 'X86_V4', 'AVX512_ICL', 'AVX512_SPR') if f.get(k)]; \
+	assert not on, on; assert numba.config.CPU_NAME == 'generic'; print('other CPU: numba', \
+	numba.config.CPU_NAME, '| numpy SIMD beyond X86_V2 off')"
+	$(OTHER_CPU) $(BIN)/python -m pytest -q -m "numeric and not slow"
 
 lint: $(BIN)/testbench
 	$(BIN)/ruff check .

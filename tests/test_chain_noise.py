@@ -10,16 +10,21 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from scipy import signal
+from tolerances import SAFETY, U, rel_tol_for
 
 from testbench.simulation.chain_noise import (
     ChainNoise,
+    decay_length,
     gap_map,
     psd_factor,
+    response_terms,
     sos_state_space,
     stationary_start,
 )
 from testbench.simulation.imu_model import ImuSimulator, SensorModel, chain_impulse_response
 from testbench.simulation.imu_presets import get_preset
+
+pytestmark = pytest.mark.numeric
 
 FS = 1000.0
 FILTERS = [(1, 2.0), (2, 5.0), (4, 3.0), (6, 3.0)]
@@ -68,20 +73,54 @@ def test_gap_map_is_sosfilt_on_the_same_noise(order: int, bw: float, gaps: tuple
 
 @pytest.mark.parametrize(("order", "bw"), FILTERS)
 def test_stationary_and_lagged_moments_are_the_impulse_sums(order: int, bw: float) -> None:
-    """Var e = sum h^2 and Cov(e_k, e_{k+50}) = sum h_j h_{j+50} exactly (the decimated chain's law)."""
+    """Var e = sum h^2 and Cov(e_k, e_{k+50}) = sum h_j h_{j+50} (the decimated chain's law), and the
+    stationary law is invariant under the 50-step transition -- to error-propagation bounds.
+
+    The tolerances (tests/README.md) are scaled to the filter's condition, because a low-bandwidth,
+    high-order Butterworth is ill-conditioned: ``Q = R^T R`` (the sum of the ``N`` impulse-response
+    outer products, :func:`response_terms`) has eigenvalues from 1e-2 down to rounding (order 6,
+    3 Hz: 1e-20), so its factor (Cholesky, or the clipped ``eigh`` where rounding makes ``Q``
+    indefinite -- which of the two runs depends on the CPU's LAPACK) reproduces ``Q`` only to
+    ``~n u ||Q||`` in *every* direction, and the 50-step map ``F = [A^50; C A^49]`` of the
+    non-normal cascade amplifies that by ``||C A^49|| ||Q|| / |Cov|`` (1e8 at order 6) in the lag
+    covariance and by ``||F||^2`` (3e15) in the transported law. The bounds are therefore
+    ``rel_tol_for(cond, n)`` of each step: the sums' ``N`` roundings (condition ``sum |terms| /
+    |sum|``) plus the factor's ``n_s + 1`` (condition above); the invariance is checked on ``Q``
+    itself (its factor separately), with the running-error bound ``N u (|F| |R^T||R| |F^T| + |M||M^T|)``.
+    Measured here: 1e-16 to 7e-9 relative for the lag covariance against bounds of 3e-15 to 7e-7,
+    the invariance 5e-15 against 1e-10 absolute; a wrong gap (49 for 50) moves the lag covariance by
+    ~0.5 %, a wrong transition matrix by O(1)."""
     sos = _sos(order, bw)
     ss = sos_state_space(sos)
     ns = ss[0].shape[0]
     sensor = SensorModel(noise_density=1.0, internal_rate_hz=FS, bandwidth_hz=bw, filter_order=order)
     h = chain_impulse_response(sensor)
-    q0 = stationary_start(sos) @ stationary_start(sos).T  # joint covariance of [s_g; e_g]
-    assert q0[ns, ns] == pytest.approx(np.dot(h, h), rel=1e-10)
+    n = decay_length(sos)
+    r = response_terms(ss, n)
+    q = r.T @ r  # the stationary joint covariance of [s_g; e_g] as stationary_start sums it
+    q_abs = np.abs(r).T @ np.abs(r)
+    factor = stationary_start(sos)
+    q0 = factor @ factor.T  # what the sampler draws from
+    norm_q = np.linalg.norm(q, 2)
+    # the factor's backward error: L L^T = Q + dQ, ||dQ|| <= (n_s + 1) u ||Q|| (Cholesky or eigh)
+    np.testing.assert_allclose(q0, q, rtol=0, atol=rel_tol_for(1.0, ns + 1) * norm_q)
+    var = np.dot(h, h)
+    var_tol = rel_tol_for(1.0, n) + rel_tol_for(norm_q / var, ns + 1)  # sums of squares: cond 1
+    assert q0[ns, ns] == pytest.approx(var, rel=var_tol)
     f, m = gap_map(ss, 50)
     lag1 = f[ns] @ q0[:ns, ns]  # Cov(e_{g+50}, e_g): the innovation is independent of the past
-    assert lag1 == pytest.approx(np.dot(h[:-50], h[50:]), rel=1e-9)
-    # and the stationary law is invariant under the 50-step transition
-    q1 = f @ q0[:ns, :ns] @ f.T + m @ m.T
-    np.testing.assert_allclose(q1, q0, rtol=1e-9, atol=1e-12 * np.abs(q0).max())
+    lag_ref = np.dot(h[:-50], h[50:])
+    cond_sum = np.abs(h[:-50] * h[50:]).sum() / abs(lag_ref)
+    cond_abs = (np.abs(f[ns]) @ q_abs[:ns, ns]) / abs(lag_ref)  # the sums' errors through f[ns]
+    cond_factor = np.linalg.norm(f[ns]) * norm_q / abs(lag_ref)  # the factor's error through f[ns]
+    lag_tol = rel_tol_for(cond_sum + cond_abs, n) + rel_tol_for(cond_factor, ns + 1)
+    assert lag1 == pytest.approx(lag_ref, rel=lag_tol)
+    assert lag_tol < 1e-6  # still sharp: a wrong gap is ~5e-3 off
+    # the stationary law is invariant under the 50-step transition
+    q1 = f @ q[:ns, :ns] @ f.T + m @ m.T
+    bound = n * SAFETY * U * (np.abs(f) @ q_abs[:ns, :ns] @ np.abs(f).T + np.abs(m) @ np.abs(m).T)
+    assert np.all(np.abs(q1 - q) <= bound), np.abs(q1 - q).max()
+    assert bound.max() < 1e-7 * np.abs(q).max()
 
 
 def sample_reference(sos: np.ndarray | None, index: np.ndarray, z: np.ndarray) -> np.ndarray:

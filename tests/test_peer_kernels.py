@@ -2,14 +2,19 @@
 ahrs 0.4.0's own objects (``implementation="ahrs"``, one Python call per sample) and against ahrs'
 batch mode (``Mahony(gyr=, acc=, q0=).Q``, an independent loop).
 
-Equality level (what the assertions below hold): **bit for bit** -- every quaternion and every
-bias sample (``np.array_equal``) of Mahony, Madgwick and the EKF, on recorded paper-IMU data,
-random rotations and rates, zero-gyro and zero-accelerometer samples, chunked feeding and
-non-default parameters; the EKF's covariance too. This pins NumPy's OpenBLAS summation orders
-(``ddot``, ``dgemv``, ``dgemm``, ``dgesv``) and libm's ``pow`` (see peer_kernels' docstring): on a
-BLAS build that sums differently the bit-for-bit assertions would fail while the kernels stay
-within rounding (``EKF_FLOOR``). Fusion: the compiled kernel (testbench/evaluation/fusion_kernel.py)
-equals the per-sample imufusion adapter bit for bit (the kernel itself: tests/test_fusion_kernel.py).
+Equality level (tests/README.md's policy: another library's numbers): **within rounding**, not bit
+for bit. The kernels transcribe ahrs' operation order, but ahrs' ``np.linalg.norm``, ``@`` and
+``np.linalg.inv`` are OpenBLAS/LAPACK kernels chosen per CPU (on an AMD EPYC they differ from the
+Haswell kernels in the last bit), so the bits are one machine's. The tolerance of every quaternion,
+Mahony bias and EKF covariance is :data:`tolerances.SAFETY` times ahrs' own spread when its gyro
+and accelerometer inputs move by 2 ulps (:func:`tolerances.perturbation_spread`): the filters'
+sensitivity to rounding, measured on the reference. It is ~1e-16 for Mahony and the EKF on the
+recordings and up to ~3e-11 for Madgwick, whose normalised gradient step divides by a vanishing
+gradient at convergence; the measured kernel-vs-ahrs differences are 0.1 to 1 times the spread.
+``test_the_tolerance_catches_a_gain_off_by_1e_6`` shows a plausible kernel bug fails it by orders
+of magnitude. Chunked feeding against one call stays bit for bit (the project's own invariant).
+Fusion: the compiled kernel (testbench/evaluation/fusion_kernel.py) against the per-sample
+imufusion adapter, to float32 rounding (the kernel itself: tests/test_fusion_kernel.py).
 """
 
 from __future__ import annotations
@@ -23,15 +28,20 @@ from filters import conventions as cv
 ahrs = pytest.importorskip("ahrs")
 pytest.importorskip("imufusion")
 
+from tolerances import SAFETY, U, perturbation_spread, rel_tol_for  # noqa: E402
+
 from testbench.application.config import config_from_table, read_toml  # noqa: E402
 from testbench.core.paths import experiments_dir  # noqa: E402
 from testbench.evaluation import peer_kernels  # noqa: E402
 from testbench.evaluation.peers import AHRS_PEERS, PEERS, FrameMap, PeerFilter, run_ahrs  # noqa: E402
 from testbench.simulation.simulator import measure, simulate_truth  # noqa: E402
 
+pytestmark = pytest.mark.numeric
+
 DT = 0.05
-EKF_FLOOR = 1e-12  # rounding-level agreement, asserted as well (it holds whatever the BLAS)
 G = cv.STANDARD_GRAVITY
+#: Input perturbation of the spread, in float64 ulps: 2 (Fusion: 2 float32 ulps, its working type).
+SPREAD_ULPS = {"fusion": 2.0 * 2**29}
 
 
 def _recorded(name: str, duration_s: float = 40.0) -> tuple[np.ndarray, np.ndarray]:
@@ -72,12 +82,28 @@ def data(name: str) -> tuple[np.ndarray, np.ndarray]:
     return _CACHE[name]
 
 
-def assert_same(peer: str, got: tuple[np.ndarray, np.ndarray], ref: tuple[np.ndarray, np.ndarray]) -> None:
+def tolerance(peer: str, gyro: np.ndarray, accel: np.ndarray, **kwargs: object) -> tuple[float, float]:
+    """``(tol_q, tol_b)``: SAFETY times ahrs' own spread (``implementation="ahrs"``) under 2-ulp input
+    perturbations, floored at 4 ulps of a unit quaternion (see the module docstring)."""
+
+    def ref(g: np.ndarray, a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return run_ahrs(peer, g, a, DT, implementation="ahrs", **kwargs)  # type: ignore[arg-type]
+
+    spread = perturbation_spread(ref, [gyro, accel], ulps=SPREAD_ULPS.get(peer, 2.0))
+    return SAFETY * spread[0] + 8 * U, SAFETY * spread[1] + 8 * U
+
+
+def assert_same(
+    peer: str,
+    got: tuple[np.ndarray, np.ndarray],
+    ref: tuple[np.ndarray, np.ndarray],
+    tol: tuple[float, float],
+) -> None:
+    """Quaternions and biases within ``tol`` (:func:`tolerance`), the shapes equal."""
     (q, b), (q_ref, b_ref) = got, ref
     assert q.shape == q_ref.shape and b.shape == b_ref.shape
-    assert np.abs(q - q_ref).max() <= EKF_FLOOR
-    assert np.array_equal(q, q_ref), (peer, np.abs(q - q_ref).max())  # bit for bit
-    assert np.array_equal(b, b_ref), (peer, np.abs(b - b_ref).max())
+    assert np.abs(q - q_ref).max() <= tol[0], (peer, np.abs(q - q_ref).max(), tol[0])
+    assert np.abs(b - b_ref).max() <= tol[1], (peer, np.abs(b - b_ref).max(), tol[1])
     if peer != "mahony":
         assert not b.any()
 
@@ -90,38 +116,63 @@ def test_compiled_equals_ahrs_objects(peer: str, name: str) -> None:
     compiled = PeerFilter(peer, q0=q0)
     got = compiled.run_arrays(gyro, accel, DT)
     assert compiled.implementation == "compiled"
-    assert_same(peer, got, run_ahrs(peer, gyro, accel, DT, q0=q0, implementation="ahrs"))
+    ref = run_ahrs(peer, gyro, accel, DT, q0=q0, implementation="ahrs")
+    assert_same(peer, got, ref, tolerance(peer, gyro, accel, q0=q0))
+
+
+def _ahrs_batch(
+    peer: str, gyro: np.ndarray, accel: np.ndarray, q0: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """ahrs' own batch loop: ``(Q, b)`` (Mahony), ``(Q, P)`` (EKF) or ``(Q, [])`` (Madgwick)."""
+    if peer == "mahony":
+        ref = ahrs.filters.Mahony(gyr=gyro, acc=accel, frequency=1 / DT, q0=q0)
+        return ref.Q, ref.b
+    if peer == "madgwick":
+        return ahrs.filters.Madgwick(gyr=gyro, acc=accel, frequency=1 / DT, q0=q0).Q, np.zeros(0)
+    ref = ahrs.filters.EKF(gyr=gyro, acc=accel, frequency=1 / DT, q0=q0)
+    return ref.Q, ref.P
 
 
 @pytest.mark.parametrize("peer", AHRS_PEERS)
 def test_kernels_equal_ahrs_batch_mode(peer: str) -> None:
     """The kernels called directly against ahrs' own batch loop (``Q = Filter(gyr, acc, q0=).Q``),
-    including the final Mahony bias ``b`` (no adapter on either side)."""
+    including the final Mahony bias ``b`` and the EKF's ``P`` (no adapter on either side); the
+    tolerance is SAFETY times the batch loop's own 2-ulp spread (module docstring)."""
     gyro, accel = data("random")
     q0 = Rotation.random(random_state=2).as_quat()[[3, 0, 1, 2]]
     n = gyro.shape[0]
     q = np.empty((n, 4))
     q[0] = q0 / np.linalg.norm(q0)
     two = peer_kernels.POW_TWO
+    ref_q, ref_state = _ahrs_batch(peer, gyro, accel, q0)
+    spread = perturbation_spread(lambda g, a: _ahrs_batch(peer, g, a, q0), [gyro, accel])
+    tol_q, tol_state = SAFETY * spread[0] + 8 * U, SAFETY * spread[1] + 8 * U
+    state = np.zeros(0)
     if peer == "mahony":
-        ref = ahrs.filters.Mahony(gyr=gyro, acc=accel, frequency=1 / DT, q0=q0)
-        b = np.zeros(3)
-        peer_kernels.mahony_imu(q[0], gyro, accel, b, 1.0, 0.3, DT, two, q, np.empty((n, 3)), 1)
-        assert np.array_equal(b, ref.b)
+        state = np.zeros(3)
+        peer_kernels.mahony_imu(q[0], gyro, accel, state, 1.0, 0.3, DT, two, q, np.empty((n, 3)), 1)
     elif peer == "madgwick":
-        ref = ahrs.filters.Madgwick(gyr=gyro, acc=accel, frequency=1 / DT, q0=q0)
         peer_kernels.madgwick_imu(q[0], gyro, accel, 0.033, DT, two, q, 1)
     else:
-        ref = ahrs.filters.EKF(gyr=gyro, acc=accel, frequency=1 / DT, q0=q0)
-        p = np.identity(4)
-        peer_kernels.ekf_imu(q[0], gyro, accel, p, 0.3**2, 0.5**2, np.array([0.0, 0.0, 1.0]), DT, two, q, 1)
-        assert np.array_equal(p, ref.P)
-    assert np.array_equal(q, ref.Q)
+        state = np.identity(4)
+        peer_kernels.ekf_imu(
+            q[0], gyro, accel, state, 0.3**2, 0.5**2, np.array([0.0, 0.0, 1.0]), DT, two, q, 1
+        )  # fmt: skip
+    assert np.abs(q - ref_q).max() <= tol_q, (np.abs(q - ref_q).max(), tol_q)
+    assert state.shape == ref_state.shape
+    assert np.abs(state - ref_state).max(initial=0.0) <= tol_state, (
+        np.abs(state - ref_state).max(),
+        tol_state,
+    )
 
 
 def test_inv3_is_numpys_inv() -> None:
-    """The EKF's 3x3 inverse against ``np.linalg.inv``, bit for bit, on random matrices that take
-    every pivoting path of the LU (not only the near-diagonal S of the EKF)."""
+    """The EKF's 3x3 inverse against ``np.linalg.inv`` (LAPACK ``dgesv`` through OpenBLAS, whose bits
+    depend on the CPU's kernel) on random matrices that take every pivoting path of the LU (not
+    only the near-diagonal S of the EKF). Tolerance: the LU inverse's forward-error bound
+    ``rel_tol_for(kappa(S), 3)`` of ``max |S^-1|`` (3 roundings on the longest path of a 3x3
+    elimination, ``kappa`` the 2-norm condition number); a wrong pivot or a transposed result is
+    O(1) off."""
     rng = np.random.default_rng(7)
     lu, piv, out = np.empty((3, 3)), np.zeros(3, dtype=np.int64), np.empty((3, 3))
     pivots = set()
@@ -129,7 +180,9 @@ def test_inv3_is_numpys_inv() -> None:
         s = rng.standard_normal((3, 3)) * rng.uniform(0.01, 100.0)
         peer_kernels.inv3(s, lu, piv, out)
         pivots.add(tuple(piv))
-        assert np.array_equal(out, np.linalg.inv(s))
+        ref = np.linalg.inv(s)
+        tol = rel_tol_for(np.linalg.cond(s), 3) * np.abs(ref).max()
+        assert np.abs(out - ref).max() <= tol, (s, np.abs(out - ref).max(), tol)
     assert len(pivots) == 6  # all row orders
     with pytest.raises(ValueError, match="Singular"):
         peer_kernels.inv3(np.ones((3, 3)), lu, piv, out)
@@ -149,19 +202,26 @@ def test_zero_gyro_trap_and_zero_accel_are_ahrs() -> None:
         assert np.array_equal(qe[k], qe[k - 1])
 
 
-def test_comparison_detects_a_one_ulp_change() -> None:
-    """The bit-for-bit comparison is not vacuous: a gain off by 1e-15 (relative) already fails it."""
+#: A plausible kernel bug: one gain off by 1e-6 relative (a mistyped constant, a float32 literal).
+BUGS = {
+    "mahony": ({"k_P": 1.0}, {"k_P": 1.0 * (1 + 1e-6)}),
+    "madgwick": ({"gain": 0.033}, {"gain": 0.033 * (1 + 1e-6)}),
+    "ekf": ({"noises": [0.3**2, 0.5**2, 0.8**2]}, {"noises": [0.3**2, 0.5**2 * (1 + 1e-6), 0.8**2]}),
+}
+
+
+@pytest.mark.parametrize("peer", BUGS)
+def test_the_tolerance_catches_a_gain_off_by_1e_6(peer: str) -> None:
+    """The tolerance is not vacuous: a gain off by 1e-6 (relative) is > 100 times outside it, on the
+    recording where the filters are least sensitive to rounding (Madgwick's spread is its largest)."""
     gyro, accel = data("swing")
-    ref = run_ahrs("mahony", gyro, accel, DT, implementation="ahrs")
-    off = run_ahrs("mahony", gyro, accel, DT, params={"k_P": 1.0 + 1e-15})
-    assert not np.array_equal(off[0], ref[0]) and not np.array_equal(off[1], ref[1])
-    ref_m = run_ahrs("madgwick", gyro, accel, DT, implementation="ahrs")
-    assert not np.array_equal(
-        run_ahrs("madgwick", gyro, accel, DT, params={"gain": 0.033 + 1e-17})[0], ref_m[0]
-    )
-    ref_e = run_ahrs("ekf", gyro, accel, DT, implementation="ahrs")
-    off_e = run_ahrs("ekf", gyro, accel, DT, params={"noises": [0.3**2, 0.5**2 + 1e-16, 0.8**2]})  # 2 ulp
-    assert not np.array_equal(off_e[0], ref_e[0])
+    right, wrong = BUGS[peer]
+    ref = run_ahrs(peer, gyro, accel, DT, params=right, implementation="ahrs")
+    tol_q, _ = tolerance(peer, gyro, accel, params=right)
+    ok = run_ahrs(peer, gyro, accel, DT, params=right)
+    off = run_ahrs(peer, gyro, accel, DT, params=wrong)
+    assert np.abs(ok[0] - ref[0]).max() <= tol_q
+    assert np.abs(off[0] - ref[0]).max() > 100 * tol_q, (np.abs(off[0] - ref[0]).max(), tol_q)
 
 
 @pytest.mark.parametrize("peer", PEERS)
@@ -179,7 +239,8 @@ def test_chunks_equal_one_call(peer: str) -> None:
     got = [chunked.run_arrays(gyro[i:j], accel[i:j], DT) for i, j in zip(cuts[:-1], cuts[1:], strict=True)]
     got_q = np.concatenate([p[0] for p in got])
     got_b = np.concatenate([p[1] for p in got])
-    assert_same(peer, (got_q, got_b), run_ahrs(peer, gyro, accel, DT, implementation="ahrs"))
+    ref = run_ahrs(peer, gyro, accel, DT, implementation="ahrs")
+    assert_same(peer, (got_q, got_b), ref, tolerance(peer, gyro, accel))
 
 
 PARAMS = [
@@ -200,7 +261,8 @@ PARAMS = [
 def test_non_default_params(peer: str, params: dict) -> None:
     gyro, accel = data("swing")
     got = run_ahrs(peer, gyro, accel, DT, params=params)
-    assert_same(peer, got, run_ahrs(peer, gyro, accel, DT, params=params, implementation="ahrs"))
+    ref = run_ahrs(peer, gyro, accel, DT, params=params, implementation="ahrs")
+    assert_same(peer, got, ref, tolerance(peer, gyro, accel, params=params))
     default = run_ahrs(peer, gyro, accel, DT)
     assert not np.array_equal(got[0], default[0])  # the parameter reached the kernel
 
@@ -210,7 +272,8 @@ def test_ekf_enu_frame_and_negated_accel() -> None:
     gyro, accel = data("swing")
     frames = FrameMap(ekf_frame="ENU")
     got = run_ahrs("ekf", gyro, -accel, DT, frames=frames)
-    assert_same("ekf", got, run_ahrs("ekf", gyro, -accel, DT, frames=frames, implementation="ahrs"))
+    ref = run_ahrs("ekf", gyro, -accel, DT, frames=frames, implementation="ahrs")
+    assert_same("ekf", got, ref, tolerance("ekf", gyro, -accel, frames=frames))
 
 
 def test_unmodelled_state_falls_back_to_ahrs_and_bad_implementation() -> None:
