@@ -7,8 +7,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
+from tolerances import rel_tol_for
 
 from filters import conventions as cv
+
+pytestmark = pytest.mark.numeric
 
 G = cv.STANDARD_GRAVITY
 
@@ -86,19 +89,27 @@ def test_quat_to_dcm_standard_form_and_scipy_boundary() -> None:
     np.testing.assert_allclose(cv.from_rotation(cv.to_rotation(q)), cv.canonical(q), atol=1e-15)
 
 
-def test_quat_to_dcm_is_scipys_matrix_bit_for_bit() -> None:
-    """The written-out form is scipy's ``Rotation.from_quat(...).as_matrix()``, bit for bit, for
-    non-unit, single and stacked inputs; scipy's errors for a zero/NaN norm and a wrong shape."""
+def test_quat_to_dcm_is_scipys_matrix() -> None:
+    """The written-out form is scipy's ``Rotation.from_quat(...).as_matrix()`` arithmetic, for
+    non-unit, single and stacked inputs; scipy's errors for a zero/NaN norm and a wrong shape.
+
+    Against scipy (another library, tests/README.md): entries within ``rel_tol_for(1, 6)`` absolute
+    (a sum of products of unit-quaternion components, each ``<= 1``: 6 roundings after the
+    normalisation) -- today's scipy gives the same bits on x86-64, but its operation order is its
+    own. Euler angles from the quaternion are ``dcm_to_euler`` of our own matrix bit for bit (one
+    function on the same input: our invariant)."""
     rng = np.random.default_rng(11)
     q = rng.normal(size=(20000, 4)) * rng.uniform(0.3, 3.0, size=(20000, 1))
     ref = Rotation.from_quat(q[:, [1, 2, 3, 0]]).as_matrix()
-    np.testing.assert_array_equal(cv.quat_to_dcm(q), ref)
-    np.testing.assert_array_equal(cv.quat_to_dcm(q[7]), ref[7])
-    np.testing.assert_array_equal(cv.quat_to_dcm(q[:12].reshape(3, 4, 4)), ref[:12].reshape(3, 4, 3, 3))
-    ref_euler = cv.dcm_to_euler(cv.to_rotation(q).as_matrix())
-    np.testing.assert_array_equal(cv.quat_to_euler(q), ref_euler)
+    tol = rel_tol_for(1.0, 6)
+    np.testing.assert_allclose(cv.quat_to_dcm(q), ref, rtol=0, atol=tol)
+    np.testing.assert_allclose(cv.quat_to_dcm(q[7]), ref[7], rtol=0, atol=tol)
+    np.testing.assert_array_equal(
+        cv.quat_to_dcm(q[:12].reshape(3, 4, 4)), cv.quat_to_dcm(q[:12]).reshape(3, 4, 3, 3)
+    )
+    np.testing.assert_array_equal(cv.quat_to_euler(q), cv.dcm_to_euler(cv.quat_to_dcm(q)))
     at_lock = cv.euler_to_quat([[0.3, np.pi / 2, 0.2], [0.1, -np.pi / 2 + 1e-6, -1.0], [2.0, 1.5707, 3.0]])
-    ref_lock = cv.dcm_to_euler(cv.to_rotation(at_lock).as_matrix())  # the gimbal-lock form, row 0 and 1
+    ref_lock = cv.dcm_to_euler(cv.quat_to_dcm(at_lock))  # the gimbal-lock form, row 0 and 1
     np.testing.assert_array_equal(cv.quat_to_euler(at_lock), ref_lock)
     for bad in (np.zeros(4), np.array([np.nan, 0.0, 0.0, 1.0]), np.array([[1.0, 0, 0, 0], [0, 0, 0, 0]])):
         with pytest.raises(ValueError, match="zero norm"):
@@ -107,9 +118,9 @@ def test_quat_to_dcm_is_scipys_matrix_bit_for_bit() -> None:
         cv.quat_to_dcm(np.zeros(3))
 
 
-def test_rotation_dcm_to_quat_is_scipys_from_matrix_bit_for_bit() -> None:
-    """Every Shepperd branch (each diagonal entry and the trace largest), single and stacked: the
-    bits of ``from_rotation(Rotation.from_matrix(c, assume_valid=True))``."""
+def test_rotation_dcm_to_quat_is_scipys_from_matrix() -> None:
+    """Every Shepperd branch (each diagonal entry and the trace largest), single and stacked:
+    ``from_rotation(Rotation.from_matrix(c, assume_valid=True))`` to rounding."""
     rng = np.random.default_rng(12)
     q = rng.normal(size=(40000, 4))
     q[:4] = np.eye(4)[[1, 2, 3, 0]] * 0.9 + 0.01  # near-pure x, y, z and w turns
@@ -117,10 +128,13 @@ def test_rotation_dcm_to_quat_is_scipys_from_matrix_bit_for_bit() -> None:
     diag = np.stack([c[:, 0, 0], c[:, 1, 1], c[:, 2, 2], np.trace(c, axis1=1, axis2=2)], -1)
     assert set(np.argmax(diag, -1)) == {0, 1, 2, 3}
     ref = cv.from_rotation(Rotation.from_matrix(c, assume_valid=True))
-    np.testing.assert_array_equal(cv.rotation_dcm_to_quat(c), ref)
-    np.testing.assert_array_equal(cv.rotation_dcm_to_quat(c[5]), ref[5])
-    np.testing.assert_array_equal(
-        cv.rotation_dcm_to_quat(c[:6].reshape(2, 3, 3, 3)), ref[:6].reshape(2, 3, 4)
+    # against scipy: unit-quaternion components (<= 1) from one sqrt, a division and a normalisation
+    # of sums of <= 4 matrix entries: rel_tol_for(1, 8) absolute (its bits are scipy's own order)
+    tol = rel_tol_for(1.0, 8)
+    np.testing.assert_allclose(cv.rotation_dcm_to_quat(c), ref, rtol=0, atol=tol)
+    np.testing.assert_allclose(cv.rotation_dcm_to_quat(c[5]), ref[5], rtol=0, atol=tol)
+    np.testing.assert_array_equal(  # stacked == flat: our invariant
+        cv.rotation_dcm_to_quat(c[:6].reshape(2, 3, 3, 3)), cv.rotation_dcm_to_quat(c[:6]).reshape(2, 3, 4)
     )
     with pytest.raises(ValueError, match="3, 3"):
         cv.rotation_dcm_to_quat(np.eye(4))

@@ -1,8 +1,14 @@
 """The compiled Fusion AHRS (testbench/evaluation/fusion_kernel.py) against imufusion 1.3.3's own
 ``Ahrs`` object (its C library, one ``update_no_magnetometer`` + ``get_quaternion`` per sample).
 
-Equality level: **bit for bit** -- every float32 quaternion component of every sample
-(``assert_array_equal``) on noisy static + swing motion, the startup ramp and heading hold, an
+Equality level (tests/README.md's policy: another library's numbers): **within float32 rounding**
+-- every quaternion component of every sample within :data:`tolerances.SAFETY` times the
+computation's own spread when the float32 inputs move by 2 float32 ulps (measured with the kernel,
+which is cheap; imufusion's is the same within a factor of two), floored at 8 float32 roundoffs.
+On x86-64 the kernel and the C library agree bit for bit today, but the C library's bits are its
+compiler's (an FMA-contracting build on another architecture rounds differently), so that is not
+asserted; the discrete branches (rejection, recovery, restarts) are compared exactly through the
+flags. The cases: noisy static + swing motion, the startup ramp and heading hold, an
 acceleration rejection followed by the timeout's recovery, gyroscope overrange restarts, zero and
 upside-down accelerometer samples, chunked feeding, and other settings (gain, rejection off,
 timeout off, rates). The mutants at the end show that the comparison sees a 1e-3 change of the gain
@@ -19,6 +25,9 @@ from numpy.testing import assert_array_equal
 from scipy.spatial.transform import Rotation
 
 imufusion = pytest.importorskip("imufusion")
+pytestmark = pytest.mark.numeric
+
+from tolerances import SAFETY, perturbation_spread  # noqa: E402
 
 from testbench.evaluation import fusion_kernel as fk  # noqa: E402
 from testbench.evaluation.peers import FUSION_SETTINGS, run_ahrs  # noqa: E402
@@ -79,9 +88,28 @@ def kernel(
     return Kernel(q0, rate, **settings).run(gyro_deg, accel_g)
 
 
-def assert_bit_equal(q: np.ndarray, ref: np.ndarray) -> None:
+#: float32's unit roundoff, and the input perturbation of the spread (2 float32 ulps, in float64 ulps).
+U32 = 2.0**-24
+ULPS32 = 2.0 * 2**29
+
+
+def fusion_tolerance(
+    gyro: np.ndarray, accel: np.ndarray, q0: np.ndarray, rate: float, **settings: Any
+) -> float:
+    """SAFETY times the kernel's spread under 2-float32-ulp input perturbations, plus 8 roundoffs."""
+
+    def run(g: np.ndarray, a: np.ndarray) -> np.ndarray:
+        return kernel(g, a, q0, rate, **settings)
+
+    return SAFETY * perturbation_spread(run, [gyro, accel], ulps=ULPS32)[0] + 8 * U32
+
+
+def assert_fusion_close(q: np.ndarray, ref: np.ndarray, tol: float) -> None:
+    """Float32 values (widened), imufusion's within ``tol`` (:func:`fusion_tolerance`)."""
     assert q.dtype == np.float64 and np.array_equal(q.astype(np.float32), q)  # float32 values, widened
-    assert_array_equal(q, ref.astype(np.float64))
+    assert q.shape == ref.shape
+    err = np.abs(q - ref.astype(np.float64)).max(initial=0.0)
+    assert err <= tol, (err, tol)
 
 
 def swing(n: int = 2400, rate: float = 20.0, seed: int = 3) -> tuple[np.ndarray, np.ndarray]:
@@ -107,7 +135,7 @@ def test_static_and_swing(rate: float) -> None:
     gyro, accel = swing(n=int(40 * rate), rate=rate)
     q0 = np.array([1.0, 0.0, 0.0, 0.0])
     ref = reference(gyro, accel, q0, rate, **DEFAULT)
-    assert_bit_equal(kernel(gyro, accel, q0, rate), ref["q"])
+    assert_fusion_close(kernel(gyro, accel, q0, rate), ref["q"], fusion_tolerance(gyro, accel, q0, rate))
     assert ref["startup"][0] and not ref["startup"][-1]
 
 
@@ -120,7 +148,7 @@ def test_startup_ramp_and_heading_hold() -> None:
     accel[:20] += [0.6, 0.0, 0.0]  # large error during startup: not rejected
     ref = reference(gyro, accel, q_tilted(), rate, **DEFAULT)
     q = kernel(gyro, accel, q_tilted(), rate)
-    assert_bit_equal(q, ref["q"])
+    assert_fusion_close(q, ref["q"], fusion_tolerance(gyro, accel, q_tilted(), rate))
     n_startup = int(ref["startup"].sum())
     assert 50 <= n_startup <= 61 and ref["startup"][:n_startup].all()
     assert not ref["ignored"][:n_startup].any()  # rejection off during startup
@@ -144,7 +172,8 @@ def test_acceleration_rejection_then_recovery() -> None:
     rate = 20.0
     gyro, accel = linear_push(rate)
     ref = reference(gyro, accel, q_tilted(), rate, **DEFAULT)
-    assert_bit_equal(kernel(gyro, accel, q_tilted(), rate), ref["q"])
+    tol = fusion_tolerance(gyro, accel, q_tilted(), rate)
+    assert_fusion_close(kernel(gyro, accel, q_tilted(), rate), ref["q"], tol)
     push = slice(int(15 * rate), int(27 * rate))
     assert ref["ignored"][push].sum() > 50  # rejected at first ...
     assert ref["recovery"][push].sum() > 20  # ... then the timeout's recovery (trigger > threshold)
@@ -158,16 +187,17 @@ def test_chunks_equal_one_call() -> None:
     cuts = [0, 1, 2, 30, 61, 350, 420, 500, 800, gyro.shape[0]]
     whole = kernel(gyro, accel, q_tilted(), rate)
     ref = reference(gyro, accel, q_tilted(), rate, **DEFAULT)
-    assert_bit_equal(whole, ref["q"])
+    tol = fusion_tolerance(gyro, accel, q_tilted(), rate)
+    assert_fusion_close(whole, ref["q"], tol)
     k = Kernel(q_tilted(), rate)
     parts = []
     for i, j in zip(cuts[:-1], cuts[1:], strict=True):
         parts.append(k.run(gyro[i:j], accel[i:j]))
         # the carried state is imufusion's at the cut: quaternion, startup and recovery flags
-        assert_array_equal(k.state[:4], ref["q"][j - 1])
+        assert np.abs(k.state[:4] - ref["q"][j - 1]).max() <= tol
         assert bool(k.state[5]) == ref["startup"][j - 1]
         assert (k.state[6] > k.state[7]) == ref["recovery"][j - 1]
-    assert_array_equal(np.concatenate(parts), whole)
+    assert_array_equal(np.concatenate(parts), whole)  # our own invariant: bit for bit
     assert k.state[6] / k.settings[5] == ref["trigger"]  # the recovery trigger, as imufusion reports it
     ends = np.array(cuts[1:]) - 1
     assert (
@@ -195,7 +225,8 @@ def test_other_settings(settings: dict, rate: float) -> None:
         gyro[int(35 * rate) : int(35 * rate) + 3] = [45.0, -10.0, 5.0]
     full = {**DEFAULT, **settings}
     ref = reference(gyro, accel, q_tilted(), rate, **full)
-    assert_bit_equal(kernel(gyro, accel, q_tilted(), rate, **settings), ref["q"])
+    tol = fusion_tolerance(gyro, accel, q_tilted(), rate, **settings)
+    assert_fusion_close(kernel(gyro, accel, q_tilted(), rate, **settings), ref["q"], tol)
     if "gyroscope_range" in settings:  # the restart re-entered the startup
         i = int(35 * rate)
         assert not ref["startup"][i - 1] and ref["startup"][i]
@@ -209,16 +240,27 @@ def test_adapter_equals_imufusion_path() -> None:
     for params in ({}, {"gain": 0.3, "acceleration_rejection": 4.0}):
         got = run_ahrs("fusion", g, a, 0.05, params=params)
         ref = run_ahrs("fusion", g, a, 0.05, params=params, implementation="ahrs")
-        assert_array_equal(got[0], ref[0])
+        assert (
+            np.abs(got[0] - ref[0]).max()
+            <= SAFETY
+            * perturbation_spread(
+                lambda g, a: run_ahrs("fusion", g, a, 0.05, params=params)[0],  # noqa: B023 - called here
+                [g, a],
+                ulps=ULPS32,
+            )[0]
+            + 8 * U32
+        )
 
 
 def test_mutants_are_seen() -> None:
-    """A wrong constant fails the comparison: the gain off by 1e-3, the rejection timeout short by two
+    """A wrong constant fails the tolerance: the gain off by 1e-3, the rejection timeout short by two
     samples (recovery starts earlier), the rejection angle above the push's ~28 deg error."""
     rate = 20.0
     gyro, accel = linear_push(rate)
     ref = reference(gyro, accel, q_tilted(), rate, **DEFAULT)["q"].astype(np.float64)
-    assert_bit_equal(kernel(gyro, accel, q_tilted(), rate), ref.astype(np.float32))
+    tol = fusion_tolerance(gyro, accel, q_tilted(), rate)
+    assert_fusion_close(kernel(gyro, accel, q_tilted(), rate), ref.astype(np.float32), tol)
+    assert tol < 1e-5  # each mutant below is outside the tolerance
     off_gain = kernel(gyro, accel, q_tilted(), rate, gain=0.5 + 1e-3)
     assert np.abs(off_gain - ref).max() > 1e-5
     off_timeout = kernel(gyro, accel, q_tilted(), rate, rejection_timeout=4.9)
@@ -229,7 +271,7 @@ def test_mutants_are_seen() -> None:
 
 def test_random_settings_and_motion() -> None:
     """Random starts, rates up to ~300 deg/s, accelerometer directions anywhere (zero rows too) and
-    random settings (rejection and overrange on and off): bit for bit in every case."""
+    random settings (rejection and overrange on and off): within rounding in every case."""
     rng = np.random.default_rng(7)
     for case in range(40):
         n = 1000
@@ -245,7 +287,8 @@ def test_random_settings_and_motion() -> None:
         }
         q0 = Rotation.random(random_state=100 + case).as_quat()[[3, 0, 1, 2]]
         ref = reference(gyro, accel, q0, rate, **{**DEFAULT, **settings})
-        assert_bit_equal(kernel(gyro, accel, q0, rate, **settings), ref["q"])
+        tol = fusion_tolerance(gyro, accel, q0, rate, **settings)
+        assert_fusion_close(kernel(gyro, accel, q0, rate, **settings), ref["q"], tol)
 
 
 def test_exactly_opposite_accelerometer() -> None:
@@ -257,6 +300,8 @@ def test_exactly_opposite_accelerometer() -> None:
     for settings in ({}, {"rejection_timeout": 0.0}):
         ref = reference(gyro, accel, np.array([1.0, 0.0, 0.0, 0.0]), 20.0, **{**DEFAULT, **settings})
         q = kernel(gyro, accel, np.array([1.0, 0.0, 0.0, 0.0]), 20.0, **settings)
-        assert_bit_equal(q, ref["q"])
+        assert_fusion_close(
+            q, ref["q"], fusion_tolerance(gyro, accel, np.array([1.0, 0, 0, 0]), 20.0, **settings)
+        )
         assert_array_equal(q[:40], np.tile([1.0, 0.0, 0.0, 0.0], (40, 1)))
         assert not np.array_equal(q[-1], q[0])

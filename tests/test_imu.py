@@ -15,6 +15,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy import signal
 from scipy.integrate import quad
+from tolerances import rel_tol_for
 
 from testbench.core.errors import ConfigError
 from testbench.simulation.imu_config import imu_model_from_config
@@ -574,9 +575,18 @@ def test_config_errors_name_the_key(table: dict, key: str, words: str) -> None:
     assert str(e.value).startswith(key + ":")
 
 
-def test_gauss_markov_kernel_is_lfilter_bit_for_bit() -> None:
-    """The compiled Gauss-Markov sum equals the scipy ``lfilter`` form it replaced, bit for bit,
-    state carried across chunks (and an empty chunk), several terms summed in order."""
+@pytest.mark.numeric
+def test_gauss_markov_kernel_is_lfilter_to_rounding() -> None:
+    """The compiled Gauss-Markov sum against the scipy ``lfilter`` form it replaced, state carried
+    across chunks (and an empty chunk), several terms summed in order.
+
+    Tolerance (tests/README.md: another library's numbers): the kernel transcribes lfilter's
+    direct form II transposed and matches it bit for bit on x86-64 today, but lfilter's bits are its
+    C compiler's (an FMA-contracting build rounds ``x b0 + z`` once). The recursion
+    ``u_k = g w_k + phi u_{k-1}`` with ``0 < phi < 1`` keeps a rounding of ``<= 2 u |u|`` per step
+    and forgets it at the rate ``phi``, so it carries ``<= 2 u max|u| min(n, 1 / (1 - phi))``; each
+    term enters ``b`` times ``sigma``, plus the ``taus.size + 1`` additions of ``b`` (``rel_tol_for``).
+    A gain or ``phi`` off by 1e-9 is outside it."""
     from testbench.simulation import imu_model
 
     rng = np.random.default_rng(3)
@@ -591,15 +601,34 @@ def test_gauss_markov_kernel_is_lfilter_bit_for_bit() -> None:
         for i in range(taus.size):
             zi = (phi[i] * state[i])[None, :]
             u, _ = signal.lfilter([gain[i]], [1.0, -phi[i]], w[:, i, :], axis=0, zi=zi)
+            u_max[i] = np.maximum(u_max[i], np.abs(u).max(axis=0, initial=0.0))
             if len(w):
                 state[i] = u[-1]
             b += u * sigma[i]
         return b
 
+    def tolerance(b_ref: np.ndarray, u_max: np.ndarray, steps: int) -> tuple[np.ndarray, np.ndarray]:
+        memory = np.minimum(steps, 1.0 / (1.0 - phi))[:, None]  # (terms, 1)
+        u_tol = rel_tol_for(1.0, 2) * u_max * memory  # (terms, 3)
+        b_abs = np.abs(b_ref).max(axis=0, initial=0.0)
+        b_tol = (sigma * u_tol).sum(axis=0) + rel_tol_for(1.0, taus.size + 1) * b_abs
+        return b_tol, u_tol
+
     ref_state, state = state0.copy(), state0.copy()
+    u_max, steps = np.abs(state0), 0  # max |u| per term and axis, updated by reference()
     for n in (5000, 0, 1, 777):
         w = rng.standard_normal((n, 3, 3))
         b = np.zeros((n, 3)) + 0.25
         imu_model._gauss_markov_into(w, phi, gain, sigma, state, b)
-        np.testing.assert_array_equal(b, reference(w, ref_state))
-        np.testing.assert_array_equal(state, ref_state)
+        b_ref = reference(w, ref_state)
+        steps += n
+        b_tol, u_tol = tolerance(b_ref, u_max, steps)
+        assert b.shape == b_ref.shape
+        assert np.all(np.abs(b - b_ref) <= b_tol), (np.abs(b - b_ref).max(axis=0), b_tol)
+        assert np.all(np.abs(state - ref_state) <= u_tol)
+    # not vacuous: phi off by 1e-9 (relative) is outside the tolerance
+    w = rng.standard_normal((2000, 3, 3))
+    b_ref = reference(w, ref_state.copy())
+    off = np.zeros((2000, 3)) + 0.25
+    imu_model._gauss_markov_into(w, phi * (1 - 1e-9), gain, sigma, ref_state.copy(), off)
+    assert np.any(np.abs(off - b_ref) > tolerance(b_ref, u_max, steps + 2000)[0])

@@ -1,11 +1,23 @@
-"""The compiled score statistics equal NumPy's, bit for bit (testbench/evaluation/score_kernels.py)."""
+"""The compiled score statistics against NumPy's (testbench/evaluation/score_kernels.py).
+
+The kernels transcribe NumPy's pairwise summation, so on x86-64 they match it bit for bit today,
+but NumPy's summation tree is its implementation detail (another NumPy, another SIMD target may
+change it): tests/README.md's policy compares them to the summation error bound instead. Two
+summation orders of the same terms differ by at most ``2 gamma_k sum |x|``, ``k`` the depth of the
+longest rounding chain (16 sequential adds per accumulator in a 128-block, 3 to combine the eight
+accumulators, one per tree level above): :func:`sum_tol`. ``max |e|`` and the last index outside a
+bound are exact on any machine (no rounding) and stay bit for bit.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+from tolerances import rel_tol_for
 
 from testbench.evaluation import score_kernels as sk
+
+pytestmark = pytest.mark.numeric
 
 SIZES = [*range(1, 140), 255, 256, 257, 1023, 1024, 1025, 8191, 8192, 8193, 8600, 16385, 20001, 1_000_003]
 
@@ -14,12 +26,26 @@ def _data(rng: np.random.Generator, n: int) -> np.ndarray:
     return rng.normal(size=n) * np.exp(4.0 * rng.normal(size=n))
 
 
+def depth(n: int) -> int:
+    """The longest chain of roundings of a pairwise sum of ``n`` terms (see the module docstring)."""
+    return 16 + 3 + max(0, int(np.ceil(np.log2(max(n, 1) / 128))))
+
+
+def sum_tol(x: np.ndarray) -> float:
+    """Absolute tolerance between two summation orders of ``x``: ``2 gamma_k sum |x|``."""
+    return 2.0 * rel_tol_for(1.0, depth(x.size)) * float(np.abs(x).sum())
+
+
 def test_pairwise_sum_is_numpys_sum() -> None:
     rng = np.random.default_rng(0)
     for n in SIZES:
         x = _data(rng, n + 5)
-        assert sk.pairwise_sum(x, 0, n) == np.sum(x[:n])
-        assert sk.pairwise_sum(x, 5, n) == np.sum(x[5:])  # from an offset
+        assert abs(sk.pairwise_sum(x, 0, n) - np.sum(x[:n])) <= sum_tol(x[:n])
+        assert abs(sk.pairwise_sum(x, 5, n) - np.sum(x[5:])) <= sum_tol(x[5:])  # from an offset
+        # not vacuous: dropping the last term is outside the tolerance
+        assert abs(sk.pairwise_sum(x, 0, n - 1) - np.sum(x[:n])) > sum_tol(x[:n]) or abs(x[n - 1]) < sum_tol(
+            x[:n]
+        )
 
 
 @pytest.mark.parametrize("special", [None, np.nan, np.inf, -np.inf])
@@ -36,7 +62,11 @@ def test_angle_stats_are_numpys(special) -> None:
             e = err[first:, k]
             with np.errstate(invalid="ignore"):
                 ref = [np.mean(e), np.sqrt(np.mean(e * e)), np.max(np.abs(e)), np.std(e)]
-            np.testing.assert_array_equal(out[k, :4], ref)
+                rel = rel_tol_for(1.0, depth(e.size) + 3)  # sums of squares: condition 1; / n, sqrt
+                mean_atol = sum_tol(e) / e.size
+            np.testing.assert_allclose(out[k, 0], ref[0], rtol=0, atol=mean_atol)
+            np.testing.assert_allclose(out[k, [1, 3]], [ref[1], ref[3]], rtol=rel, atol=0)
+            assert out[k, 2] == ref[2] or (np.isnan(out[k, 2]) and np.isnan(ref[2]))  # max: exact
             outside = np.flatnonzero(np.abs(err[:, k]) > 0.1)
             assert out[k, 4] == (outside[-1] if outside.size else -1)
 
@@ -61,7 +91,9 @@ def test_class_stats_are_numpys_per_class_selection() -> None:
                 assert np.isnan(out[code, a]).all()
                 continue
             ref = [np.sqrt(np.mean(e * e)), np.mean(e), np.max(np.abs(e))]
-            np.testing.assert_array_equal(out[code, a], ref)
+            np.testing.assert_allclose(out[code, a, 0], ref[0], rtol=rel_tol_for(1.0, depth(e.size) + 3))
+            np.testing.assert_allclose(out[code, a, 1], ref[1], rtol=0, atol=sum_tol(e) / e.size)
+            assert out[code, a, 2] == ref[2]  # max |e|: exact
 
 
 def test_the_kernels_run_when_loaded_from_numbas_cache() -> None:
