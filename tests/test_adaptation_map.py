@@ -25,6 +25,8 @@ from testbench.core.paths import experiments_dir
 from testbench.evaluation.adaptation_map import findings, map_cells, map_table
 from testbench.simulation.simulator import measure, simulate_truth
 
+pytestmark = pytest.mark.numeric
+
 
 def _records(ratios: dict[tuple[str, float], list[float]]) -> list[dict]:
     out = []

@@ -65,6 +65,8 @@ from testbench.core.results import RAW, EstimateTrack, RunResult
 from testbench.evaluation.metrics import score_run
 from testbench.simulation.simulator import measure, simulate_truth
 
+pytestmark = pytest.mark.numeric
+
 #: Experiment -> duration (s): 50 s = 30 s scored after the 20 s warm-up, every class still visited;
 #: the mission reaches its high class only after 190 s, so it runs whole (slow).
 DURATIONS: dict[str, float | None] = {

@@ -32,6 +32,8 @@ from testbench.evaluation.allan_outputs import plot_allan
 from testbench.simulation.imu_model import ImuModel, SensorModel, simulate_imu
 from testbench.simulation.imu_presets import get_preset
 
+pytestmark = pytest.mark.numeric
+
 RATE = 20.0
 N_, B_, K_ = 1.5e-4, 3e-4, 1.1e-4  # white meets the floor at ~0.6 s, the floor meets K at ~10 s
 SENSOR = SensorModel(

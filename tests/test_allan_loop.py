@@ -28,6 +28,8 @@ from testbench.simulation.kalibr import (
     parse_kalibr_yaml,
 )
 
+pytestmark = pytest.mark.numeric
+
 RATE = 20.0
 G0 = 9.80665
 #: A MEMS-like IMU given in datasheet units (item 4): N, B, K of each triad.

@@ -8,6 +8,8 @@ from scipy import stats
 
 from testbench.evaluation.claim_stats import FAILS, HOLDS, TIE, ratio_stats
 
+pytestmark = pytest.mark.numeric
+
 
 def test_interval_is_the_student_t_interval() -> None:
     v = [0.91, 0.95, 0.88, 0.97, 0.93]

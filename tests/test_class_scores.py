@@ -23,6 +23,8 @@ from testbench.evaluation.figures import acf_diagnostics_figure, coincident_pair
 from testbench.evaluation.metrics import DEFAULT_ROLES, score_run
 from testbench.evaluation.report_tables import class_table
 
+pytestmark = pytest.mark.numeric
+
 G = STANDARD_GRAVITY
 DEG = np.pi / 180.0
 RATE = 20.0

@@ -11,10 +11,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from filters import conventions as cv
+
+pytestmark = pytest.mark.numeric
 
 unit_quat = (
     st.tuples(*[st.floats(-1.0, 1.0)] * 4)

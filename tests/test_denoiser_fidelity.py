@@ -16,6 +16,8 @@ from testbench.evaluation.denoiser_fidelity import (
 )
 from testbench.evaluation.metrics import gyro_rmse
 
+pytestmark = pytest.mark.numeric
+
 FS = 20.0
 
 

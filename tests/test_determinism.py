@@ -7,7 +7,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 from mcap.reader import make_reader
+
+pytestmark = pytest.mark.numeric
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -11,6 +11,8 @@ from testbench.core.errors import ConfigError
 from testbench.evaluation.estimators import DEFAULT_ESTIMATORS, run_estimators
 from testbench.simulation.simulator import rng_for, simulate
 
+pytestmark = pytest.mark.numeric
+
 
 def cfg(**sections):
     table = {"experiment": {"duration_s": 5.0, "seed": 2}, "motion": {"main": {"profile": "swing"}}}

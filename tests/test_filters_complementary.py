@@ -35,6 +35,8 @@ import filters
 from filters import _kernels
 from filters import conventions as cv
 
+pytestmark = pytest.mark.numeric
+
 try:
     from test_filters_synthetic import REALISTIC, G, make_imu, ref_pi_filter, rmse_deg, static, swing
 except ImportError:  # pragma: no cover - when tests/ is a package

@@ -9,6 +9,8 @@ from scipy.spatial.transform import Rotation
 from filters.conventions import euler_error, euler_to_quat, gravity_specific_force
 from filters.ekf import GravityAidedEKF
 
+pytestmark = pytest.mark.numeric
+
 DT = 0.05
 SIGMA_G = 0.001  # rad/s per sample
 SIGMA_A = 0.0066  # m/s^2 per sample

@@ -27,6 +27,8 @@ from filters import _kernels
 from filters import conventions as cv
 from filters.complementary import MOTION_HIGH, MOTION_NONE
 
+pytestmark = pytest.mark.numeric
+
 Flag = filters.Flag
 G = cv.STANDARD_GRAVITY
 DT = 0.05

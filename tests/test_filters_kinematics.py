@@ -13,6 +13,8 @@ import filters
 from filters import _kernels
 from filters import conventions as cv
 
+pytestmark = pytest.mark.numeric
+
 try:
     from test_filters_synthetic import ref_exp_step
 except ImportError:  # pragma: no cover

@@ -10,6 +10,8 @@ import pytest
 
 import filters
 
+pytestmark = pytest.mark.numeric
+
 try:
     from test_filters_synthetic import REALISTIC, rmse_deg, swing
 except ImportError:  # pragma: no cover

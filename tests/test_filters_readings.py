@@ -21,6 +21,8 @@ import filters
 from filters import InputPolicy, _kernels
 from filters.rls import DivergenceWarning
 
+pytestmark = pytest.mark.numeric
+
 N = 200
 G = 9.80665
 

@@ -19,6 +19,8 @@ import pytest
 
 import filters
 
+pytestmark = pytest.mark.numeric
+
 try:
     from test_filters_synthetic import REALISTIC, ref_rls, swing
 except ImportError:  # pragma: no cover

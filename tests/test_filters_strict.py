@@ -30,6 +30,8 @@ from filters import conventions as cv
 from filters.complementary import PIComplementaryFilter
 from filters.ekf import GravityAidedEKF
 
+pytestmark = pytest.mark.numeric
+
 G = cv.STANDARD_GRAVITY
 DT = 0.05
 N = 8  # samples of a hostile batch

@@ -13,9 +13,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import pytest
 from scipy.spatial.transform import Rotation
 
 from filters import conventions as cv
+
+pytestmark = pytest.mark.numeric
 
 G = cv.STANDARD_GRAVITY
 

@@ -32,6 +32,8 @@ from testbench.simulation.imu_model import (
 )
 from testbench.simulation.imu_presets import PAPER_TABLE2_RAW_RMSE, PRESETS, get_preset
 
+pytestmark = pytest.mark.numeric
+
 G0 = 9.80665
 DEG = math.pi / 180.0
 
@@ -575,7 +577,6 @@ def test_config_errors_name_the_key(table: dict, key: str, words: str) -> None:
     assert str(e.value).startswith(key + ":")
 
 
-@pytest.mark.numeric
 def test_gauss_markov_kernel_is_lfilter_to_rounding() -> None:
     """The compiled Gauss-Markov sum against the scipy ``lfilter`` form it replaced, state carried
     across chunks (and an empty chunk), several terms summed in order.

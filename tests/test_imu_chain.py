@@ -39,6 +39,8 @@ from testbench.simulation.imu_presets import (
     paper_swing_coupling,
 )
 
+pytestmark = pytest.mark.numeric
+
 G0 = 9.80665
 DEG = math.pi / 180.0
 FS = 1000.0  # physics rate of every test here

@@ -11,6 +11,8 @@ from testbench.core.errors import ConfigError
 from testbench.simulation.imu_config import describe_si, imu_model_from_config, parse_unit
 from testbench.simulation.imu_presets import PRESETS, get_preset
 
+pytestmark = pytest.mark.numeric
+
 DEG = math.pi / 180.0
 G0 = 9.80665
 

@@ -27,6 +27,8 @@ from testbench.simulation.kalibr import (
     yaml_float,
 )
 
+pytestmark = pytest.mark.numeric
+
 SAMPLE = Path(__file__).parent / "data" / "kalibr_imu.yaml"  # ethz-asl/kalibr working_directory/imu.yaml
 ADIS16448 = """\
 accelerometer_noise_density: 0.006   # m/s^2/sqrt(Hz)

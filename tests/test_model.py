@@ -19,6 +19,8 @@ from filters.conventions import canonical, from_rotation, quat_multiply, to_rota
 from testbench.core.paths import default_model_path, models_dir
 from testbench.simulation.model import SENSOR_NAMES, ModelError, Turntable, load_turntable
 
+pytestmark = pytest.mark.numeric
+
 DEG = np.pi / 180.0
 
 

@@ -19,6 +19,8 @@ from testbench.simulation.motion import (
     sine_swing,
 )
 
+pytestmark = pytest.mark.numeric
+
 D = np.radians
 
 PROFILES = [

@@ -25,6 +25,8 @@ from testbench.evaluation.metrics import MOTION_CLASS_NAMES, score_run
 from testbench.simulation.motion_profiles import rate_steps
 from testbench.simulation.simulator import simulate_truth
 
+pytestmark = pytest.mark.numeric
+
 MIN_SHARE = 0.05
 
 #: experiment -> (classes it targets, duration of the quick variant in s or None for the full run)

@@ -24,6 +24,8 @@ from testbench.simulation.model import ModelError, load_turntable
 from testbench.simulation.mounting import Mounting, mounting_from_config
 from testbench.simulation.simulator import load_model_for, simulate_truth
 
+pytestmark = pytest.mark.numeric
+
 G = 9.80665
 ARM = [0.13, 0.15, 0.04]
 PLATE = [0.28, 0.32]

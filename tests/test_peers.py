@@ -48,6 +48,8 @@ from testbench.evaluation.peers import (  # noqa: E402
     run_peers,
 )
 
+pytestmark = pytest.mark.numeric
+
 DT = 0.05
 G = cv.STANDARD_GRAVITY
 #: Max roll/pitch error (deg) after 10 s on the noise-free swings (see the module docstring).

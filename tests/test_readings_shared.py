@@ -20,6 +20,8 @@ from testbench.evaluation import readings_shared
 from testbench.evaluation.readings_shared import options_key, run_study_shared
 from testbench.evaluation.readings_study import IMU_ACCEL_BIAS, VARIANTS, SeedData, Variant, run_study
 
+pytestmark = pytest.mark.numeric
+
 FS = 20.0
 
 

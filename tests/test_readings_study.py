@@ -13,6 +13,8 @@ from testbench.evaluation.readings_report import study_markdown
 from testbench.evaluation.readings_study import VARIANTS, SeedData, Variant, evaluate_seed, run_study
 from testbench.simulation.simulator import rng_for
 
+pytestmark = pytest.mark.numeric
+
 FS = 20.0
 SIGMA_A = np.full(3, 0.0066)
 

@@ -30,6 +30,8 @@ from testbench.evaluation.estimators import run_estimators
 from testbench.evaluation.metrics import attitude_stats, gyro_rmse
 from testbench.simulation.simulator import rng_for, simulate
 
+pytestmark = pytest.mark.numeric
+
 WARMUP_S = 10.0
 MEAN_TOL_DEG = 0.01
 SWING_ROLL_RMSE_DEG = 0.16

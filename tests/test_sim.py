@@ -16,6 +16,8 @@ from testbench.application.config import config_from_table
 from testbench.core.errors import ProfileError
 from testbench.simulation.simulator import load_model_for, reference_trajectory, run_physics, simulate
 
+pytestmark = pytest.mark.numeric
+
 G = STANDARD_GRAVITY
 
 

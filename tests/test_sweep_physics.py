@@ -35,6 +35,8 @@ from testbench.application.sweep_table import format_csv
 from testbench.core.errors import ConfigError
 from testbench.simulation.simulator import physics_fields, physics_key
 
+pytestmark = pytest.mark.numeric
+
 ROOT = Path(__file__).resolve().parent.parent
 SWING = ROOT / "experiments" / "swing.toml"
 DURATION = 25.0
