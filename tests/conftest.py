@@ -1,4 +1,9 @@
-"""Shared test helpers."""
+"""Shared test helpers.
+
+How to compare numbers (bit for bit only for the project's own invariants on one machine; against
+another library's numbers a stated tolerance scaled to the computation) and the ``numeric`` marker
+of the second-CPU pass (``make test-other-cpu``): tests/README.md; the helpers: tests/tolerances.py.
+"""
 
 from __future__ import annotations
 
