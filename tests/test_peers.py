@@ -26,6 +26,7 @@ import sys
 
 import numpy as np
 import pytest
+from tolerances import SAFETY, U, perturbation_spread
 
 from filters import conventions as cv
 from testbench.core.results import EstimateTrack
@@ -106,11 +107,19 @@ def test_adapter_reproduces_ahrs_batch_output(peer: str) -> None:
     q0 = initial_quaternion(accel[0])
     cls = {"mahony": ahrs.filters.Mahony, "madgwick": ahrs.filters.Madgwick, "ekf": ahrs.filters.EKF}[peer]
     kw = {"frame": "NED"} if peer == "ekf" else {}
-    ref = cls(gyr=gyro, acc=accel, frequency=1.0 / DT, q0=q0, **kw)
+
+    def batch(g: np.ndarray, a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        ref = cls(gyr=g, acc=a, frequency=1.0 / DT, q0=q0, **kw)
+        return cv.canonical(ref.Q), getattr(ref, "b", np.zeros(3))
+
+    ref_q, ref_b = batch(gyro, accel)
     est, bias = run_ahrs(peer, gyro, accel, DT)
-    np.testing.assert_allclose(est, cv.canonical(ref.Q), atol=1e-12)
+    # ahrs' numbers: SAFETY x its own 2-ulp spread (tests/README.md; Madgwick's is ~1e-12 here, its
+    # normalised gradient step divides by a vanishing gradient on ideal data), not bit for bit
+    spread_q, spread_b = perturbation_spread(batch, [gyro, accel])
+    np.testing.assert_allclose(est, ref_q, rtol=0, atol=SAFETY * spread_q + 8 * U)
     if peer == "mahony":
-        np.testing.assert_allclose(bias[-1], ref.b, atol=1e-15)
+        np.testing.assert_allclose(bias[-1], ref_b, rtol=0, atol=SAFETY * spread_b + 8 * U)
 
 
 @pytest.mark.parametrize("motion", list(MOTIONS))
