@@ -85,6 +85,7 @@ def test_quat_to_dcm_standard_form_and_scipy_boundary() -> None:
     )
     np.testing.assert_allclose(cv.quat_to_dcm(q), c, atol=1e-12)
     # scalar first here, scalar last in scipy
+    # scipy's normalisation of a unit quaternion: a few roundings of values <= 1 (1e-15 = 9 u)
     np.testing.assert_allclose(cv.to_rotation(q).as_quat(), q[:, [1, 2, 3, 0]], atol=1e-15)
     np.testing.assert_allclose(cv.from_rotation(cv.to_rotation(q)), cv.canonical(q), atol=1e-15)
 
@@ -209,6 +210,7 @@ def test_body_to_nav_matches_scipy_and_does_not_depend_on_the_batch():
     q = Rotation.random(500, random_state=5).as_quat(scalar_first=True)
     v = rng.normal(size=(500, 3))
     batch = body_to_nav(q, v)
+    # scipy's rotation of |v| ~ 3: a 3x3 product, ~6 roundings of values <= 3|v| (1e-14 ~ 30 u |v|)
     np.testing.assert_allclose(batch, Rotation.from_quat(q, scalar_first=True).apply(v), atol=1e-14)
     rows = np.array([body_to_nav(q[i], v[i]) for i in range(500)])
     assert np.array_equal(rows, batch)

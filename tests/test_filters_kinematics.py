@@ -52,6 +52,7 @@ def test_exp_step_small_angle_branch_is_continuous() -> None:
     q /= np.linalg.norm(q)
     for th in (1e-9, 5e-5, 0.99999e-4, 1.00001e-4, 1e-3):
         w = np.array([0.3, -0.5, 0.81]) / np.linalg.norm([0.3, -0.5, 0.81]) * 2 * th / 0.01
+        # scipy's from_rotvec (libm sin/cos, or the series) and one quaternion product: 2.7 u of unit values
         np.testing.assert_allclose(filters.exp_step(q, w, 0.01), ref_exp_step(q, w, 0.01), atol=3e-16, rtol=0)
 
 

@@ -277,6 +277,7 @@ def test_chain_determinism_and_independent_streams() -> None:
 
 def test_rotation_matrix_is_scipys() -> None:
     for v in ([0.0, 0.0, 0.0], [0.1, -0.2, 0.3], [1e-9, 0.0, 0.0], [2.0, 1.0, -0.5]):
+        # scipy's from_rotvec: sin/cos (libm or NumPy's SIMD loop) and ~6 roundings of entries <= 1
         np.testing.assert_allclose(rotation_matrix(v), Rotation.from_rotvec(v).as_matrix(), atol=1e-15)
 
 
@@ -295,6 +296,7 @@ def test_misalignment_rotates_a_constant_rate_by_the_drawn_angles(seed: int) -> 
     theta = sig * DEG * z[:3]
     np.testing.assert_allclose(sim.gyro.misalignment, theta, rtol=0, atol=0)
     expected = Rotation.from_rotvec(theta).inv().apply([0.0, w, 0.0])  # components on the rotated axes
+    # scipy's rotation against ours: a few roundings of components <= w = 0.5 (1e-15 = 18 u w)
     np.testing.assert_allclose(out.gyro, np.tile(expected, (4, 1)), rtol=0, atol=1e-15)
     # to first order: a rate about y reads +theta_z w on x and -theta_x w on z
     np.testing.assert_allclose(out.gyro[0, [0, 2]], [theta[2] * w, -theta[0] * w], atol=w * (theta**2).sum())

@@ -119,6 +119,7 @@ def test_level_keyframe_is_identity(table: Turntable) -> None:
     m = table.model
     d = table.make_data()
     s = table.sensor_slices
+    # MuJoCo's forward kinematics of the level keyframe: a few roundings of unit values (1e-15 = 9 u)
     np.testing.assert_allclose(d.sensordata[s["imu_quat"]], [1.0, 0.0, 0.0, 0.0], atol=1e-15)
     np.testing.assert_allclose(d.site_xmat[m.site("imu").id].reshape(3, 3), np.eye(3), atol=1e-15)
     # Ideal accelerometer at rest, level: +g on body z (design.md section 3); the table is balanced,
@@ -175,6 +176,7 @@ def test_frames_compose_to_mujoco_site_pose(table: Turntable) -> None:
             qf = f.quaternions(angles[f.joint] if f.joint else 0.0)[0]
             pos = pos + to_rotation(quat).apply(f.translation)
             quat = quat_multiply(quat, qf)
+        # MuJoCo's chain of frames against ours (scipy): ~10 products of O(0.1 m) offsets and unit rotations
         np.testing.assert_allclose(pos, d.site_xpos[site], atol=1e-14)
         assert _same_rotation(quat, d.site_xquat[site], atol=1e-14)
 

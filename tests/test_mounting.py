@@ -69,6 +69,7 @@ def test_lever_arm_frames_and_scene_follow_the_mounting() -> None:
     d.qpos[:2] = [0.7, -0.4]
     mujoco.mj_kinematics(m, d)
     rel = d.site_xpos[m.site("imu").id] - d.xanchor[m.joint("pitch").id]
+    # MuJoCo's kinematics at a pose: rotations of O(0.1 m) offsets, a few roundings each (1e-14 ~ 90 u)
     np.testing.assert_allclose(d.xmat[m.body("platform").id].reshape(3, 3).T @ rel, ARM, atol=1e-14)
     # The scene's table top is the enlarged plate.
     scene = scene_update(table)
