@@ -54,24 +54,46 @@ def scaled_table(table: dict[str, Any], scale: float) -> dict[str, Any]:
     return apply_overrides(table, overrides)
 
 
-def _chains(config: Any) -> tuple[str, list[str]]:
+def _chains(config: Any, estimators: Sequence[str] | None = None) -> tuple[str, list[str]]:
+    """The CF the map divides by, and the estimators set against it: ``estimators`` (``--estimators``:
+    any of the config's, a user's own included) or, by default, the config's ACFs; all on the raw gyro."""
     from testbench.core.errors import ConfigError
 
     specs = config.estimation.estimators
     cfs = [n for n, s in specs.items() if s.filter == "cf" and s.gyro == "raw"]
-    acfs = [n for n, s in specs.items() if s.filter == "acf" and s.gyro == "raw"]
-    if not cfs or not acfs:
-        raise ConfigError("estimators", "testbench map needs a CF and an ACF on the raw gyro")
-    return ("cf" if "cf" in cfs else cfs[0]), acfs
+    if not cfs:
+        raise ConfigError("estimators", "testbench map needs a CF on the raw gyro")
+    if estimators:
+        unknown = [e for e in estimators if e not in specs]
+        if unknown:
+            raise ConfigError("--estimators", f"unknown estimator {unknown[0]!r} (known: {', '.join(specs)})")
+        off_raw = [e for e in estimators if specs[e].gyro != "raw"]
+        if off_raw:
+            raise ConfigError(
+                f"estimators.{off_raw[0]}.gyro", "testbench map runs estimators on the raw gyro"
+            )
+        chosen = list(dict.fromkeys(estimators))
+    else:
+        chosen = [n for n, s in specs.items() if s.filter == "acf" and s.gyro == "raw"]
+        if not chosen:
+            raise ConfigError("estimators", "testbench map needs an ACF on the raw gyro (or --estimators)")
+    return ("cf" if "cf" in cfs else cfs[0]), chosen
 
 
 def _tilt(spec: Any, gravity: float, rec: Any, warmup_s: float) -> float:
     """Tilt RMSE (deg) of one configured chain on one recording's raw data, scored window."""
+    from filters.conventions import quat_to_euler
     from testbench.evaluation.adaptation_map import tilt_rmse
     from testbench.evaluation.metrics import attitude_stats
 
-    res = spec.build(gravity).run(rec.gyro, rec.accel, rec.dt)
-    st = attitude_stats(rec.time, res.euler, rec.euler, warmup_s)
+    filt = spec.build(gravity)
+    res = filt.run(rec.gyro, rec.accel, rec.dt)
+    close = getattr(filt, "close", None)
+    if callable(close):  # a user's program: its exit is checked
+        close()
+    euler = getattr(res, "euler", None)
+    euler = quat_to_euler(res.quaternion) if euler is None else euler
+    st = attitude_stats(rec.time, euler, rec.euler, warmup_s)
     return tilt_rmse(st["roll"].rmse, st["pitch"].rmse)
 
 
@@ -83,12 +105,15 @@ def compute_map(
     seeds: int = DEFAULT_SEEDS,
     duration_s: float | None = DEFAULT_DURATION_S,
     progress: Callable[[int, int], None] | None = None,
+    estimators: Sequence[str] | None = None,
 ) -> list[dict[str, Any]]:
     """One record per (ACF, preset, scale, seed): see
-    :func:`testbench.evaluation.adaptation_map.map_cells`; ``presets`` None: every IMU preset."""
+    :func:`testbench.evaluation.adaptation_map.map_cells`; ``presets`` None: every IMU preset;
+    ``estimators``: what is set against the CF (default: the config's ACFs). The motion classes of
+    a cell (its high share) come from the config's first raw-gyro ACF's thresholds (none: beta 0 and
+    the default h, as :mod:`testbench.evaluation.class_scores` does)."""
     import numpy as np
 
-    from filters.gains import accel_beta
     from testbench.application.config import apply_overrides, config_from_table, read_toml
     from testbench.core.paths import resolve_experiment
     from testbench.evaluation.class_scores import classify, truth_alpha
@@ -109,8 +134,9 @@ def compute_map(
             config = config_from_table(apply_overrides(table, {"imu.preset": preset}), base_dir=path.parent)
             if trace is None:
                 trace = simulate_truth(config)  # physics once per scale: it does not depend on the IMU
-            cf_name, acf_names = _chains(config)
+            cf_name, acf_names = _chains(config, estimators)
             specs = config.estimation.estimators
+            beta, h = _class_thresholds(config)
             warmup = config.estimation.warmup_s
             for i in range(seeds):
                 seed = config.seed + i
@@ -121,13 +147,8 @@ def compute_map(
                 cf = _tilt(specs[cf_name], config.gravity, rec, warmup)
                 for acf in acf_names:
                     spec = specs[acf]
-                    beta = accel_beta(
-                        np.asarray(spec.accel_noise_std),
-                        config.gravity,
-                        reading=spec.beta_reading,
-                        k=spec.beta_k,
-                        accel_bias=np.asarray(spec.accel_bias),
-                    )
+                    if spec.filter == "acf":  # its own thresholds
+                        beta, h = _acf_thresholds(spec, config.gravity)
                     a = _tilt(spec, config.gravity, rec, warmup)
                     records.append(
                         {
@@ -143,7 +164,7 @@ def compute_map(
                             "acf_setup": _setup(spec),
                             "cf_setup": _setup(specs[cf_name]),
                             "alpha_true_max_g": float(np.max(alpha_t)),
-                            "high_share": float(np.mean(classify(alpha_t, beta, spec.h) == 2)),
+                            "high_share": float(np.mean(classify(alpha_t, beta, h) == 2)),
                         }
                     )
                 done += 1
@@ -152,8 +173,41 @@ def compute_map(
     return records
 
 
+def _acf_thresholds(spec: Any, gravity: float) -> tuple[float, float]:
+    """``beta`` (eq. (11) under the spec's reading) and ``h`` (g) of an ACF spec."""
+    import numpy as np
+
+    from filters.gains import accel_beta
+
+    beta = accel_beta(
+        np.asarray(spec.accel_noise_std),
+        gravity,
+        reading=spec.beta_reading,
+        k=spec.beta_k,
+        accel_bias=np.asarray(spec.accel_bias),
+    )
+    return float(beta), float(spec.h)
+
+
+def _class_thresholds(config: Any) -> tuple[float, float]:
+    """The motion-class thresholds of a cell: the first raw-gyro ACF's, else beta 0 and the default h."""
+    from filters.gains import H_DEFAULT
+
+    for spec in config.estimation.estimators.values():
+        if spec.filter == "acf" and spec.gyro == "raw":
+            return _acf_thresholds(spec, config.gravity)
+    return 0.0, float(H_DEFAULT)
+
+
 def _setup(spec: Any) -> dict[str, Any]:
-    """What a ratio must hold equal between the two filters: the gains and the initial attitude."""
+    """What a ratio must hold equal between the two filters: the gains and the initial attitude
+    (a user's estimator: its callable or command and options)."""
+    if not hasattr(spec, "kp"):
+        return {
+            "filter": spec.filter,
+            "options": " ".join(spec.command) if spec.filter == "program" else spec.options,
+            "initial": "its own",
+        }
     return {"kp": float(spec.kp), "ki": float(spec.ki), "initial": str(spec.initial)}
 
 
@@ -161,10 +215,14 @@ def _comparison_note(records: Sequence[dict[str, Any]], cf: str) -> list[str]:
     """What keeps each ratio like with like, from the records themselves (gains, data, scoring)."""
     pairs = {(r["acf"], tuple(r["acf_setup"].values()), tuple(r["cf_setup"].values())) for r in records}
     same = all(a == c for _, a, c in pairs)
+
+    def gains(a: tuple[Any, ...], kp: str) -> str:
+        if isinstance(a[0], str):  # a user's estimator
+            return f"filter {a[0]}, options {a[1]}, initial {a[2]}"
+        return f"{kp} {a[0]:g}, ki {a[1]:g}, initial {a[2]}"
+
     listed = "; ".join(
-        f"`{acf}` kp_max {a[0]:g}, ki {a[1]:g}, initial {a[2]} "
-        f"vs `{cf}` kp {c[0]:g}, ki {c[1]:g}, initial {c[2]}"
-        for acf, a, c in sorted(pairs)
+        f"`{acf}` {gains(a, 'kp_max')} vs `{cf}` {gains(c, 'kp')}" for acf, a, c in sorted(pairs)
     )
     verdict = (
         " -- equal, so the ACF differs from the CF only by its adaptive gain."
@@ -242,6 +300,12 @@ def add_map_parser(subparsers: Any) -> argparse.ArgumentParser:
         help="motion scales (default 0.1,0.25,0.5,0.75,1)",
     )
     p.add_argument("--presets", default="", metavar="P1,P2", help="IMU presets (default: every preset)")
+    p.add_argument(
+        "--estimators",
+        default="",
+        metavar="E1,E2",
+        help="the config's estimators to set against its CF, your own included (default: its ACFs)",
+    )
     p.add_argument("--force", action="store_true", help="replace existing outputs")
     p.set_defaults(func=cmd_map)
     return p
@@ -272,14 +336,21 @@ def cmd_map(args: argparse.Namespace) -> int:
     if out.exists() and not out.is_dir():
         raise ConfigError("--out", f"{out} is not a directory")
     refuse_existing([out / n for n in OUTPUTS], args.force)
+    estimators = [e.strip() for e in args.estimators.split(",") if e.strip()] or None
     records = compute_map(
-        args.config, scales=scales, presets=presets, seeds=args.seeds, duration_s=args.duration
+        args.config,
+        scales=scales,
+        presets=presets,
+        seeds=args.seeds,
+        duration_s=args.duration,
+        estimators=estimators,
     )
     command = "testbench map " + " ".join(
         shlex.quote(a)
         for a in (
             "--config", str(args.config), "--seeds", str(args.seeds), "--duration", f"{args.duration:g}",
             "--scales", ",".join(f"{s:g}" for s in scales), "--presets", ",".join(presets), "--out", str(out),
+            *(("--estimators", ",".join(estimators)) if estimators else ()),
         )
     )  # fmt: skip
     text, doc = render_map(records, command, Path(str(args.config)).stem)

@@ -107,9 +107,10 @@ CONVENTIONS: dict[str, tuple[tuple[str, ...], str]] = {
     "quaternion_order": (QUATERNION_ORDERS, "wxyz"),
     "quaternion_maps": (QUATERNION_MAPS, "body_to_nav"),
 }
-#: Program protocols and the default per-run time limit (s) of a program.
+#: Program protocols and the default time limit (s) of a program: the time spent waiting for its
+#: answers, summed over the run (:mod:`testbench.evaluation.program_filter`).
 PROTOCOLS = ("text", "binary")
-DEFAULT_TIMEOUT_S = 600.0
+DEFAULT_TIMEOUT_S = 60.0
 
 
 class PluginError(TestbenchError):
@@ -481,12 +482,11 @@ def plugin_spec_from_table(
         if protocol not in PROTOCOLS:
             raise ConfigError(f"{path}.protocol", f"expected one of {', '.join(PROTOCOLS)}, got {protocol!r}")
         timeout = number(v["timeout_s"], f"{path}.timeout_s", positive=True)
-        exe = command[0]
-        found = (Path(search or ".") / exe) if "/" in exe else None
-        import shutil
+        from testbench.evaluation.program_wire import startup_problem
 
-        if (found is None and shutil.which(exe) is None) or (found is not None and not _executable(found)):
-            raise ConfigError(f"{path}.command", f"{exe!r} is not an executable program")
+        problem = startup_problem(command[0], search or None)
+        if problem is not None:
+            raise ConfigError(f"{path}.command", f"program {command[0]!r}{problem}")
         spec = PluginSpec(
             name=name, filter=kind, gyro=gyro, conventions=tuple(conventions), command=tuple(command),
             protocol=protocol, timeout_s=timeout, search_path=search,
@@ -509,9 +509,3 @@ def plugin_spec_from_table(
     )  # fmt: skip
     check_chunking(name, lambda: spec.build(gravity), gravity)
     return spec
-
-
-def _executable(path: Path) -> bool:
-    import os
-
-    return path.is_file() and os.access(path, os.X_OK)
