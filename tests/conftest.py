@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import re
+import shutil
 import subprocess
 import sys
 import time
@@ -69,3 +70,26 @@ def interrupt_cli() -> Callable[[list[str], Path, int, int, Path], tuple[int, st
 def stderr_messages() -> Callable[[str], list[str]]:
     """``stderr_messages(err)``: the non-progress lines of a command's stderr (each ``testbench: ...``)."""
     return _messages
+
+
+#: C sources of the external-program tests (tests/data/programs).
+PROGRAMS = Path(__file__).parent / "data" / "programs"
+
+
+@pytest.fixture(scope="session")
+def programs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """``cf`` and ``misbehaving`` compiled into a session directory."""
+    cc = shutil.which("cc")
+    if cc is None:
+        pytest.skip("no C compiler (cc) on PATH: the external-program tests need one")
+    out = tmp_path_factory.mktemp("programs")
+    built = {}
+    for name in ("cf", "misbehaving"):
+        exe = out / name
+        subprocess.run(
+            [cc, "-O2", "-ffp-contract=off", "-std=c11", "-D_DEFAULT_SOURCE", "-Wall", "-Wextra", "-Werror",
+             "-o", str(exe), str(PROGRAMS / f"{name}.c"), "-lm"],
+            check=True,
+        )  # fmt: skip
+        built[name] = exe
+    return built

@@ -34,7 +34,6 @@ import pickle
 import select
 import shutil
 import signal
-import subprocess
 import threading
 import time
 import warnings
@@ -53,28 +52,8 @@ from testbench.evaluation.program_filter import (
     ProgramStderrWarning,
 )
 
-PROGRAMS = Path(__file__).parent / "data" / "programs"
 U = 2.0**-53
 PROTOCOLS = ("text", "binary")
-
-
-@pytest.fixture(scope="session")
-def programs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    """``cf`` and ``misbehaving`` compiled into a session directory."""
-    cc = shutil.which("cc")
-    if cc is None:
-        pytest.skip("no C compiler (cc) on PATH: the external-program tests need one")
-    out = tmp_path_factory.mktemp("programs")
-    built = {}
-    for name in ("cf", "misbehaving"):
-        exe = out / name
-        subprocess.run(
-            [cc, "-O2", "-ffp-contract=off", "-std=c11", "-D_DEFAULT_SOURCE", "-Wall", "-Wextra", "-Werror",
-             "-o", str(exe), str(PROGRAMS / f"{name}.c"), "-lm"],
-            check=True,
-        )  # fmt: skip
-        built[name] = exe
-    return built
 
 
 def _cf_command(programs: dict[str, Path], protocol: str, gravity: float = 9.80665) -> list[str]:
