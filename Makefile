@@ -72,6 +72,12 @@ test-other-cpu: $(BIN)/testbench js
 	numba.config.CPU_NAME, '| numpy SIMD beyond X86_V2 off')"
 	$(OTHER_CPU) $(BIN)/python -m pytest -q -m "numeric and not slow"
 
+## The example project of a filter author (examples/my_filter): installed into .venv (editable,
+## without dependencies: the testbench is already there) and tested with its own pytest run.
+test-example: $(BIN)/testbench
+	$(BIN)/python -m pip install --quiet --no-deps --no-build-isolation -e examples/my_filter
+	cd examples/my_filter && $(abspath $(BIN))/python -m pytest -q -p no:cacheprovider
+
 lint: $(BIN)/testbench
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
