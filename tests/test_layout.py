@@ -12,6 +12,7 @@ panel ids), ``globalVariables``, ``userNodes``, ``playbackConfig``.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import json
 import re
 from collections.abc import Iterator
@@ -252,3 +253,37 @@ def test_layout_paths_are_contract_fields() -> None:
         assert path in leaves or (not numeric and path in objects), f"{panel}: {topic}.{path}"
         if numeric:
             assert leaves[path] not in ("string", "array"), f"{panel}: {topic}.{path} is not numeric"
+
+
+def test_a_runs_own_layout_plots_every_estimator_it_has(tmp_path: Path) -> None:
+    """``testbench layout``: a run with a user's estimators (and without the peers) gets error plots of
+    exactly its estimators, every series a field of the file, the other panels unchanged."""
+    from testbench.application.cli import main
+    from testbench.recording.layout import PER_ESTIMATOR_PANELS, layout_for, shipped_layout
+
+    run = default_run()
+    for peer in PEERS:
+        del run.estimates[peer]
+    track = run.estimates["cf"]
+    run.estimates["mine"] = dataclasses.replace(track, name="mine", filter="my_pkg:make")
+    path = tmp_path / "mine.mcap"
+    table = load_turntable()
+    writer.write_run_file(path, run, table.frames(), scene_update(table))
+    out = tmp_path / "layout.json"
+    assert main(["layout", str(path), "--out", str(out)]) == 0
+    generated = json.loads(out.read_text())
+    names = list(run.estimates)
+    for panel, field in PER_ESTIMATOR_PANELS.items():
+        assert [p["value"] for p in generated["configById"][panel]["paths"]] == [
+            f"/attitude/{n}.{field}" for n in names
+        ]
+    mine_problems = [p for p in layout_problems(generated, path) if p.split(":")[0] in PER_ESTIMATOR_PANELS]
+    assert not mine_problems
+    shipped = shipped_layout()
+    for panel, cfg in generated["configById"].items():
+        if panel not in PER_ESTIMATOR_PANELS:
+            assert cfg == shipped["configById"][panel]
+    assert generated == layout_for(names)
+    assert main(["layout", str(path), "--out", str(out)]) == 2  # exists: --force replaces it
+    assert main(["layout", str(path), "--out", str(path), "--force"]) == 2  # never the input
+    assert path.stat().st_size > 0

@@ -231,6 +231,22 @@ def cmd_kalibr(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_layout(args: argparse.Namespace) -> int:
+    """``testbench layout RUN.mcap --out layout.json``: a Foxglove layout plotting every estimator."""
+    from testbench.core.errors import ConfigError
+    from testbench.core.outputs import refuse_existing
+    from testbench.recording.layout import write_layout
+
+    src, out = Path(args.file), Path(args.out)
+    if out.exists() and src.exists() and out.resolve() == src.resolve():
+        raise ConfigError("--out", f"{out} is the input file")
+    refuse_existing([out], args.force)
+    _require_directory(out)
+    names = write_layout(src, out)
+    print(f"{out}: Foxglove layout, error plots of {', '.join(names) if names else 'no estimator'}")
+    return 0
+
+
 def cmd_info(args: argparse.Namespace) -> int:
     """``testbench info FILE.mcap``: channels, counts, duration, metadata, and what was checked.
 
@@ -433,6 +449,13 @@ def build_parser() -> argparse.ArgumentParser:
     add_sweep_parser(sub)
     add_bench_parser(sub)
     add_map_parser(sub)
+    p = sub.add_parser(
+        "layout", help="a Foxglove layout that plots every estimator of a run (yours included)"
+    )
+    p.add_argument("file", help="MCAP file written by testbench run, rerun or process")
+    p.add_argument("--out", required=True, help="output layout JSON")
+    p.add_argument("--force", action="store_true", help="replace an existing output")
+    p.set_defaults(func=cmd_layout)
     p = sub.add_parser("info", help="channels, counts, duration and metadata of an MCAP file")
     p.add_argument("file", nargs="?", help="MCAP file written by testbench")
     p.add_argument("--presets", action="store_true", help="list the IMU presets instead")
