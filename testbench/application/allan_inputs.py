@@ -127,15 +127,14 @@ def allan_report(
     ``"files"`` (what was written) and ``"fitted_name"``.
     """
     from testbench.core.interrupts import deferred_signals
-    from testbench.core.outputs import atomic_write, check_target, clean_stale_partials, refuse_existing
+    from testbench.core.outputs import atomic_write, check_dir_output, clean_stale_partials
     from testbench.simulation.kalibr import DEFAULT_ROSTOPIC, format_kalibr_yaml, kalibr_from_imu_model
 
     if tau_min_s is not None and not (math.isfinite(tau_min_s) and tau_min_s > 0.0):
         raise ConfigError("--tau-min", f"must be a number of seconds > 0, got {tau_min_s}")
     p, out = Path(path), Path(out_dir)
     files = [out / name for name in OUTPUT_FILES]
-    check_target(out, directory=True)
-    refuse_existing(files, force, "the analysis")
+    check_dir_output(out, OUTPUT_FILES, force, "the analysis")
     rec, topic = load_for_allan(p, **reader_options)
     model = configured_model(rec)
     result, summary = allan_summary(rec, model, source=p.name, against=against, tau_min_s=tau_min_s)

@@ -219,13 +219,13 @@ def _add_allan_options(p: argparse.ArgumentParser) -> None:
 
 def cmd_kalibr(args: argparse.Namespace) -> int:
     """``testbench kalibr PRESET --out imu.yaml``: export an IMU preset as a Kalibr imu.yaml."""
-    from testbench.core.outputs import refuse_existing
+    from testbench.core.outputs import check_file_output
     from testbench.simulation.imu_presets import get_preset
     from testbench.simulation.kalibr import export_kalibr
 
     out = Path(args.out)
-    refuse_existing([out], args.force)
     _require_directory(out)
+    check_file_output(out, args.force)
     export_kalibr(get_preset(args.preset), out, reduce=args.reduce)
     print(f"{out}: Kalibr imu.yaml of preset {args.preset} (per-axis values reduced by {args.reduce})")
     return 0
@@ -471,10 +471,39 @@ def console_main() -> int:
     return main()
 
 
+#: Arguments that name a command's inputs (when they name an existing path): no output may be,
+#: contain or replace one of them (:func:`testbench.core.outputs.note_input`).
+INPUT_ARGUMENTS = ("config", "file", "input", "imu", "experiment", "reference")
+
+
+@contextlib.contextmanager
+def _outputs_guarded(args: argparse.Namespace) -> Iterator[None]:
+    """The one output-target rule for every command with an ``--out`` (README: Reliability).
+
+    Inputs noted, then ``--out`` claimed (:func:`testbench.core.outputs.claim_output`: no symbolic
+    link, not an input, one command per target) before the command runs; every member a command
+    writes is checked against the same inputs on its way (:func:`~testbench.core.outputs.check_target`).
+    """
+    from testbench.core.outputs import claim_output, inputs_scope, note_input
+
+    with inputs_scope():
+        for dest in INPUT_ARGUMENTS:
+            value = getattr(args, dest, None)
+            if isinstance(value, str) and value:
+                note_input(value)
+        out = getattr(args, "out", None)
+        if not isinstance(out, str):
+            yield
+            return
+        with claim_output(Path(out)):
+            yield
+
+
 def _dispatch(args: argparse.Namespace) -> int:
     """Run the command; every exception becomes one stderr line and an exit code."""
     try:
-        return int(run_captured(args.func, args))  # warnings: one summary line on success
+        with _outputs_guarded(args):
+            return int(run_captured(args.func, args))  # warnings: one summary line on success
     except Interrupted as exc:
         _say(f"testbench: {exc}")
         return exc.exit_code

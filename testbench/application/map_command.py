@@ -250,7 +250,7 @@ def add_map_parser(subparsers: Any) -> argparse.ArgumentParser:
 def cmd_map(args: argparse.Namespace) -> int:
     """``testbench map --out DIR``: the map of where adaptation pays."""
     from testbench.core.errors import ConfigError
-    from testbench.core.outputs import atomic_write, refuse_existing
+    from testbench.core.outputs import atomic_write, check_dir_output
     from testbench.evaluation.adaptation_map import map_figure_png
     from testbench.simulation.imu_presets import PRESETS
 
@@ -271,7 +271,7 @@ def cmd_map(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise ConfigError("--out", f"{out} is not a directory")
-    refuse_existing([out / n for n in OUTPUTS], args.force)
+    check_dir_output(out, OUTPUTS, args.force)
     records = compute_map(
         args.config, scales=scales, presets=presets, seeds=args.seeds, duration_s=args.duration
     )

@@ -38,7 +38,7 @@ from testbench.application.config import (
 from testbench.application.pipeline import CHUNK_SAMPLES, McapSink, MemorySink, RunHeader, Sink, Timings
 from testbench.core.errors import ConfigError
 from testbench.core.interrupts import Interrupted, deferred_signals
-from testbench.core.outputs import refuse_existing
+from testbench.core.outputs import check_dir_output
 from testbench.core.paths import resolve_experiment
 from testbench.core.provenance import package_versions
 from testbench.core.results import RAW, RunResult
@@ -207,9 +207,11 @@ def process_file(
         )
     if out_dir.exists() and not out_dir.is_dir():
         raise ConfigError("--out", f"{out_dir} exists and is not a directory")
-    mcap_path = out_dir / f"{path.stem if path.is_file() else path.name}.mcap"
-    planned = [mcap_path, out_dir / "report.md", out_dir / "metrics.json"]
-    refuse_existing(planned, force, "the processed recording")
+    mcap_name = f"{path.stem if path.is_file() else path.name}.mcap"
+    mcap_path = out_dir / mcap_name
+    check_dir_output(
+        out_dir, [mcap_name, "report.md", "metrics.json"], force, "the processed recording", trees=["figures"]
+    )
     out_dir.mkdir(parents=True, exist_ok=True)
     header = _header(config, rec, source)
     memory = MemorySink()

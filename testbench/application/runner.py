@@ -46,10 +46,9 @@ from testbench.core.errors import ConfigError, TestbenchError, TruncatedMcapErro
 from testbench.core.interrupts import Interrupted, StopFlag, deferred_signals
 from testbench.core.outputs import (
     StagedSet,
-    check_inside,
-    check_target,
+    check_dir_output,
+    check_file_output,
     clean_stale_partials,
-    refuse_existing,
 )
 from testbench.core.paths import experiments_dir
 from testbench.core.results import RunResult
@@ -149,20 +148,13 @@ def compute_run(
 
 
 def _check_file_output(out: Path, force: bool) -> None:
-    """A file output (``simulate``, ``rerun``): its directory exists, the target absent or a regular file."""
-    refuse_existing([out], force)
-    check_target(out.parent, directory=True)
-    if not out.parent.is_dir():
-        raise TestbenchError(f"{out.parent}: output directory does not exist")
+    """A file output (``simulate``, ``rerun``): :func:`~testbench.core.outputs.check_file_output`."""
+    check_file_output(out, force)
 
 
 def _check_dir_output(out_dir: Path, files: list[str], force: bool, what: str) -> None:
-    """A directory output (``run``, ``report``): absent or a directory; figures/ a directory."""
-    check_target(out_dir, directory=True)
-    check_target(out_dir / "figures", directory=True)
-    for name in files:
-        check_inside(out_dir, out_dir / name)
-    refuse_existing([out_dir / n for n in files], force, what)
+    """A directory output (``run``, ``report``): :func:`~testbench.core.outputs.check_dir_output`."""
+    check_dir_output(out_dir, files, force, what, trees=["figures"])
 
 
 #: Every member of a run directory's set besides the MCAP files (replaced together, StagedSet).

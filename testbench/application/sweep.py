@@ -455,13 +455,14 @@ def run_sweep(
     from testbench.application.sweep_physics import physics_job, seed_rows
     from testbench.application.sweep_table import format_csv, read_csv_text
     from testbench.core.interrupts import Interrupted
-    from testbench.core.outputs import atomic_write, refuse_existing
+    from testbench.core.outputs import atomic_write, check_dir_output, check_target
 
     if not tasks:
         raise TestbenchError("the sweep has no runs")
     out = Path(out_dir)
     csv_path, md_path, journal = out / CSV_NAME, out / MD_NAME, out / JOURNAL_NAME
-    refuse_existing([csv_path, md_path], force, "the sweep")
+    check_dir_output(out, [CSV_NAME, MD_NAME], force, "the sweep")
+    check_target(journal)  # resumed, never replaced: a regular file (or nothing), not an input
     keys = [task_key(t) for t in tasks]
     index = {k: n for n, k in enumerate(keys)}
     rows: list[dict[str, Cell] | None] = [None] * len(tasks)

@@ -10,10 +10,19 @@ Rules (one home for each):
   turned into an exception) the temporary file is removed and the target is untouched.
 - **Ordinary permissions.** Temporary files are created with ``0o666`` filtered by the process umask,
   like any file ``open(path, "w")`` makes (``tempfile.mkstemp`` would give ``0o600``).
+- **One output-target rule** (:func:`claim_output`, taken by the command line for every ``--out``
+  before the command runs, and :func:`check_target` / :func:`check_tree` for every member):
+  ``--out`` is never a symbolic link; no output is, contains or lies inside one of the command's
+  inputs (:func:`note_input`: the command line's input arguments and every file read through
+  :func:`read_bounded`), ``--force`` included; one ``--out`` is held by one command at a time (an
+  ``flock`` on ``.<name>.testbench.lock`` beside the target, removed on exit; a lock file left by a
+  killed process holds no lock and is reused).
 """
 
 from __future__ import annotations
 
+import errno
+import fcntl
 import os
 import secrets
 import shutil
@@ -58,7 +67,7 @@ def refuse_existing(paths: Iterable[str | os.PathLike[str]], force: bool, what: 
         What is replaced, for the hint (``"the run"``, ``"the sweep"``); default "it".
     """
     paths = [Path(p) for p in paths]
-    for path in paths:  # even with --force: never replace a link, a device or a directory
+    for path in paths:  # even with --force: never replace a link, a device, a directory or an input
         check_target(path)
     if force:
         return
@@ -75,6 +84,7 @@ def check_target(path: str | os.PathLike[str], *, directory: bool = False) -> No
     replaced or written through.
     """
     p = Path(path)
+    check_not_input(p)
     try:
         st = os.lstat(p)
     except FileNotFoundError:
@@ -94,6 +104,197 @@ def check_target(path: str | os.PathLike[str], *, directory: bool = False) -> No
         raise TestbenchError(f"{p}: is a directory, expected a file (or nothing) there")
     if not stat.S_ISREG(st.st_mode):
         raise TestbenchError(f"{p}: is not a regular file (a device, FIFO or socket); refusing to replace it")
+
+
+#: The inputs of the command in progress: (resolved path, (st_dev, st_ino) or None, is a directory).
+_INPUTS: list[tuple[Path, tuple[int, int] | None, bool]] = []
+
+
+def note_input(path: str | os.PathLike[str]) -> None:
+    """Record ``path`` as an input of the command in progress: no output may be, contain or replace it.
+
+    A path that does not exist (a preset name, a topic) is ignored; a symbolic link counts as its target.
+    """
+    try:
+        p = Path(path)
+        st = os.stat(p)
+        resolved = p.resolve()
+    except (OSError, ValueError, RuntimeError):
+        return
+    entry = (resolved, (st.st_dev, st.st_ino), stat.S_ISDIR(st.st_mode))
+    if entry not in _INPUTS:
+        _INPUTS.append(entry)
+
+
+@contextmanager
+def inputs_scope() -> Iterator[None]:
+    """The inputs noted inside the block are forgotten at its end (one command line, one set)."""
+    saved = list(_INPUTS)
+    try:
+        yield
+    finally:
+        _INPUTS[:] = saved
+
+
+def _identity(p: Path) -> tuple[Path, tuple[int, int] | None]:
+    try:
+        resolved = p.parent.resolve() / p.name
+    except (OSError, ValueError, RuntimeError):
+        resolved = Path(os.path.abspath(p))
+    try:
+        st = os.stat(p)
+        return resolved, (st.st_dev, st.st_ino)
+    except (OSError, ValueError):
+        return resolved, None
+
+
+def check_not_input(path: str | os.PathLike[str], *, tree: bool = False) -> None:
+    """Refuse an output ``path`` that is one of the noted inputs or lies inside an input directory.
+
+    ``tree``: ``path`` is a directory the command replaces or fills (``figures/``), so it must not
+    contain an input either. Hard links count (same device and inode). Raises
+    :class:`~testbench.core.errors.TestbenchError` (exit 2), ``--force`` or not.
+    """
+    if not _INPUTS:
+        return
+    p = Path(path)
+    resolved, ident = _identity(p)
+    for inp, inp_ident, is_dir in _INPUTS:
+        same = resolved == inp or (ident is not None and ident == inp_ident)
+        if same:
+            raise TestbenchError(f"{p}: is one of this command's inputs; refusing to write over it")
+        if is_dir and resolved.is_relative_to(inp):
+            raise TestbenchError(f"{p}: lies inside the input {inp}; refusing to write into an input")
+        if tree and inp.is_relative_to(resolved):
+            raise TestbenchError(f"{p}: contains the input {inp}; refusing to replace it")
+
+
+def check_tree(path: str | os.PathLike[str]) -> None:
+    """A directory member the command replaces or fills (``figures/``): absent or a real directory,
+    no symbolic link, holding no input (:func:`check_not_input` with ``tree=True``)."""
+    check_not_input(path, tree=True)
+    check_target(path, directory=True)
+
+
+def check_dir_output(
+    out_dir: str | os.PathLike[str],
+    files: Iterable[str],
+    force: bool,
+    what: str = "",
+    trees: Iterable[str] = (),
+) -> None:
+    """The checks of a directory output (``run``, ``report``, ``process``, ``allan``, ``sweep``, ``map``).
+
+    ``out_dir`` absent or a real directory (not a link, not inside an input); each of ``trees`` (a
+    member directory such as ``figures``) a real directory holding no input; each of ``files`` inside
+    ``out_dir``, not an input, and refused if it exists unless ``force`` (:func:`refuse_existing`).
+    """
+    out = Path(out_dir)
+    check_target(out, directory=True)
+    for name in trees:
+        check_tree(out / name)
+    names = list(files)
+    for name in names:
+        check_inside(out, out / name)
+    refuse_existing([out / n for n in names], force, what)
+
+
+def check_file_output(path: str | os.PathLike[str], force: bool, what: str = "") -> None:
+    """The checks of a file output (``simulate``, ``rerun``, ``kalibr``): absent or a regular file, not
+    an input, refused if it exists unless ``force``; its directory exists and is a real directory."""
+    out = Path(path)
+    refuse_existing([out], force, what)
+    check_target(out.parent, directory=True)
+    if not out.parent.is_dir():
+        raise TestbenchError(f"{out.parent}: output directory does not exist")
+
+
+#: Name of the lock file beside an output target (``.<name>.testbench.lock``).
+LOCK_SUFFIX = ".testbench.lock"
+
+
+def _lock_file(target: Path) -> Path:
+    """Where the lock of ``target`` lives: beside the topmost path component the command would create."""
+    p = Path(os.path.abspath(target))
+    child, parent = p, p.parent
+    while not parent.is_dir() and parent != parent.parent:
+        child, parent = parent, parent.parent
+    return parent.resolve() / f".{child.name}{LOCK_SUFFIX}"
+
+
+def _try_lock(lock: Path, target: Path) -> int:
+    """Open ``lock`` and take its ``flock`` (non-blocking); the descriptor, holding the lock."""
+    flags = os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0)
+    while True:
+        fd = os.open(lock, flags, 0o666)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            try:
+                holder = os.pread(fd, 32, 0).decode("ascii", "replace").strip()
+            except OSError:
+                holder = ""
+            os.close(fd)
+            who = f" (pid {holder})" if holder.isdigit() else ""
+            raise TestbenchError(
+                f"{target}: another testbench command{who} is writing this output; "
+                "wait for it to finish or choose another --out"
+            ) from None
+        except BaseException:
+            os.close(fd)
+            raise
+        try:  # the holder before us may have removed the file after we opened it: lock the new one
+            now = os.stat(lock, follow_symlinks=False)
+        except FileNotFoundError:
+            os.close(fd)
+            continue
+        mine = os.fstat(fd)
+        if (now.st_dev, now.st_ino) != (mine.st_dev, mine.st_ino):
+            os.close(fd)
+            continue
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode("ascii"), 0)
+        return fd
+
+
+@contextmanager
+def claim_output(target: str | os.PathLike[str]) -> Iterator[None]:
+    """Hold the output target ``target`` (an ``--out``) for the duration of the block.
+
+    Refuses (exit 2, one line), ``--force`` or not: a symbolic link (dangling ones too), a target that
+    is or lies inside one of the noted inputs (:func:`note_input`), and a target another command
+    holds. The lock is an ``flock`` on ``.<name>.testbench.lock`` in the target's directory (the
+    topmost directory the command would create, if the parent is missing), so two commands on one
+    ``--out`` cannot both succeed; the kernel drops it when the process ends, however it ends, so a
+    lock file left by a killed process is simply taken over. The file is removed on the way out. A
+    directory where no lock file can be created (read-only) is written without one.
+    """
+    p = Path(target)
+    try:
+        st = os.lstat(p)
+    except (OSError, ValueError):
+        st = None
+    if st is not None and stat.S_ISLNK(st.st_mode):
+        raise TestbenchError(f"{p}: is a symbolic link; refusing to write through or replace it")
+    check_not_input(p)
+    lock = _lock_file(p)
+    try:
+        fd: int | None = _try_lock(lock, p)
+    except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            raise TestbenchError(f"{lock}: is a symbolic link; refusing to use it as a lock") from None
+        if exc.errno not in (errno.EACCES, errno.EPERM, errno.EROFS, errno.ENOENT, errno.ENOTDIR):
+            raise
+        fd = None  # cannot create a lock there: the command's own writes will fail or succeed alone
+    try:
+        yield
+    finally:
+        if fd is not None:
+            try:
+                os.unlink(lock)  # while still holding it: a waiter re-checks the inode (_try_lock)
+            except OSError:
+                pass
+            os.close(fd)
 
 
 def check_inside(root: str | os.PathLike[str], path: str | os.PathLike[str]) -> Path:
@@ -124,6 +325,7 @@ def read_bounded(path: str | os.PathLike[str], limit: int = MAX_TEXT_BYTES, what
         message never quotes the file's content.
     """
     p = Path(path)
+    note_input(p)
     try:
         fd = os.open(p, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
     except FileNotFoundError:
@@ -284,6 +486,7 @@ class StagedSet:
         self.names = list(dict.fromkeys(names))
         for name in self.names:
             check_inside(self.out_dir, self.out_dir / name)
+            check_not_input(self.out_dir / name, tree=True)
         self.dir = self.out_dir / f".staging.{os.getpid()}.{secrets.token_hex(4)}{PARTIAL_SUFFIX}"
         self.dir.mkdir()
 
@@ -302,6 +505,7 @@ class StagedSet:
                 old = self.out_dir / name
                 if old.exists() or old.is_symlink():
                     check_target(old, directory=old.is_dir() and not old.is_symlink())
+                    check_not_input(old, tree=True)
                     os.replace(old, trash / name)
             for name in self.names:
                 new = self.dir / name

@@ -302,12 +302,21 @@ def format_kalibr_yaml(k: KalibrImu) -> str:
 
 def read_kalibr_yaml(path: str | os.PathLike[str]) -> KalibrImu:
     """Read and parse a Kalibr ``imu.yaml`` file (:class:`KalibrFormatError` naming the file)."""
+    from testbench.core.errors import TestbenchError
+    from testbench.core.outputs import read_bounded
+
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
+    try:  # a regular file of at most MAX_YAML_BYTES (a device, a FIFO, a huge scalar: refused unread)
+        text = read_bounded(p, MAX_YAML_BYTES, what="Kalibr imu.yaml").decode("utf-8")
+    except UnicodeDecodeError as exc:
         raise KalibrFormatError(str(p), f"cannot read Kalibr imu.yaml: {exc}") from None
+    except TestbenchError as exc:
+        raise KalibrFormatError(str(p), str(exc)) from None
     return parse_kalibr_yaml(text, source=p.name)
+
+
+#: Largest Kalibr imu.yaml read (a real one is under 1 KiB; YAML parsing is slow on big scalars).
+MAX_YAML_BYTES = 1 << 20
 
 
 def write_kalibr_yaml(k: KalibrImu, path: str | os.PathLike[str]) -> Path:

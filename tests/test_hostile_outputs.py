@@ -1,0 +1,154 @@
+"""Hostile corpus of the output-target rule (issue 25, class 1): one rule for every ``--out``.
+
+The command list is derived from the CLI's own argparse subparsers, so a new command with an
+``--out`` is covered by default (it fails here until it is given an argument list in
+:data:`COMMAND_ARGS`). Every case asserts exit 2, one stderr line naming the problem, nothing
+changed outside ``--out`` (the harness of :mod:`tests.test_hostile_cli`) and no lock file left.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+
+from testbench.application.cli import INPUT_ARGUMENTS, build_parser, main
+from testbench.core.outputs import LOCK_SUFFIX, claim_output
+from tests.test_hostile_cli import TINY, World, _snapshot, run_case
+
+
+@pytest.fixture
+def world(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> World:
+    w = World(tmp_path)
+    monkeypatch.chdir(w.cwd)
+    return w
+
+
+def _csv(w: World) -> Path:
+    p = w.cfg / "rec.csv"
+    rows = [f"{i * 0.01:.2f},0.01,0.0,0.0,0.0,0.0,9.81" for i in range(300)]
+    p.write_text("t,gx,gy,gz,ax,ay,az\n" + "\n".join(rows) + "\n")
+    return p
+
+
+#: Per command: the arguments before ``--out`` (built in the scratch world) -- every input a file.
+COMMAND_ARGS: dict[str, Callable[[World], list[str | Path]]] = {
+    "simulate": lambda w: [w.config()],
+    "run": lambda w: [w.config()],
+    "report": lambda w: [_csv(w)],  # refused before anything is read: any existing file serves
+    "rerun": lambda w: [_csv(w)],
+    "allan": lambda w: [_csv(w)],
+    "process": lambda w: [_csv(w)],
+    "kalibr": lambda w: ["paper-3dm-e10a"],
+    "sweep": lambda w: [w.config(), "--seeds", "1"],
+    "map": lambda w: ["--config", w.config(), "--duration", "2"],
+}
+
+
+def _subcommands() -> dict[str, argparse.ArgumentParser]:
+    parser = build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    return dict(sub.choices)
+
+
+def _has_out(p: argparse.ArgumentParser) -> bool:
+    return any("--out" in a.option_strings for a in p._actions)
+
+
+def _inputs_of(p: argparse.ArgumentParser) -> bool:
+    return any(a.dest in ("config", "file", "input") for a in p._actions)
+
+
+WITH_OUT = sorted(n for n, p in _subcommands().items() if _has_out(p))
+WITH_INPUT = [n for n in WITH_OUT if _inputs_of(_subcommands()[n])]
+
+
+def test_every_command_with_an_out_is_in_the_corpus():
+    assert WITH_OUT, "no subcommand has --out?"
+    missing = set(WITH_OUT) - set(COMMAND_ARGS)
+    assert not missing, f"add an argument list for {sorted(missing)} to COMMAND_ARGS"
+    for name in WITH_INPUT:  # every input-naming argument is one the guard notes
+        dests = {a.dest for a in _subcommands()[name]._actions if not a.option_strings}
+        assert dests <= set(INPUT_ARGUMENTS), (name, dests)
+
+
+def _no_locks(w: World) -> None:
+    assert not [p for p in w.root.rglob("*") if p.name.endswith(LOCK_SUFFIX)]
+
+
+@pytest.mark.parametrize("force", [False, True])
+@pytest.mark.parametrize("kind", ["to a directory", "to a file", "dangling"])
+@pytest.mark.parametrize("command", WITH_OUT)
+def test_symlinked_out_refused(world, capsys, command, kind, force):
+    link = world.root / "link"
+    target = {"to a directory": world.sentinel, "to a file": world.sentinel / "report.md"}.get(
+        kind, world.sentinel / "made-through-link"
+    )
+    link.symlink_to(target)
+    argv = [command, *COMMAND_ARGS[command](world), "--out", link] + (["--force"] if force else [])
+    run_case(world, capsys, argv, None, 2, "symbolic link")
+    assert not (world.sentinel / "made-through-link").exists()
+    _no_locks(world)
+
+
+@pytest.mark.parametrize("link", ["symlink", "hard link", "same"])
+@pytest.mark.parametrize("command", WITH_INPUT)
+def test_out_equal_to_an_input_refused(world, capsys, command, link):
+    args = COMMAND_ARGS[command](world)
+    given = next(Path(a) for a in args if isinstance(a, Path))
+    out = {"same": given, "symlink": world.cwd / "alias", "hard link": world.cwd / "hard"}[link]
+    if link == "symlink":
+        out.symlink_to(given)
+    elif link == "hard link":
+        os.link(given, out)
+    argv = [command, *args, "--out", out, "--force"]
+    run_case(world, capsys, argv, None, 2, "symbolic link" if link == "symlink" else "input")
+    _no_locks(world)
+
+
+@pytest.mark.parametrize("command", WITH_OUT)
+def test_a_held_out_is_refused(world, capsys, command):
+    out = world.root / "held"
+    with claim_output(out):
+        argv = [command, *COMMAND_ARGS[command](world), "--out", out]
+        run_case(world, capsys, argv, out, 2, "another testbench command")
+    _no_locks(world)
+    assert not out.exists()
+
+
+def test_stale_lock_file_is_taken_over(world, capsys):
+    out = world.root / "o.mcap"
+    (world.root / f".o.mcap{LOCK_SUFFIX}").write_text("999999999\n")  # a killed holder's file
+    assert main(["simulate", str(world.config()), "--out", str(out), "--duration", "0.5"]) == 0
+    assert out.is_file()
+    _no_locks(world)
+
+
+def test_process_output_would_replace_its_input(world, capsys):
+    """``process in.mcap --out . --force``: the processed file is named like the input."""
+    d = world.root / "d"
+    d.mkdir()
+    mcap = d / "tiny.mcap"
+    assert main(["simulate", str(world.config()), "--out", str(mcap), "--duration", "0.5"]) == 0
+    capsys.readouterr()
+    before = mcap.read_bytes()
+    run_case(world, capsys, ["process", mcap, "--out", d, "--force", "--warmup", "0.1"], None, 2, "input")
+    assert mcap.read_bytes() == before
+
+
+def test_run_replacing_a_figures_tree_holding_its_input(world, capsys):
+    d = world.root / "d"
+    (d / "figures").mkdir(parents=True)
+    cfg = d / "figures" / "tiny.toml"
+    cfg.write_text(TINY)
+    run_case(world, capsys, ["run", cfg, "--out", d, "--force"], None, 2, "contains the input")
+
+
+def test_out_inside_an_input_directory(world, capsys):
+    bag = world.root / "bag"
+    bag.mkdir()
+    (bag / "metadata.yaml").write_text("rosbag2_bagfile_information: {}\n")
+    run_case(world, capsys, ["process", bag, "--out", bag / "out"], None, 2, "inside the input")
