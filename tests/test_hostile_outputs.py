@@ -17,7 +17,7 @@ import pytest
 
 from testbench.application.cli import INPUT_ARGUMENTS, build_parser, main
 from testbench.core.outputs import LOCK_SUFFIX, claim_output
-from tests.test_hostile_cli import TINY, World, _snapshot, run_case
+from tests.test_hostile_cli import TINY, World, run_case
 
 
 @pytest.fixture

@@ -103,7 +103,10 @@ def reader_options(
                 key, sep, val = item.partition("=")
                 if not sep or not key.strip() or not val.strip():
                     raise ConfigError(option, f"expected KEY=VALUE items, got {item!r}")
-                out[key.strip()] = val.strip()
+                key, val = key.strip(), val.strip()
+                if key in out:  # gyro=deg/s,gyro=rad/s: which one? never the last silently
+                    raise ConfigError(option, f"{key} given twice ({out[key]}, {val})")
+                out[key] = val
         return out
 
     csv = CsvOptions(columns=pairs(columns, "--columns"), units=pairs(units, "--units"), rate_hz=rate_hz)

@@ -51,6 +51,9 @@ from testbench.simulation.mounting import Mounting, mounting_from_config
 MAX_PHYSICS_STEPS = 1e12
 #: Largest gravity accepted (m/s^2): far beyond any planet, small enough to stay finite in the physics.
 MAX_GRAVITY = 1000.0
+#: Smallest gravity accepted (m/s^2, about a small moon's): the accelerometer-aided estimators divide
+#: by it (eq. (11)'s beta in g); 1e-300 would make every gain infinite.
+MIN_GRAVITY = 0.01
 
 TOP_LEVEL = ("experiment", "simulation", "imu", "motion", "denoisers", "estimators", "scoring", "mounting")
 
@@ -339,9 +342,10 @@ def config_from_table(
         for key in specs:
             plain_name(key, f"{section}.{key[:40]}")
     gravity = number(sim["gravity_m_s2"], "simulation.gravity_m_s2", positive=True)
-    if gravity > MAX_GRAVITY:
+    if not MIN_GRAVITY <= gravity <= MAX_GRAVITY:
         raise ConfigError(
-            "simulation.gravity_m_s2", f"must be at most {MAX_GRAVITY:g} m/s^2, got {gravity:g}"
+            "simulation.gravity_m_s2",
+            f"must be within {MIN_GRAVITY:g} .. {MAX_GRAVITY:g} m/s^2, got {gravity:g}",
         )
     return ExperimentConfig(
         name=plain_name(exp["name"], "experiment.name"),
@@ -521,5 +525,11 @@ def load_suite(
         reference = p.parent / string(run["reference"], "run.reference")
         if not reference.is_file():
             raise ConfigError("run.reference", f"reference file {run['reference']!r} not found")
+        from testbench.evaluation.paper import load_reference
+
+        try:  # checked now, not after the experiments have run
+            load_reference(reference)
+        except ValueError as exc:
+            raise ConfigError("run.reference", str(exc)) from None
     study = None if top["study"] is None else study_settings(top["study"], names)
     return Suite(plain_name(run["name"], "run.name"), tuple(experiments), reference, study)

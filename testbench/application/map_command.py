@@ -90,6 +90,7 @@ def compute_map(
 
     from filters.gains import accel_beta
     from testbench.application.config import apply_overrides, config_from_table, read_toml
+    from testbench.core.errors import ConfigError
     from testbench.core.paths import resolve_experiment
     from testbench.evaluation.class_scores import classify, truth_alpha
     from testbench.simulation.imu_presets import PRESETS
@@ -107,6 +108,12 @@ def compute_map(
         trace = None
         for preset in presets:
             config = config_from_table(apply_overrides(table, {"imu.preset": preset}), base_dir=path.parent)
+            if not config.duration_s > config.estimation.warmup_s:  # before any simulation
+                raise ConfigError(
+                    "--duration",
+                    f"{config.duration_s:g} s leaves nothing to score after the warm-up of "
+                    f"{config.estimation.warmup_s:g} s (scoring.warmup_s of {path.name})",
+                )
             if trace is None:
                 trace = simulate_truth(config)  # physics once per scale: it does not depend on the IMU
             cf_name, acf_names = _chains(config)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from collections.abc import Mapping
 from typing import Any
 
@@ -11,6 +12,32 @@ from testbench.core.errors import ConfigError
 
 #: Marks a required key in :func:`take_keys`.
 REQUIRED: Any = ...
+
+#: The recording-values policy (README: Reliability), one bound per sensor for every reader and for
+#: a simulated sensor's white noise: a gyro value above 100 rad/s (5,730 deg/s, beyond the +-4,000
+#: deg/s of any MEMS gyro) or an accelerometer value above 1e4 m/s^2 (about 1,000 g, beyond any
+#: MEMS accelerometer's range) is not a reading.
+GYRO_LIMIT_RAD_S = 100.0
+ACCEL_LIMIT_M_S2 = 1.0e4
+
+#: A number as the text inputs (CSV cells, motion CSV, Kalibr yaml) may write it: decimal digits, an
+#: optional point and exponent, and the words nan / inf / infinity. Python's ``float()`` also takes
+#: ``1_0`` (= 10), surrounding spaces and other Unicode digits; those are refused.
+NUMBER_PATTERN = re.compile(
+    r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?|[+-]?(?:nan|inf|infinity)", re.IGNORECASE
+)
+
+
+def is_number_text(text: str) -> bool:
+    """True if ``text`` is a number in the strict syntax of :data:`NUMBER_PATTERN` (no ``_``, no spaces)."""
+    return NUMBER_PATTERN.fullmatch(text) is not None
+
+
+def parse_number(text: str) -> float:
+    """``float(text)`` for text in the strict syntax; ``ValueError`` otherwise (``1_0`` included)."""
+    if not is_number_text(text):
+        raise ValueError(f"not a number: {text!r}")
+    return float(text)
 
 
 def take_keys(table: Any, allowed: Mapping[str, Any], path: str) -> dict[str, Any]:

@@ -202,9 +202,13 @@ def load_reference(path: str | Path | None = None) -> Reference:
         If a table lacks a key, names an unknown quantity, or a row has the wrong number of values
         or a value that is not a number.
     """
+    from testbench.core.outputs import read_bounded
+
     p = Path(path) if path is not None else default_reference_path()
-    with p.open("rb") as f:
-        data = tomllib.load(f)
+    try:  # a regular file of bounded size (TestbenchError otherwise), UTF-8 TOML (ValueError otherwise)
+        data = tomllib.loads(read_bounded(p, what="reference").decode("utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{p.name}: not a TOML reference file ({exc})") from None
     tables: dict[str, PaperTable] = {}
     for key, t in data.items():
         if key == "paper":

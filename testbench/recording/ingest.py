@@ -41,6 +41,7 @@ from numpy.typing import NDArray
 
 from testbench.core.errors import TestbenchError
 from testbench.core.samples import TRUTH_NONE, TRUTH_REFERENCE, Recording
+from testbench.core.validate import ACCEL_LIMIT_M_S2, GYRO_LIMIT_RAD_S
 from testbench.recording import channels as ch
 from testbench.recording.ingest_frames import BODY_FRAMES, NAV_FRAMES, attitude_to_ours, body_to_ours
 
@@ -223,6 +224,19 @@ def check_finite_rows(path: Path, what: str, arr: FloatArray, where: str = "samp
         )
 
 
+def check_plausible_rows(path: Path, what: str, arr: FloatArray, limit: float, unit: str, where: str) -> None:
+    """Refuse a sensor value beyond ``limit`` (the recording-values policy,
+    :data:`testbench.core.validate.GYRO_LIMIT_RAD_S` / ``ACCEL_LIMIT_M_S2``), naming the first sample."""
+    bad = (np.abs(arr) > limit).reshape(len(arr), -1).any(axis=1)
+    if np.any(bad):
+        k = int(np.argmax(bad))
+        peak = float(np.abs(arr[k]).max())
+        raise IngestError(
+            f"{path}: {what} reads {peak:.4g} {unit} at {where} {k} (of {len(arr)}), beyond any MEMS "
+            f"sensor's range ({limit:g} {unit}); a corrupt value or a wrong unit"
+        )
+
+
 def _seconds(t_ns: int) -> str:
     """Integer ns as exact decimal seconds (no binary rounding of an epoch stamp)."""
     t = int(t_ns)
@@ -340,6 +354,9 @@ def build_recording(
         raise IngestError(f"{path}: only 1 IMU sample; at least 2 are needed")
     check_finite_rows(path, "the gyro", raw.gyro, "row" if report.format == "csv" else "sample")
     check_finite_rows(path, "the accelerometer", raw.accel, "row" if report.format == "csv" else "sample")
+    where = "row" if report.format == "csv" else "sample"
+    check_plausible_rows(path, "the gyro", raw.gyro, GYRO_LIMIT_RAD_S, "rad/s", where)
+    check_plausible_rows(path, "the accelerometer", raw.accel, ACCEL_LIMIT_M_S2, "m/s^2", where)
     t_all = _pick_time(path, raw.header_ns, raw.log_ns, time, "the IMU samples")
     if np.any(t_all < 0):
         raise IngestError(f"{path}: negative sample time at sample {int(np.argmax(t_all < 0))}")

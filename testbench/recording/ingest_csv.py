@@ -20,12 +20,13 @@ gives a rate outside 0.1 Hz .. 100 kHz. Time stamps are converted to integer ns 
 from __future__ import annotations
 
 import re
-from decimal import Decimal, InvalidOperation
+from decimal import Decimal
 from pathlib import Path
 
 import numpy as np
 
 from filters.conventions import STANDARD_GRAVITY
+from testbench.core.validate import NUMBER_PATTERN, is_number_text
 from testbench.recording.ingest import CsvOptions, IngestError, IngestReport, RawImu, RawPose
 
 #: What a CSV header name or cell may look like to be quoted in an error message (a column name or a
@@ -135,11 +136,16 @@ def _sniff(line: str) -> str | None:
 
 
 def _is_number(text: str) -> bool:
-    try:
-        float(text)
-    except ValueError:
-        return False
-    return True
+    """A number in the strict syntax (:func:`testbench.core.validate.is_number_text`: ``1_0`` is not)."""
+    return is_number_text(text)
+
+
+def _all_numbers(cells: list[str]) -> bool:
+    """Every cell a number in the strict syntax (one regular-expression scan over the column)."""
+    return _COLUMN.fullmatch("\n".join(cells) + "\n") is not None
+
+
+_COLUMN = re.compile(f"(?:(?:{NUMBER_PATTERN.pattern})\n)*", re.IGNORECASE)
 
 
 def read_csv(path: Path, opts: CsvOptions, report: IngestReport) -> tuple[RawImu, list[RawPose]]:
@@ -181,8 +187,11 @@ def read_csv(path: Path, opts: CsvOptions, report: IngestReport) -> tuple[RawImu
 
     def column(role: str) -> np.ndarray:
         i = mapping[role]
+        cells = [r[i] for r in table]
         try:
-            vals = np.asarray([r[i] for r in table], dtype=np.float64)
+            if not _all_numbers(cells):
+                raise ValueError(role)
+            vals = np.asarray(cells, dtype=np.float64)
         except ValueError:
             k = next(k for k, r in enumerate(table) if not _is_number(r[i]))
             raise IngestError(
@@ -243,6 +252,8 @@ def _map_columns(path: Path, header: list[str], has_header: bool, opts: CsvOptio
                     f"--columns {role}={value}: the file has {len(header)} columns (0-based index)"
                 )
         elif value in header:
+            if header.count(value) > 1:
+                raise IngestError(f"--columns {role}={value}: {header.count(value)} columns have that name")
             i = header.index(value)
         else:
             raise IngestError(f"--columns {role}={value}: no such column (header: {shown_header(header)})")
@@ -253,6 +264,13 @@ def _map_columns(path: Path, header: list[str], has_header: bool, opts: CsvOptio
             if role in mapping:
                 continue
             hits = [i for i, k in enumerate(keys) if k in _candidates(role) and i not in mapping.values()]
+            if role == "time":  # %time beside field.header.stamp (rostopic echo -p): the first; a repeat: no
+                hits = [i for i in hits if keys[i] == keys[hits[0]]] if hits else hits
+            if len(hits) > 1:
+                names = " and ".join(shown(header[i]) for i in hits[:2])
+                raise IngestError(
+                    f"{path}: columns {names} both read as {role}; choose one with --columns {role}=NAME"
+                )
             if hits:
                 mapping[role] = hits[0]
     elif not opts.columns:
@@ -285,10 +303,37 @@ def _unit(path: Path, group: str, opts: CsvOptions, header: list[str], mapping: 
         if unit not in UNITS[group]:
             raise IngestError(f"--units {group}={unit}: expected one of {', '.join(UNITS[group])}")
         return unit
-    found = {_header_unit(group, header[mapping[r]]) for r in roles if r in mapping} - {None}
+    present = [r for r in roles if r in mapping]
+    stated = {r: _header_unit(group, header[mapping[r]]) for r in present}
+    for r in present:  # a bracketed unit this reader does not know is refused, never read as the default
+        text = _bracketed(header[mapping[r]])
+        if text is not None and stated[r] is None:
+            raise IngestError(
+                f"{path}: column {shown(header[mapping[r]])} ({r}): unknown unit {shown(text)} "
+                f"(known for {group}: {', '.join(UNITS[group])}); or give --units {group}=UNIT"
+            )
+    found = set(stated.values()) - {None}
+    if len(found) > 1:
+        raise IngestError(
+            f"{path}: the {group} columns state different units ({', '.join(sorted(map(str, found)))}); "
+            f"one unit per group: give --units {group}=UNIT"
+        )
+    if found and None in stated.values():  # a unit on gx alone says nothing about gy and gz
+        named = ", ".join(header[mapping[r]] for r in present if stated[r] is not None)
+        bare = ", ".join(header[mapping[r]] for r in present if stated[r] is None)
+        raise IngestError(
+            f"{path}: a unit on {shown(named, quote=False)} but none on {shown(bare, quote=False)}; "
+            f"state it on every {group} column or give --units {group}=UNIT"
+        )
     if len(found) == 1:
         return str(found.pop())
     return DEFAULT_UNITS[group]
+
+
+def _bracketed(name: str) -> str | None:
+    """The text in brackets or parentheses of a header name (``gx [deg/s]`` -> ``deg/s``), if any."""
+    m = re.search(r"[\[(]\s*([^\])]*?)\s*[\])]", name)
+    return m.group(1) if m else None
 
 
 def _check_units(
@@ -322,15 +367,23 @@ def _check_units(
 
 def _time_ns(path: Path, texts: list[str], unit: str, name: str, rows: list[tuple[int, str]]) -> np.ndarray:
     scale = UNITS["time"][unit]
-    try:
-        if all(t.lstrip("-").isdigit() for t in texts):
-            return np.asarray([int(t) * scale for t in texts], dtype=np.int64)
-        return np.asarray([int((Decimal(t) * scale).to_integral_value()) for t in texts], dtype=np.int64)
-    except (InvalidOperation, ValueError, OverflowError):
-        k = next(k for k, t in enumerate(texts) if not _is_number(t) or not np.isfinite(float(t)))
+    bad = next((k for k, t in enumerate(texts) if not _is_number(t) or not np.isfinite(float(t))), None)
+    if bad is not None:
         raise IngestError(
-            f"{path}: line {rows[k][0]} column {shown(name)} (time): {shown(texts[k])} is not a time"
-        ) from None
+            f"{path}: line {rows[bad][0]} column {shown(name)} (time): {shown(texts[bad])} is not a time"
+        )
+    if all(t.lstrip("-").isdigit() for t in texts):
+        ns = [int(t) * scale for t in texts]
+    else:
+        ns = [int((Decimal(t) * scale).to_integral_value()) for t in texts]
+    limit = 2**63 - 1
+    k = next((k for k, v in enumerate(ns) if not -limit <= v <= limit), None)
+    if k is not None:  # int64 ns ends in the year 2262: 1e18 s is not a time stamp
+        raise IngestError(
+            f"{path}: line {rows[k][0]} column {shown(name)} (time): {shown(texts[k])} {unit} is beyond "
+            "the int64 nanosecond range (+-292 years); wrong --units time?"
+        )
+    return np.asarray(ns, dtype=np.int64)
 
 
 def _check_rate(path: Path, t_ns: np.ndarray, name: str, unit: str) -> None:

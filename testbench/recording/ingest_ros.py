@@ -10,6 +10,7 @@ says so. The IMU topic is ``sensor_msgs/msg/Imu``; reference candidates are the 
 
 from __future__ import annotations
 
+import struct
 from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
@@ -178,8 +179,8 @@ def _read_mcap(path: Path, topic: str | None, report: IngestReport) -> tuple[Raw
         try:
             for _schema, channel, message, msg in reader.iter_decoded_messages(topics=[chosen, *pose_topics]):
                 collect.add(channel.topic, msg, message.log_time)
-        except (McapError, EOFError, ValueError, KeyError, IndexError) as exc:
-            raise IngestError(
+        except (McapError, EOFError, ValueError, KeyError, IndexError, struct.error) as exc:
+            raise IngestError(  # struct.error: a CDR payload cut short (the decoder reads past its end)
                 f"{path}: truncated or damaged MCAP file ({type(exc).__name__}: {exc})"
             ) from None
     report.details["decoder"] = "mcap-ros2-support"

@@ -37,6 +37,8 @@ from dataclasses import fields, replace
 from fractions import Fraction
 from typing import Any
 
+import numpy as np
+
 from filters.conventions import STANDARD_GRAVITY
 from testbench.core.errors import ConfigError
 from testbench.simulation.imu_model import (
@@ -427,10 +429,39 @@ def imu_model_from_config(table: Mapping[str, Any], key: str = "imu") -> ImuMode
         model = replace(base, gyro=gyro, accel=accel, **top)
     except ConfigError as e:
         raise ConfigError(f"{key}.{e.key}", e.problem) from None
+    check_plausible_model(model, key)
     changed = overridden_terms(base, model)
     if "name" not in t and changed:
         model = replace(model, name=f"{base.name}+overrides({','.join(changed)})")
     return model
+
+
+#: Terms of a sensor bounded by the recording-values policy (a value of the sensed quantity, u).
+_BOUNDED_TERMS = ("bias_instability", "turn_on_bias_sigma", "bias_mean")
+
+
+def check_plausible_model(model: ImuModel, key: str = "imu") -> None:
+    """Refuse a sensor whose errors exceed the range any MEMS sensor reads (the recording-values
+    policy, :data:`testbench.core.validate.GYRO_LIMIT_RAD_S` / ``ACCEL_LIMIT_M_S2``): the white noise
+    per output sample (``noise_density`` at the output rate), the bias terms, and the random walk
+    over one second. ``noise_density = 1e300`` is a ConfigError (exit 2), not an overflow."""
+    from testbench.core.validate import ACCEL_LIMIT_M_S2, GYRO_LIMIT_RAD_S
+
+    for part, limit, unit in (("gyro", GYRO_LIMIT_RAD_S, "rad/s"), ("accel", ACCEL_LIMIT_M_S2, "m/s^2")):
+        sensor = getattr(model, part)
+        with np.errstate(over="ignore", invalid="ignore"):
+            terms = {
+                "noise_density": np.asarray(sensor.white_sigma(model.output_rate_hz), dtype=float),
+                "random_walk": np.asarray(sensor.random_walk, dtype=float),
+                **{t: np.asarray(getattr(sensor, t), dtype=float) for t in _BOUNDED_TERMS},
+            }
+        for term, v in terms.items():
+            if not np.all(np.isfinite(v)) or float(np.max(np.abs(v))) > limit:
+                raise ConfigError(
+                    f"{key}.{part}.{term}",
+                    f"gives {float(np.max(np.abs(v))):.3g} {unit} (per output sample or over 1 s), beyond "
+                    f"any MEMS {part} range ({limit:g} {unit})",
+                )
 
 
 def overridden_terms(base: ImuModel, model: ImuModel) -> list[str]:

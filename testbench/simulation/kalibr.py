@@ -78,6 +78,7 @@ from typing import Any, Literal
 import yaml
 
 from testbench.core.errors import ConfigError
+from testbench.core.validate import is_number_text
 from testbench.simulation.imu_model import ImuModel, SensorModel
 
 Reduce = Literal["max", "rms"]
@@ -193,6 +194,21 @@ def _leading_comments(text: str) -> list[str]:
     return out
 
 
+def _scalar_texts(text: str) -> dict[str, str]:
+    """The source text of each top-level scalar value (``1_0`` as written, before YAML resolves it)."""
+    try:
+        node = yaml.compose(text, Loader=_Loader)  # noqa: S506 - _Loader is a SafeLoader
+    except yaml.YAMLError:
+        return {}
+    if not isinstance(node, yaml.MappingNode):
+        return {}
+    return {
+        str(k.value): str(v.value)
+        for k, v in node.value
+        if isinstance(k, yaml.ScalarNode) and isinstance(v, yaml.ScalarNode)
+    }
+
+
 def parse_kalibr_yaml(text: str, source: str = "imu.yaml") -> KalibrImu:
     """Parse the text of a Kalibr ``imu.yaml`` (PyYAML, any valid YAML: block or flow style).
 
@@ -238,13 +254,16 @@ def parse_kalibr_yaml(text: str, source: str = "imu.yaml") -> KalibrImu:
     if missing:
         raise KalibrFormatError(source, f"missing key(s): {', '.join(missing)}")
     nums: dict[str, float] = {}
+    texts = _scalar_texts(text)
     for key in KALIBR_UNITS:
         raw = doc[key]
-        try:
-            # YAML 1.1 (PyYAML) reads 1e-3 (no mantissa dot) as a string: accept it as YAML 1.2 does
-            v = float(raw) if not isinstance(raw, bool) and isinstance(raw, int | float | str) else math.nan
-        except ValueError:
+        # YAML 1.1 (PyYAML) reads 1e-3 (no mantissa dot) as a string: accept it as YAML 1.2 does; its
+        # resolver (and float()) also read 1_0 as 10: the scalar's own text must be a strict number
+        written = texts.get(key, str(raw))
+        if isinstance(raw, bool) or not isinstance(raw, int | float | str) or not is_number_text(written):
             v = math.nan
+        else:
+            v = float(written)
         if not math.isfinite(v):
             raise KalibrFormatError(f"{source}: {key}", f"expected a number (finite), got {raw!r}")
         if v < 0.0:

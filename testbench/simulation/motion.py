@@ -205,6 +205,7 @@ MAX_CSV_BYTES = 64 << 20
 def _read_csv_profile(file: Path, column: str, path: str) -> tuple[tuple[float, ...], tuple[float, ...]]:
     from testbench.core.errors import TestbenchError
     from testbench.core.outputs import read_bounded
+    from testbench.core.validate import parse_number
 
     try:
         data = read_bounded(file, MAX_CSV_BYTES, "CSV")
@@ -235,8 +236,8 @@ def _read_csv_profile(file: Path, column: str, path: str) -> tuple[tuple[float, 
             raise ConfigError(
                 f"{path}.file", f"CSV {file.name!r} line {row_no}: expected {len(header)} fields"
             )
-        try:
-            tv, av = float(cells[it]), float(cells[ic])
+        try:  # strict syntax: Python's float() would read 1_0 as 10
+            tv, av = parse_number(cells[it]), parse_number(cells[ic])
         except ValueError:
             raise ConfigError(f"{path}.file", f"CSV {file.name!r} line {row_no}: not a number") from None
         if not (np.isfinite(tv) and np.isfinite(av)):

@@ -1,0 +1,254 @@
+"""Hostile corpus of values and columns (issue 25, classes 2, 3, 8): exit 2 with one line where the
+last round's corpus found exit 1 or a silent guess.
+
+Recording cases run through every command that reads a user's recording (``process``, ``allan``);
+config cases through ``simulate`` and ``run``. Each asserts exit 2, one stderr line naming the
+problem and nothing written (the harness of :mod:`tests.test_hostile_cli`).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from testbench.core.validate import is_number_text, parse_number
+from tests.ingest_bags import IMU_MSGDEF, imu_message, write_ros2_mcap
+from tests.test_hostile_cli import TINY, World, _edit, run_case
+
+RECORDING_COMMANDS = ["process", "allan"]
+
+
+@pytest.fixture
+def world(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> World:
+    w = World(tmp_path)
+    monkeypatch.chdir(w.cwd)
+    return w
+
+
+def _rows(n: int = 200, t0: str = "", gyro: str = "0.01,0.0,0.0", accel: str = "0.0,0.0,9.81") -> list[str]:
+    return [f"{t0}{i * 0.01:.2f},{gyro},{accel}" for i in range(n)]
+
+
+def _write_csv(w: World, header: str, rows: list[str], name: str = "rec.csv") -> Path:
+    p = w.cfg / name
+    p.write_text(header + "\n" + "\n".join(rows) + "\n")
+    return p
+
+
+H = "t,gx,gy,gz,ax,ay,az"
+
+
+def _accel_1e308(w):
+    rows = _rows()
+    rows[5] = "0.05,0.01,0.0,0.0,1e308,0.0,9.81"
+    return _write_csv(w, H, rows), []
+
+
+def _time_1e18(w):
+    return _write_csv(w, H, [f"{10**18 + i}.5,0.01,0,0,0,0,9.81" for i in range(200)]), []
+
+
+def _furlong(w):
+    return _write_csv(w, "t,gx [furlong],gy [furlong],gz [furlong],ax,ay,az", _rows()), []
+
+
+def _partial_unit(w):
+    return _write_csv(w, "t,gx [deg/s],gy,gz,ax,ay,az", _rows()), []
+
+
+def _mixed_units(w):
+    return _write_csv(w, "t,gx [deg/s],gy [rad/s],gz [rad/s],ax,ay,az", _rows()), []
+
+
+def _gx_twice(w):
+    return _write_csv(w, "t,gx,gx,gy,gz,ax,ay,az", [r.replace(",", ",0.01,", 1) for r in _rows()]), []
+
+
+def _gx_and_gyro_x(w):
+    return _write_csv(w, "t,gx,gyro_x,gy,gz,ax,ay,az", [r.replace(",", ",0.01,", 1) for r in _rows()]), []
+
+
+def _units_twice(w):
+    return _write_csv(w, H, _rows()), ["--units", "gyro=deg/s,gyro=rad/s"]
+
+
+def _units_twice_repeated(w):
+    return _write_csv(w, H, _rows()), ["--units", "gyro=deg/s", "--units", "gyro=rad/s"]
+
+
+def _underscore_cell(w):
+    rows = _rows()
+    rows[3] = "0.03,1_0,0.0,0.0,0.0,0.0,9.81"
+    return _write_csv(w, H, rows), []
+
+
+def _underscore_time(w):
+    rows = _rows()
+    rows[3] = "0_0.03,0.01,0.0,0.0,0.0,0.0,9.81"
+    return _write_csv(w, H, rows), []
+
+
+def _ros_gyro_1e300(w):
+    n = 100
+    t = np.arange(n, dtype=np.int64) * 10_000_000 + 1_000_000_000
+    gyro = np.zeros((n, 3))
+    gyro[7, 1] = 1e300
+    accel = np.tile([0.0, 0.0, 9.81], (n, 1))
+    return write_ros2_mcap(w.cfg / "bag.mcap", t, gyro, accel), []
+
+
+def _cdr_cut_short(w):
+    """A ROS 2 MCAP whose CRCs are right but whose last Imu payload stops mid-message."""
+    from mcap_ros2.writer import Writer
+
+    p = w.cfg / "short.mcap"
+    with p.open("wb") as fh:
+        wr = Writer(fh)
+        schema = wr.register_msgdef("sensor_msgs/msg/Imu", IMU_MSGDEF)
+        for k in range(20):
+            msg = imu_message(1_000_000_000 + k * 10_000_000, [0.0, 0.0, 0.01], [0.0, 0.0, 9.81])
+            wr.write_message("/imu/data", schema, msg, log_time=k, publish_time=k)
+        wr.finish()
+    from mcap.reader import make_reader
+    from mcap.writer import Writer as RawWriter
+
+    with p.open("rb") as fh:
+        reader = make_reader(fh)
+        summary = reader.get_summary()
+        items = list(reader.iter_messages())
+    out = w.cfg / "cut.mcap"
+    with out.open("wb") as fh:
+        raw = RawWriter(fh)
+        raw.start(profile="ros2", library="test")
+        sch = next(iter(summary.schemas.values()))
+        sid = raw.register_schema(sch.name, sch.encoding, sch.data)
+        cid = raw.register_channel("/imu/data", "cdr", sid)
+        for k, (_s, _c, m) in enumerate(items):
+            data = m.data[:40] if k == len(items) - 1 else m.data
+            raw.add_message(cid, log_time=m.log_time, data=data, publish_time=m.publish_time)
+        raw.finish()
+    p.unlink()
+    return out, []
+
+
+RECORDING_CASES = [
+    ("CSV accel 1e308", _accel_1e308, "beyond any MEMS"),
+    ("CSV time from 1e18 s", _time_1e18, "int64 nanosecond range"),
+    ("ROS Imu gyro 1e300", _ros_gyro_1e300, "beyond any MEMS"),
+    ("CDR payload cut short", _cdr_cut_short, "damaged"),
+    ("unit gx [furlong]", _furlong, "unknown unit 'furlong'"),
+    ("a unit on gx alone", _partial_unit, "but none on"),
+    ("different units in one group", _mixed_units, "different units"),
+    ("gx twice", _gx_twice, "both read as gx"),
+    ("gx beside gyro_x", _gx_and_gyro_x, "both read as gx"),
+    ("--units gyro twice", _units_twice, "given twice"),
+    ("--units gyro twice, repeated option", _units_twice_repeated, "given twice"),
+    ("1_0 in a cell", _underscore_cell, "'1_0' is not a number"),
+    ("0_0.03 as a time", _underscore_time, "is not a time"),
+]
+
+
+@pytest.mark.parametrize("command", RECORDING_COMMANDS)
+@pytest.mark.parametrize("name, make, fragment", RECORDING_CASES, ids=[c[0] for c in RECORDING_CASES])
+def test_bad_recording_values_exit_2(world, capsys, command, name, make, fragment):
+    path, extra = make(world)
+    out = world.root / "out"
+    run_case(world, capsys, [command, path, "--out", out, *extra], None, 2, fragment)
+    assert not out.exists()
+
+
+CONFIG_CASES = [
+    ("gravity 1e-300", ("gravity_m_s2 = 9.80665", "gravity_m_s2 = 1e-300"), "simulation.gravity_m_s2"),
+    (
+        "gyro noise density 1e300",
+        ('preset = "paper-3dm-e10a"', 'preset = "paper-3dm-e10a"\ngyro = {noise_density = 1e300}'),
+        "imu.gyro.noise_density",
+    ),
+    (
+        "accel noise density 1e300",
+        ('preset = "paper-3dm-e10a"', 'preset = "paper-3dm-e10a"\naccel = {noise_density = 1e300}'),
+        "imu.accel.noise_density",
+    ),
+    (
+        "gyro bias 1e300",
+        ('preset = "paper-3dm-e10a"', 'preset = "paper-3dm-e10a"\ngyro = {bias_mean = 1e300}'),
+        "imu.gyro.bias_mean",
+    ),
+]
+
+
+@pytest.mark.parametrize("command", ["simulate", "run"])
+@pytest.mark.parametrize("name, edit, fragment", CONFIG_CASES, ids=[c[0] for c in CONFIG_CASES])
+def test_bad_config_values_exit_2(world, capsys, command, name, edit, fragment):
+    cfg = world.config(_edit(TINY, edit))
+    out = world.root / ("o.mcap" if command == "simulate" else "od")
+    run_case(world, capsys, [command, cfg, "--out", out], None, 2, fragment)
+
+
+def test_suite_reference_not_toml(world, capsys):
+    world.config()
+    (world.cfg / "ref.toml").write_text("t,gx\n1,2\n")
+    suite = world.config('[run]\nexperiments = ["tiny.toml"]\nreference = "ref.toml"\n', "suite.toml")
+    run_case(world, capsys, ["run", suite, "--out", world.root / "od"], None, 2, "run.reference")
+
+
+def test_map_duration_shorter_than_the_warm_up(world, capsys):
+    argv = ["map", "--out", world.root / "om", "--duration", "2", "--seeds", "1", "--scales", "1"]
+    run_case(world, capsys, argv, None, 2, "warm-up of 20 s")
+
+
+def test_motion_csv_strict_numbers(world, capsys):
+    (world.cfg / "m.csv").write_text("time_s,angle_deg\n0,0\n0.5,1_0\n1.0,0\n")
+    text = _edit(TINY, ('profile = "swing"\namplitude_deg = 20.0\npeak_rate_deg_s = 5.0', ""))
+    csv_profile = '[motion.main]\nprofile = "csv"\nfile = "m.csv"\ncolumn = "angle_deg"\n'
+    text = _edit(text, ("[motion.main]\n", csv_profile))
+    argv = ["simulate", world.config(text), "--out", world.root / "o.mcap"]
+    run_case(world, capsys, argv, None, 2, "line 3")
+
+
+KALIBR = """accelerometer_noise_density: 0.002
+accelerometer_random_walk: 3.0e-05
+gyroscope_noise_density: 0.0002
+gyroscope_random_walk: 2.0e-06
+rostopic: /imu0
+update_rate: 200.0
+"""
+
+
+@pytest.mark.parametrize(
+    "name, make, fragment",
+    [
+        ("1_0 in a value", lambda p: p.write_text(KALIBR.replace("200.0", "2_00.0")), "update_rate"),
+        ("1_0 integer", lambda p: p.write_text(KALIBR.replace("200.0", "2_00")), "update_rate"),
+        ("above the size cap", lambda p: p.write_text(KALIBR + "x: " + "a" * (1 << 20) + "\n"), "1 MiB"),
+        ("a link to /dev/zero", lambda p: p.symlink_to("/dev/zero"), "not a regular file"),
+    ],
+    ids=lambda v: v if isinstance(v, str) else "",
+)
+def test_kalibr_yaml_strict(world, capsys, name, make, fragment):
+    y = world.cfg / "imu.yaml"
+    make(y)
+    argv = ["simulate", world.config(), "--imu", y, "--out", world.root / "o.mcap"]
+    run_case(world, capsys, argv, None, 2, fragment)
+
+
+def test_kalibr_yaml_plain_numbers_still_read(world, capsys):
+    y = world.cfg / "imu.yaml"
+    y.write_text(KALIBR.replace("200.0", "1e2"))
+    argv = ["simulate", world.config(), "--imu", y, "--out", world.root / "o.mcap", "--duration", "0.5"]
+    run_case(world, capsys, argv, world.root / "o.mcap", 0)
+
+
+@pytest.mark.parametrize("text", ["1", "-1.5", "1.", ".5", "1e-3", "+2E+10", "nan", "-inf", "Infinity"])
+def test_strict_number_syntax_accepts(text):
+    assert is_number_text(text)
+    assert parse_number(text) == pytest.approx(float(text), nan_ok=True)
+
+
+@pytest.mark.parametrize("text", ["1_0", " 1", "1 ", "1e", "0x10", "\u0661", "", "1,0", "--1", "inf1"])
+def test_strict_number_syntax_refuses(text):
+    assert not is_number_text(text)
+    with pytest.raises(ValueError):
+        parse_number(text)
