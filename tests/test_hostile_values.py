@@ -8,14 +8,24 @@ problem and nothing written (the harness of :mod:`tests.test_hostile_cli`).
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from testbench.application.cli import main
 from testbench.core.validate import is_number_text, parse_number
+from testbench.recording.reader import read_run
 from tests.ingest_bags import IMU_MSGDEF, imu_message, write_ros2_mcap
-from tests.test_hostile_cli import TINY, World, _edit, run_case
+from tests.test_hostile_cli import (
+    TINY,
+    World,
+    _craft,
+    _edit,
+    _zero_crcs,
+    run_case,
+)
 
 RECORDING_COMMANDS = ["process", "allan"]
 
@@ -252,3 +262,46 @@ def test_strict_number_syntax_refuses(text):
     assert not is_number_text(text)
     with pytest.raises(ValueError):
         parse_number(text)
+
+
+# --------------------------------------------------------------------------------------------------
+# Class 4: state that is re-validated before it is trusted
+
+
+@pytest.fixture(scope="module")
+def base_run(tmp_path_factory) -> Path:
+    """One complete tiny run directory (as :func:`tests.test_hostile_cli.base_run`)."""
+    d = tmp_path_factory.mktemp("base")
+    cfg = d / "tiny.toml"
+    cfg.write_text(TINY)
+    assert main(["run", str(cfg), "--out", str(d / "run")]) == 0
+    return d / "run"
+
+
+def test_sweep_journal_of_random_bytes_is_recomputed(world, capsys):
+    """A journal of random bytes: every line fails its checksum, the runs are recomputed (exit 0, one
+    warning line), and nothing of it reaches sweep.csv (``read_journal``'s documented choice)."""
+    out = world.root / "sw"
+    out.mkdir()
+    (out / "sweep.journal.jsonl").write_bytes(bytes(range(11, 256)) * 4)
+    argv = ["sweep", world.config(), "--seeds", "1", "--workers", "1", "--out", out]
+    err = run_case(world, capsys, argv, out, 0, "failed their checksum")
+    assert "those runs are recomputed" in err
+    assert (out / "sweep.csv").is_file() and not (out / "sweep.journal.jsonl").exists()
+
+
+def test_rerun_of_a_file_without_crcs_warns_as_report_does(world, capsys, base_run):
+    """Zeroed CRCs and an edited config: rerun cannot detect the edit, so it says so, as report does."""
+    table = json.loads(read_run(base_run / "tiny.mcap").recording.metadata["config_json"])
+    table["experiment"]["duration_s"] = 0.5  # the edit nothing can detect once the CRCs are gone
+    edited = _craft(
+        base_run / "tiny.mcap", world.cfg / "edited.mcap", metadata={"config_json": json.dumps(table)}
+    )
+    src = _zero_crcs(edited, world.cfg / "nocrc.mcap")
+    out = world.cwd / "new.mcap"
+    err = run_case(world, capsys, ["rerun", src, "--out", out], out, 0, "no CRC for: data section")
+    assert "re-simulated from it is unchecked" in err
+    rep = world.cwd / "rep"
+    err_report = run_case(world, capsys, ["report", src, "--out", rep], rep, 0, "no CRC for: data section")
+    note = "the file carries no CRC for: data section, summary"
+    assert note in err and note in err_report

@@ -25,6 +25,7 @@ from testbench.application.sweep import (
     JOURNAL_NAME,
     MAX_RUNS,
     RunFailed,
+    journal_line,
     plan,
     run_sweep,
     run_task,
@@ -104,17 +105,28 @@ def test_a_grid_points_replicas_validate_once_and_equal_a_fresh_validation():
 
 def test_a_resumed_sweep_skips_the_journaled_runs(tmp_path, threads):
     tasks = plan(load_suite(SWING, duration_s=DURATION), 3)
-    expected = format_csv([run_task(t) for t in tasks])
+    rows = [run_task(t) for t in tasks]
+    expected = format_csv(rows)
     out = tmp_path / "out"
     out.mkdir()
-    done = run_task(tasks[1])
+    done = rows[1]
     marked = dict(done, **{"gyro_rmse.raw.x": 12345.0})  # proves the row is taken, not recomputed
-    lines = [json.dumps({"key": task_key(tasks[1]), "row": marked}), '{"key": "torn']
-    (out / JOURNAL_NAME).write_text("\n".join(lines))
-    text, _ = _sweep(tasks, out, threads)
+    # a row edited by hand (a score x100) fails its checksum: recomputed, never in sweep.csv
+    edited = journal_line(task_key(tasks[0]), rows[0]).replace(
+        json.dumps(rows[0]["gyro_rmse.raw.x"]), json.dumps(rows[0]["gyro_rmse.raw.x"] * 100)
+    )
+    assert edited != journal_line(task_key(tasks[0]), rows[0])
+    unsigned = json.dumps({"key": task_key(tasks[2]), "row": dict(rows[2], seed=1)})  # no checksum
+    journal = journal_line(task_key(tasks[1]), marked) + edited + unsigned + "\n"
+    # random bytes (256 values: a newline among them, so two lines) and a torn last line
+    (out / JOURNAL_NAME).write_bytes(journal.encode() + bytes(range(256)) + b'\n{"key": "torn')
+    warned: list[str] = []
+    run_sweep(tasks, out, executor=threads, warn=warned.append)
+    text = (out / CSV_NAME).read_text()
     assert "12345.0" in text
     assert text.replace("12345.0", repr(done["gyro_rmse.raw.x"])) == expected
     assert not (out / JOURNAL_NAME).exists()
+    assert len(warned) == 1 and "5 line(s) failed their checksum" in warned[0], warned
 
 
 def test_a_typo_in_an_estimator_name_is_refused():

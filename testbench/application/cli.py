@@ -150,7 +150,14 @@ def cmd_rerun(args: argparse.Namespace) -> int:
     out = Path(args.out)
     _require_directory(out)
     with _live_server(args) as live:
-        rerun_file(Path(args.file), out, force=args.force, allow_large=args.allow_large, live=live)
+        rerun_file(
+            Path(args.file),
+            out,
+            force=args.force,
+            allow_large=args.allow_large,
+            live=live,
+            warn=lambda m: print(m, file=sys.stderr),
+        )
     print(f"{out}: re-simulated from {args.file}")
     return 0
 

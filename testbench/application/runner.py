@@ -510,16 +510,22 @@ def rerun_file(
     force: bool = False,
     allow_large: bool = False,
     live: Any | None = None,
+    warn: Callable[[str], None] | None = None,
 ) -> Path:
     """``testbench rerun``: re-simulate from the config and seed embedded in ``mcap_path``.
 
     The new file is written the way ``testbench run`` writes it (the same pipeline and MCAP sink);
     on SIGINT / SIGTERM it keeps what was written, marked incomplete. The embedded config is
     validated and bounded like a config file (:func:`~testbench.application.budget.check_budget`).
+    A file whose CRCs are absent (zeroed) may carry an edited config that nothing can detect: the
+    warning ``report`` gives (:func:`~testbench.evaluation.report.crc_note`) goes to ``warn``.
     """
+    from testbench.evaluation.report import crc_note
+
     _check_file_output(out_path, force)
     with deferred_signals() as stop:
         config = config_of_file(mcap_path)
+        note = crc_note(_file_facts(mcap_path))
         stop.check()
         check_budget(config, out_path, allow_large=allow_large, in_memory=False)
         table = preflight(config)
@@ -528,4 +534,6 @@ def rerun_file(
         run_experiment(
             config, [McapSink(out_path, force=force), *_live_sinks(live, stop)], table=table, stop=stop
         )
+    if note and warn is not None:
+        warn(f"warning: {note}; the config re-simulated from it is unchecked")
     return out_path

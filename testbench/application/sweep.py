@@ -53,8 +53,10 @@ imports live inside the functions that need them.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
+import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import Executor
@@ -379,17 +381,48 @@ def group_tasks(tasks: Sequence[Task], workers: int) -> list[Group]:
     return groups
 
 
-def read_journal(path: Path) -> dict[str, dict[str, Cell]]:
-    """Rows of an unfinished sweep (``sweep.journal.jsonl``) by :func:`task_key` (a torn line is skipped)."""
+def _digest(key: str, row: dict[str, Cell]) -> str:
+    """SHA-256 of a journal entry's canonical JSON (key and row)."""
+    body = json.dumps({"key": key, "row": row}, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(body.encode("utf-8")).hexdigest()
+
+
+def journal_line(key: str, row: dict[str, Cell]) -> str:
+    """One journal line: the run's key, its row and the row's checksum (:func:`read_journal`)."""
+    return json.dumps({"key": key, "row": row, "sha256": _digest(key, row)}) + "\n"
+
+
+def read_journal(path: Path, warn: Callable[[str], None] | None = None) -> dict[str, dict[str, Cell]]:
+    """Rows of an unfinished sweep (``sweep.journal.jsonl``) by :func:`task_key`, each checked.
+
+    Every line carries the SHA-256 of its key and row (:func:`journal_line`). A line that is not
+    such an entry or whose checksum does not match -- a line torn by a kill or a full disk, a row
+    edited by hand, random bytes, a journal of an older format -- is not trusted: its run is
+    recomputed (the sweep is deterministic, so recomputing is always right), and ``warn`` is told
+    how many lines were dropped. Nothing from a rejected line reaches ``sweep.csv``.
+    """
     done: dict[str, dict[str, Cell]] = {}
     if not path.is_file():
         return done
-    for line in path.read_text(encoding="utf-8").splitlines():
+    rejected = 0
+    for raw in path.read_bytes().split(b"\n"):
+        if not raw.strip():
+            continue
         try:
-            entry = json.loads(line)
-            done[entry["key"]] = entry["row"]
-        except (json.JSONDecodeError, KeyError, TypeError):
-            continue  # a line cut by a kill or a full disk
+            entry = json.loads(raw.decode("utf-8"))
+            key, row = entry["key"], entry["row"]
+            ok = isinstance(key, str) and isinstance(row, dict) and entry["sha256"] == _digest(key, row)
+        except (UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError, RecursionError):
+            ok = False
+        if ok:
+            done[key] = row
+        else:
+            rejected += 1
+    if rejected and warn is not None:
+        warn(
+            f"warning: {path}: {rejected} line(s) failed their checksum (torn by an interrupted write, "
+            "edited or damaged); those runs are recomputed"
+        )
     return done
 
 
@@ -405,6 +438,7 @@ def run_sweep(
     title: str = "sweep",
     source: str = "",
     handle_signals: bool = False,
+    warn: Callable[[str], None] | None = None,
 ) -> Path:
     """Run a sweep's tasks and write ``sweep.csv`` and ``sweep.md`` into ``out_dir``.
 
@@ -438,6 +472,8 @@ def run_sweep(
     handle_signals : bool
         Catch SIGINT / SIGTERM (the command does): the first stops after the running batches (their
         rows kept), a second terminates the workers at once; :class:`Interrupted` is raised.
+    warn : callable, optional
+        Told when journal lines fail their checksum and their runs are recomputed (:func:`read_journal`).
 
     Returns
     -------
@@ -466,7 +502,7 @@ def run_sweep(
     keys = [task_key(t) for t in tasks]
     index = {k: n for n, k in enumerate(keys)}
     rows: list[dict[str, Cell] | None] = [None] * len(tasks)
-    for key, row in read_journal(journal).items():
+    for key, row in read_journal(journal, warn).items():
         if key in index:
             rows[index[key]] = _identity(tasks[index[key]], row)
     todo = [t for t, r in zip(tasks, rows, strict=True) if r is None]
@@ -484,7 +520,7 @@ def run_sweep(
         lines = []
         for task, row in zip(batch, got, strict=True):
             rows[index[task_key(task)]] = row
-            lines.append(json.dumps({"key": task_key(task), "row": row}) + "\n")
+            lines.append(journal_line(task_key(task), row))
         if fh is None:
             out.mkdir(parents=True, exist_ok=True)
             fh = open(journal, "a", encoding="utf-8")  # noqa: SIM115  (closed below)
@@ -666,6 +702,7 @@ def _sweep_command(args: argparse.Namespace, pool: Executor | None) -> int:
         title=suite.name,
         source=str(args.config),
         handle_signals=True,
+        warn=lambda m: print(f"testbench: {m}", file=sys.stderr),
     )
     wall = time.perf_counter() - t0
     print(

@@ -267,13 +267,15 @@ def claim_output(target: str | os.PathLike[str]) -> Iterator[None]:
     topmost directory the command would create, if the parent is missing), so two commands on one
     ``--out`` cannot both succeed; the kernel drops it when the process ends, however it ends, so a
     lock file left by a killed process is simply taken over. The file is removed on the way out. A
-    directory where no lock file can be created (read-only) is written without one.
+    directory where no lock file can be created (read-only, a name too long) goes without one.
     """
     p = Path(target)
     try:
         st = os.lstat(p)
-    except (OSError, ValueError):
+    except OSError:  # absent, or a path the command's own checks name (a file as a directory)
         st = None
+    except ValueError as exc:  # a NUL in the name
+        raise TestbenchError(f"{str(p)[:120]!r}: cannot be an output ({exc})") from None
     if st is not None and stat.S_ISLNK(st.st_mode):
         raise TestbenchError(f"{p}: is a symbolic link; refusing to write through or replace it")
     check_not_input(p)
@@ -283,9 +285,9 @@ def claim_output(target: str | os.PathLike[str]) -> Iterator[None]:
     except OSError as exc:
         if exc.errno == errno.ELOOP:
             raise TestbenchError(f"{lock}: is a symbolic link; refusing to use it as a lock") from None
-        if exc.errno not in (errno.EACCES, errno.EPERM, errno.EROFS, errno.ENOENT, errno.ENOTDIR):
-            raise
-        fd = None  # cannot create a lock there: the command's own writes will fail or succeed alone
+        # no lock file can be made there (read-only, a name too long, a file as a directory): the
+        # command's own checks and writes then fail with their own message, or succeed alone
+        fd = None
     try:
         yield
     finally:

@@ -185,6 +185,17 @@ def build_metrics(
 UNIT_TOLERANCE = 1e-6
 
 
+def crc_note(facts: Mapping[str, Any] | None) -> str | None:
+    """The note on the parts of a file that carry no CRC (``report`` and ``rerun`` give the same), or None."""
+    if facts is None:
+        return None
+    crc = facts.get("crc") or {}
+    absent = [k.replace("_", " ") for k in ("data_section", "chunks", "summary") if not crc.get(k)]
+    if not absent:
+        return None
+    return f"the file carries no CRC for: {', '.join(absent)} (those parts were not checked)"
+
+
 def data_notes(run: RunResult, facts: Mapping[str, Any] | None) -> list[str]:
     """What a report from a file cannot vouch for, one sentence each (empty: nothing to say).
 
@@ -210,10 +221,9 @@ def data_notes(run: RunResult, facts: Mapping[str, Any] | None) -> list[str]:
             )
         elif facts.get("complete") is None:
             notes.append("the file has no completion status: it may be incomplete")
-        crc = facts.get("crc") or {}
-        absent = [k.replace("_", " ") for k in ("data_section", "chunks", "summary") if not crc.get(k)]
-        if absent:
-            notes.append(f"the file carries no CRC for: {', '.join(absent)} (those parts were not checked)")
+        crc_missing = crc_note(facts)
+        if crc_missing:
+            notes.append(crc_missing)
     tracks = {"truth": run.recording.quaternion, **{n: e.quaternion for n, e in run.estimates.items()}}
     for name, q in tracks.items():
         q = np.asarray(q, dtype=np.float64)
