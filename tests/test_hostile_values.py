@@ -305,3 +305,46 @@ def test_rerun_of_a_file_without_crcs_warns_as_report_does(world, capsys, base_r
     err_report = run_case(world, capsys, ["report", src, "--out", rep], rep, 0, "no CRC for: data section")
     note = "the file carries no CRC for: data section, summary"
     assert note in err and note in err_report
+
+
+# --------------------------------------------------------------------------------------------------
+# Class 4 (item 4): allan refuses a recording that is not static, by a stated test
+
+
+def _imu_csv(w: World, gyro_z, name: str, rate: float = 100.0, seed: int = 3) -> Path:
+    rng = np.random.default_rng(seed)
+    n = len(gyro_z)
+    g = rng.normal(0.0, 0.002, (n, 3))
+    g[:, 2] += gyro_z
+    a = rng.normal(0.0, 0.02, (n, 3)) + [0.0, 0.0, 9.81]
+    rows = [",".join(repr(float(v)) for v in (k / rate, *g[k], *a[k])) for k in range(n)]
+    return _write_csv(w, H, rows, name)
+
+
+def test_allan_refuses_a_swinging_recording(world, capsys):
+    t = np.arange(3000) / 100.0
+    swing = np.radians(60.0) * np.cos(2 * np.pi * 0.1 * t)  # a 60 deg/s swing about the vertical
+    path = _imu_csv(world, swing, "swing.csv")
+    out = world.root / "al"
+    err = run_case(world, capsys, ["allan", path, "--out", out], None, 2, "not a static recording")
+    assert "gyro z" in err and "deg/s" in err
+
+
+def test_allan_accepts_a_static_recording(world, capsys):
+    path = _imu_csv(world, np.zeros(3000), "static.csv")
+    out = world.root / "al"
+    run_case(world, capsys, ["allan", path, "--out", out], out, 0)
+    assert (out / "imu.toml").is_file()
+
+
+def test_static_test_scales_with_the_noise():
+    """A very noisy static sensor is not taken for a moving one (the tolerance adds 6 standard errors)."""
+    from testbench.evaluation.allan import AllanError, check_static
+
+    rng = np.random.default_rng(5)
+    accel = rng.normal(0.0, 0.02, (4000, 3)) + [0.0, 0.0, 9.81]
+    check_static(rng.normal(0.0, 0.5, (4000, 3)), accel, 100.0)  # 29 deg/s per sample, static
+    drift = np.zeros((4000, 3))
+    drift[2000:, 0] = np.radians(3.0)  # a 3 deg/s step in the mean: motion
+    with pytest.raises(AllanError, match="gyro x"):
+        check_static(drift + rng.normal(0.0, 0.002, (4000, 3)), accel, 100.0)
