@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 from collections.abc import Callable
 from pathlib import Path
 
@@ -152,3 +153,47 @@ def test_out_inside_an_input_directory(world, capsys):
     bag.mkdir()
     (bag / "metadata.yaml").write_text("rosbag2_bagfile_information: {}\n")
     run_case(world, capsys, ["process", bag, "--out", bag / "out"], None, 2, "inside the input")
+
+
+# --------------------------------------------------------------------------------------------------
+# Signals at start-up and just after the work (issue 25, class 7): one line, exit 130 / 143
+
+
+def _signal_in(monkeypatch, name: str, sig: int, after: bool = False) -> None:
+    import testbench.application.cli as cli
+
+    real = getattr(cli, name)
+
+    def wrapped(*a, **k):
+        if not after:
+            os.kill(os.getpid(), sig)
+        out = real(*a, **k)
+        if after:
+            os.kill(os.getpid(), sig)
+        return out
+
+    monkeypatch.setattr(cli, name, wrapped)
+
+
+SIGNALS = [(signal.SIGINT, 130), (signal.SIGTERM, 143)]
+
+
+@pytest.mark.parametrize("sig, code", SIGNALS, ids=["SIGINT", "SIGTERM"])
+def test_signal_while_starting_up(world, capsys, monkeypatch, sig, code):
+    """A signal while the parser's modules are imported (``build_parser``): one line, no traceback."""
+    _signal_in(monkeypatch, "build_parser", sig)
+    out = world.root / "o.mcap"
+    err = run_case(world, capsys, ["simulate", world.config(), "--out", out], None, code, "interrupted by")
+    assert signal.Signals(sig).name in err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("sig, code", SIGNALS, ids=["SIGINT", "SIGTERM"])
+def test_signal_just_after_the_work(world, capsys, monkeypatch, sig, code):
+    """A signal after the command's work: its outputs stand, the exit code and one line say it."""
+    _signal_in(monkeypatch, "_dispatch", sig, after=True)
+    out = world.root / "o.mcap"
+    argv = ["simulate", world.config(), "--out", out, "--duration", "0.5"]
+    run_case(world, capsys, argv, out, code, "interrupted by")
+    assert out.is_file()
+    _no_locks(world)

@@ -451,17 +451,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``testbench`` console script."""
     from testbench.core.interrupts import raise_on_sigterm
 
-    parser = build_parser()
-    try:
-        args = parser.parse_args(argv)
-    except SystemExit as exc:  # --help (0) or a one-line argument error (2)
-        return int(exc.code or 0)
     previous = None
     if threading.current_thread() is threading.main_thread():
         previous = signal.getsignal(signal.SIGTERM)
-        raise_on_sigterm()  # SIGTERM outside a stage's own handling: exit 143 with cleanup
+        raise_on_sigterm()  # from the start (the parser's imports included): exit 143 with cleanup
     try:
+        try:
+            args = build_parser().parse_args(argv)
+        except SystemExit as exc:  # --help (0) or a one-line argument error (2)
+            return int(exc.code or 0)
         return _dispatch(args)
+    except Interrupted as exc:  # a signal while starting up, or just after the work was done
+        _say(f"testbench: {exc}")
+        return exc.exit_code
+    except KeyboardInterrupt:
+        _say("testbench: interrupted by SIGINT")
+        return 130
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
@@ -470,12 +475,18 @@ def main(argv: Sequence[str] | None = None) -> int:
 def console_main() -> int:
     """The ``testbench`` console script (and ``python -m testbench``): :func:`main` in a process
     that skips the interpreter's final garbage collection
-    (:func:`~testbench.core.shutdown.skip_final_collection`: about 1 s of a paper run).
+    (:func:`~testbench.core.shutdown.skip_final_collection`: about 1 s of a paper run) and ignores
+    SIGINT / SIGTERM once :func:`main` has returned its exit code.
     :func:`main` itself leaves the collector alone, for callers that go on in the same process."""
     from testbench.core.shutdown import skip_final_collection
 
     skip_final_collection()
-    return main()
+    code = main()
+    # the work is done and its exit code decided: a signal in the last moments of the interpreter
+    # (its shutdown) would only kill it without a word, so the few milliseconds left ignore them
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, signal.SIG_IGN)
+    return code
 
 
 #: Arguments that name a command's inputs (when they name an existing path): no output may be,
