@@ -143,7 +143,17 @@ def _cdr_cut_short(w):
     return out, []
 
 
+def _rate_vs_column(w):
+    return _write_csv(w, H, _rows()), ["--rate", "50"]  # the column says 100 Hz
+
+
+def _rate_inf(w):
+    return _write_csv(w, H, _rows()), ["--rate", "inf"]
+
+
 RECORDING_CASES = [
+    ("--rate 50 over a 100 Hz time column", _rate_vs_column, "disagrees with the time column"),
+    ("--rate inf", _rate_inf, "--rate: expected a rate"),
     ("CSV accel 1e308", _accel_1e308, "beyond any MEMS"),
     ("CSV time from 1e18 s", _time_1e18, "int64 nanosecond range"),
     ("ROS Imu gyro 1e300", _ros_gyro_1e300, "beyond any MEMS"),
@@ -348,3 +358,64 @@ def test_static_test_scales_with_the_noise():
     drift[2000:, 0] = np.radians(3.0)  # a 3 deg/s step in the mean: motion
     with pytest.raises(AllanError, match="gyro x"):
         check_static(drift + rng.normal(0.0, 0.002, (4000, 3)), accel, 100.0)
+
+
+# --------------------------------------------------------------------------------------------------
+# ROS Imu messages: REP 145 markers, one sensor per topic, unusable orientations stated
+
+
+def _ros_bag(w: World, edit, n: int = 120) -> Path:
+    from mcap_ros2.writer import Writer
+
+    p = w.cfg / "rep145.mcap"
+    with p.open("wb") as fh:
+        wr = Writer(fh)
+        schema = wr.register_msgdef("sensor_msgs/msg/Imu", IMU_MSGDEF)
+        for k in range(n):
+            t = 1_000_000_000 + k * 10_000_000
+            msg = imu_message(t, [0.0, 0.0, 0.01], [0.0, 0.0, 9.81], [1, 0, 0, 0])
+            edit(k, msg)
+            wr.write_message("/imu/data", schema, msg, log_time=k, publish_time=k)
+        wr.finish()
+    return p
+
+
+def _no_rate(k, msg):
+    msg["angular_velocity_covariance"] = [-1.0] + [0.0] * 8
+
+
+def _no_accel_in_one(k, msg):
+    if k == 40:
+        msg["linear_acceleration_covariance"] = [-1.0] + [0.0] * 8
+
+
+def _two_frames(k, msg):
+    msg["header"]["frame_id"] = "imu_a" if k % 2 else "imu_b"
+
+
+@pytest.mark.parametrize("command", RECORDING_COMMANDS)
+@pytest.mark.parametrize(
+    "edit, fragment",
+    [
+        (_no_rate, "REP 145"),
+        (_no_accel_in_one, "linear_acceleration as absent"),
+        (_two_frames, "2 frame_ids"),
+    ],
+    ids=["angular_velocity_covariance -1", "one linear_acceleration_covariance -1", "two frame_ids"],
+)
+def test_ros_imu_markers_refused(world, capsys, command, edit, fragment):
+    bag = _ros_bag(world, edit)
+    run_case(world, capsys, [command, bag, "--out", world.root / "o"], None, 2, fragment)
+
+
+def test_nan_orientations_with_covariance_0_are_stated(world, capsys):
+    def nan_some(k, msg):
+        if k % 3 == 0:
+            msg["orientation"] = {"x": float("nan"), "y": 0.0, "z": 0.0, "w": float("nan")}
+
+    bag = _ros_bag(world, nan_some)
+    out = world.root / "o"
+    argv = ["process", bag, "--out", out, "--warmup", "0.1", "--reference", "none"]
+    run_case(world, capsys, argv, out, 0)
+    text = capsys.readouterr().out
+    assert "40 of 120 Imu orientations are NaN" in (out / "report.md").read_text() + text

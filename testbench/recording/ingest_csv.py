@@ -213,11 +213,15 @@ def read_csv(path: Path, opts: CsvOptions, report: IngestReport) -> tuple[RawImu
     accel = np.column_stack([column(r) for r in ("ax", "ay", "az")]) * UNITS["accel"][units["accel"]]
     _check_units(path, gyro, accel, units, header, mapping)
     if opts.rate_hz is not None:
-        if not opts.rate_hz > 0:
-            raise IngestError(f"--rate: expected a positive rate in Hz, got {opts.rate_hz!r}")
+        if not 0.1 <= opts.rate_hz <= 100_000.0:  # inf and nan too: the option is wrong, not the data
+            raise IngestError(f"--rate: expected a rate of 0.1 .. 100000 Hz, got {opts.rate_hz!r}")
         t_ns = np.round(np.arange(len(table)) * (1e9 / opts.rate_hz)).astype(np.int64)
         report.details["time"] = f"fixed rate {opts.rate_hz:g} Hz"
         if "time" in mapping:
+            name = header[mapping["time"]]
+            _check_rate_against_column(
+                path, opts.rate_hz, [r[mapping["time"]] for r in table], units["time"], name
+            )
             report.notes.append(f"time column {header[mapping['time']]!r} ignored: --rate given")
     elif "time" in mapping:
         t_ns = _time_ns(
@@ -384,6 +388,24 @@ def _time_ns(path: Path, texts: list[str], unit: str, name: str, rows: list[tupl
             "the int64 nanosecond range (+-292 years); wrong --units time?"
         )
     return np.asarray(ns, dtype=np.int64)
+
+
+def _check_rate_against_column(path: Path, rate_hz: float, texts: list[str], unit: str, name: str) -> None:
+    """``--rate`` beside a time column: the two must agree within 1 % (else which one is right?)."""
+    if len(texts) < 2 or not all(_is_number(t) for t in texts):
+        return  # a column that is not a time: --rate stands (the note says the column is ignored)
+    scale = UNITS["time"][unit]
+    t = np.asarray([float(Decimal(x) * scale) for x in texts], dtype=np.float64)
+    d = np.diff(t)
+    d = d[d > 0]
+    if len(d) == 0 or not np.all(np.isfinite(d)):
+        return
+    column = 1e9 / float(np.median(d))
+    if abs(column - rate_hz) > 0.01 * rate_hz:
+        raise IngestError(
+            f"{path}: --rate {rate_hz:g} Hz disagrees with the time column {shown(name)} "
+            f"({column:.4g} samples/s in {unit}); give one of them"
+        )
 
 
 def _check_rate(path: Path, t_ns: np.ndarray, name: str, unit: str) -> None:

@@ -85,6 +85,7 @@ class _Collect:
         self.imu_topic = imu_topic
         self.pose_topics = pose_topics
         self.rows: list[tuple[float, ...]] = []
+        self.frames: dict[str, int] = {}
         self.stamps: list[int] = []
         self.logs: list[int] = []
         self.poses: dict[str, tuple[list[tuple[float, ...]], list[int], list[int]]] = {
@@ -95,7 +96,11 @@ class _Collect:
         if topic == self.imu_topic:
             w, a, o = msg.angular_velocity, msg.linear_acceleration, msg.orientation
             cov0 = float(msg.orientation_covariance[0])
-            self.rows.append((w.x, w.y, w.z, a.x, a.y, a.z, o.w, o.x, o.y, o.z, cov0))
+            wcov0 = float(msg.angular_velocity_covariance[0])
+            acov0 = float(msg.linear_acceleration_covariance[0])
+            self.rows.append((w.x, w.y, w.z, a.x, a.y, a.z, o.w, o.x, o.y, o.z, cov0, wcov0, acov0))
+            frame = str(msg.header.frame_id)
+            self.frames[frame] = self.frames.get(frame, 0) + 1
             self.stamps.append(int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec))
             self.logs.append(int(log_ns))
         elif topic in self.poses:
@@ -106,10 +111,39 @@ class _Collect:
             logs.append(int(log_ns))
 
     def result(self, report: IngestReport) -> tuple[RawImu, list[RawPose]]:
-        arr = np.asarray(self.rows, dtype=np.float64).reshape(-1, 11)
+        arr = np.asarray(self.rows, dtype=np.float64).reshape(-1, 13)
         report.messages = len(arr)
+        where = report.path
+        for col, field in ((11, "angular_velocity"), (12, "linear_acceleration")):
+            absent = arr[:, col] == -1.0  # REP 145: covariance[0] = -1 means "no such data here"
+            if np.any(absent):
+                k = int(np.argmax(absent))
+                raise IngestError(
+                    f"{where}: {int(absent.sum())} of {len(arr)} messages on {self.imu_topic} mark "
+                    f"{field} as absent ({field}_covariance[0] = -1, REP 145; first: message {k}); "
+                    "their values are not data"
+                )
+        if len(self.frames) > 1:
+            names = ", ".join(f"{f!r} ({n})" for f, n in sorted(self.frames.items())[:3])
+            raise IngestError(
+                f"{where}: topic {self.imu_topic} carries {len(self.frames)} frame_ids ({names}): "
+                "two sensors on one topic? record one sensor per topic"
+            )
         q = arr[:, 6:10]
-        valid = (arr[:, 10] != -1.0) & (np.linalg.norm(q, axis=1) > 0.5)
+        marked = arr[:, 10] != -1.0
+        norm = np.linalg.norm(q, axis=1)
+        valid = marked & (norm > 0.5)
+        unusable = int(np.count_nonzero(marked & ~(norm > 0.5)))
+        if unusable and np.any(valid):
+            report.notes.append(
+                f"{unusable} of {len(arr)} Imu orientations are NaN or not a unit quaternion although "
+                "orientation_covariance[0] is not -1: they are not used as a reference"
+            )
+        elif unusable:
+            report.notes.append(
+                f"the Imu orientations are NaN or not a unit quaternion in all {len(arr)} messages "
+                "(orientation_covariance[0] is not -1): no reference from them"
+            )
         raw = RawImu(
             gyro=arr[:, 0:3],
             accel=arr[:, 3:6],
