@@ -419,3 +419,24 @@ def test_nan_orientations_with_covariance_0_are_stated(world, capsys):
     run_case(world, capsys, argv, out, 0)
     text = capsys.readouterr().out
     assert "40 of 120 Imu orientations are NaN" in (out / "report.md").read_text() + text
+
+
+# --------------------------------------------------------------------------------------------------
+# Drive signals the physics cannot represent (item 8): Nyquist of the physics rate
+
+VIBRATION = (Path(__file__).resolve().parent.parent / "experiments" / "vibration.toml").read_text()
+
+
+@pytest.mark.parametrize(
+    "edit, fragment",
+    [
+        (("f_stop_hz = 40.0", "f_stop_hz = 1e6"), "excitation[0].f_stop_hz"),
+        (("band_hz = [8.0, 40.0]", "band_hz = [8.0, 600.0]"), "excitation[1].band_hz"),
+        (("duration_s = 0.004", "duration_s = 0.001"), "excitation[2].duration_s"),
+        (("natural_frequency_hz = 25.0", "natural_frequency_hz = 900.0"), "natural_frequency_hz"),
+    ],
+    ids=["sweep to 1 MHz", "random band to 600 Hz", "1 ms shock at 1 kHz", "mount at 900 Hz"],
+)
+def test_shaker_drive_above_nyquist(world, capsys, edit, fragment):
+    cfg = world.config(_edit(VIBRATION, edit), "vib.toml")
+    run_case(world, capsys, ["simulate", cfg, "--out", world.root / "o.mcap"], None, 2, fragment)

@@ -332,6 +332,10 @@ def config_from_table(
         check_resolution(motion[j], 1.0 / physics_rate, f"motion.{j}", list(motion_table[j]))
     _check_filter_sizes(top["denoisers"])
     mounting = None if "mounting" not in table else mounting_from_config(top["mounting"], "mounting")
+    if mounting is not None and mounting.shaker is not None:
+        from testbench.simulation.shaker import check_nyquist
+
+        check_nyquist(mounting.shaker, physics_rate)
     model_path = _resolve_model(string(sim["model"], "simulation.model"), base_dir)
     if mounting is not None:
         check_mounting(model_path, mounting)  # ConfigError naming the mounting.* key that does not fit

@@ -329,6 +329,40 @@ def excitation_from_config(table: Mapping[str, Any], path: str) -> Any:
     raise ConfigError(f"{path}.kind", f"unknown excitation {kind!r} (known: {', '.join(EXCITATION_KINDS)})")
 
 
+#: A shock pulse spans at least this many physics steps (a shorter half-sine is not simulated).
+MIN_PULSE_STEPS = 4
+
+
+def check_nyquist(mount: ShakerMount, physics_rate_hz: float, path: str = "mounting.shaker") -> None:
+    """Refuse a drive the physics cannot represent (exit 2 naming the key): a sweep or random band
+    reaching above the physics Nyquist frequency (``physics_rate_hz / 2``, where it would alias), a
+    mount natural frequency above it, or a shock pulse shorter than :data:`MIN_PULSE_STEPS` steps."""
+    nyquist = physics_rate_hz / 2.0
+    where = f"(the physics Nyquist frequency at simulation.physics_rate_hz = {physics_rate_hz:g} Hz)"
+    if mount.natural_frequency_hz > nyquist:
+        raise ConfigError(
+            f"{path}.natural_frequency_hz",
+            f"{mount.natural_frequency_hz:g} Hz is above {nyquist:g} Hz {where}",
+        )
+    for i, e in enumerate(mount.excitations):
+        key = f"{path}.excitation[{i}]"
+        if isinstance(e, Sweep) and max(e.f_start_hz, e.f_stop_hz) > nyquist:
+            top = max(e.f_start_hz, e.f_stop_hz)
+            raise ConfigError(
+                f"{key}.f_stop_hz", f"a drive up to {top:g} Hz aliases above {nyquist:g} Hz {where}"
+            )
+        if isinstance(e, RandomVibration) and e.band_hz[1] > nyquist:
+            raise ConfigError(
+                f"{key}.band_hz", f"a band up to {e.band_hz[1]:g} Hz aliases above {nyquist:g} Hz {where}"
+            )
+        if isinstance(e, Shocks) and e.duration_s * physics_rate_hz < MIN_PULSE_STEPS:
+            raise ConfigError(
+                f"{key}.duration_s",
+                f"a {e.duration_s:g} s pulse spans fewer than {MIN_PULSE_STEPS} physics steps "
+                f"at {physics_rate_hz:g} Hz",
+            )
+
+
 def shaker_from_config(table: Mapping[str, Any], path: str = "mounting.shaker") -> ShakerMount:
     """Parse a ``[mounting.shaker]`` table."""
     v = take_keys(
