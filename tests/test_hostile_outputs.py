@@ -197,3 +197,36 @@ def test_signal_just_after_the_work(world, capsys, monkeypatch, sig, code):
     run_case(world, capsys, argv, out, code, "interrupted by")
     assert out.is_file()
     _no_locks(world)
+
+
+# --------------------------------------------------------------------------------------------------
+# Messages (issue 25, class 9)
+
+
+def test_live_host_that_cannot_be_bound_gets_no_remote_warning(world, capsys):
+    """The "serves the run to other machines" warning is for a host the server did bind."""
+    out = world.root / "o.mcap"
+    argv = ["simulate", world.config(), "--out", out, "--live", "--live-host", "nosuchhost.invalid"]
+    err = run_case(world, capsys, [*argv, "--live-port", "0"], None, 2, "--live")
+    assert "other machines" not in err
+
+
+def test_a_sweep_workers_warnings_are_one_line_each(tmp_path):
+    """A worker's RuntimeWarning: one ``testbench: warning:`` line per message, not Python's two."""
+    import subprocess
+    import sys
+
+    code = (
+        "import warnings\n"
+        "from testbench.application.sweep_executors import _one_line_warnings\n"
+        "_one_line_warnings()\n"
+        "for _ in range(3):\n"
+        "    warnings.warn('overflow encountered\\n in multiply', RuntimeWarning)\n"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=60, cwd=tmp_path
+    )
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 0 and len(lines) == 1, proc.stderr
+    assert lines[0].startswith("testbench: warning: sweep worker ")
+    assert lines[0].endswith("RuntimeWarning: overflow encountered in multiply")

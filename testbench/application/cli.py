@@ -308,12 +308,6 @@ def _live_server(args: argparse.Namespace) -> Iterator[Any]:
 
     if not 0 <= args.live_port <= 65535:
         raise TestbenchError(f"--live-port {args.live_port}: not a TCP port (0-65535)")
-    if not is_loopback(args.live_host):
-        print(
-            f"testbench: warning: --live-host {args.live_host} serves the run to other machines "
-            "(no authentication)",
-            file=sys.stderr,
-        )
     try:
         server = LiveServer(args.live_host, args.live_port, args.live_pace)
     except ImportError:
@@ -322,6 +316,12 @@ def _live_server(args: argparse.Namespace) -> Iterator[Any]:
         ) from None
     except RuntimeError as exc:
         raise TestbenchError(f"--live: cannot serve on {args.live_host}:{args.live_port} ({exc})") from None
+    if not is_loopback(args.live_host):  # only for a host the server did bind
+        print(
+            f"testbench: warning: --live-host {args.live_host} serves the run to other machines "
+            "(no authentication)",
+            file=sys.stderr,
+        )
     print(f"live: {server.url} (Foxglove: Open connection -> Foxglove WebSocket), pace {args.live_pace}")
     try:
         yield server

@@ -49,7 +49,30 @@ def init_worker() -> None:
     os.environ.update(WORKER_ENV)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    _one_line_warnings()
     _watch_parent(os.getppid())
+
+
+def _one_line_warnings() -> None:
+    """A worker's Python warnings as one ``testbench: warning:`` line each, once per message per
+    worker (the parent's summary line cannot see them; Python's own format is two lines with the
+    source line of the warning)."""
+    import sys
+    import warnings
+
+    seen: set[str] = set()
+
+    def show(message: Warning | str, category: type[Warning], *args: object, **kwargs: object) -> None:
+        text = " ".join(f"{category.__name__}: {message}".split())
+        if text in seen:
+            return
+        seen.add(text)
+        try:
+            print(f"testbench: warning: sweep worker {os.getpid()}: {text}", file=sys.stderr, flush=True)
+        except (OSError, ValueError):
+            pass
+
+    warnings.showwarning = show
 
 
 def _watch_parent(parent: int, period_s: float = 0.5) -> None:
