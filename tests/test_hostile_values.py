@@ -440,3 +440,15 @@ VIBRATION = (Path(__file__).resolve().parent.parent / "experiments" / "vibration
 def test_shaker_drive_above_nyquist(world, capsys, edit, fragment):
     cfg = world.config(_edit(VIBRATION, edit), "vib.toml")
     run_case(world, capsys, ["simulate", cfg, "--out", world.root / "o.mcap"], None, 2, fragment)
+
+
+@pytest.mark.parametrize("command", RECORDING_COMMANDS)
+def test_csv_recording_size_cap(world, capsys, command):
+    """A CSV recording above 512 MiB is refused unread (a sparse file: nothing is written to disk)."""
+    from testbench.recording.ingest_csv import MAX_CSV_BYTES
+
+    p = world.cfg / "huge.csv"
+    with p.open("wb") as fh:
+        fh.write((H + "\n").encode())
+        fh.truncate(MAX_CSV_BYTES + 1)
+    run_case(world, capsys, [command, p, "--out", world.root / "o"], None, 2, "larger than 512 MiB")

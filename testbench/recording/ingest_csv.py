@@ -50,6 +50,10 @@ def shown_header(header: list[str]) -> str:
     return f"{len(header)} columns, not shown"
 
 
+#: Largest CSV recording read (bytes): about 8 million rows (over 2 h at 1 kHz), several GiB once
+#: parsed; a longer log is better split or recorded as a ROS 2 bag.
+MAX_CSV_BYTES = 512 << 20
+
 ROLES = ("time", "gx", "gy", "gz", "ax", "ay", "az", "qw", "qx", "qy", "qz")
 GROUP = {
     "gx": "gyro",
@@ -150,10 +154,15 @@ _COLUMN = re.compile(f"(?:(?:{NUMBER_PATTERN.pattern})\n)*", re.IGNORECASE)
 
 def read_csv(path: Path, opts: CsvOptions, report: IngestReport) -> tuple[RawImu, list[RawPose]]:
     """Read the IMU columns (and an optional quaternion reference) of a CSV file."""
-    try:
-        text = path.read_text(encoding="utf-8-sig")
+    from testbench.core.errors import TestbenchError
+    from testbench.core.outputs import read_bounded
+
+    try:  # the size and regular-file rules of every reader (a device, a FIFO: refused unread)
+        text = read_bounded(path, MAX_CSV_BYTES, "CSV recording").decode("utf-8-sig")
     except UnicodeDecodeError:
         raise IngestError(f"{path}: not a text (CSV) file") from None
+    except TestbenchError as exc:
+        raise IngestError(str(exc)) from None
     lines = [
         (k + 1, ln)
         for k, ln in enumerate(text.splitlines())
