@@ -349,7 +349,8 @@ def test_allan_accepts_a_static_recording(world, capsys):
 
 def test_static_test_scales_with_the_noise():
     """A very noisy static sensor is not taken for a moving one (the tolerance adds 6 standard errors)."""
-    from testbench.evaluation.allan import AllanError, check_static
+    from testbench.evaluation.allan import AllanError
+    from testbench.evaluation.allan_static import check_static
 
     rng = np.random.default_rng(5)
     accel = rng.normal(0.0, 0.02, (4000, 3)) + [0.0, 0.0, 9.81]

@@ -53,7 +53,6 @@ imports live inside the functions that need them.
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import os
 import sys
@@ -74,6 +73,7 @@ from testbench.application.sweep_executors import (
     run_groups,
 )
 from testbench.application.sweep_grid import RESERVED_KEYS, grid_label, parse_grid
+from testbench.application.sweep_journal import journal_line, read_journal
 from testbench.core.errors import ConfigError, TestbenchError
 
 if TYPE_CHECKING:
@@ -379,51 +379,6 @@ def group_tasks(tasks: Sequence[Task], workers: int) -> list[Group]:
         batches = [list(mine[k : k + size]) for k in range(0, len(mine), size)]
         groups.append(Group(key, PhysicsJob(key, mine[0]), batches))
     return groups
-
-
-def _digest(key: str, row: dict[str, Cell]) -> str:
-    """SHA-256 of a journal entry's canonical JSON (key and row)."""
-    body = json.dumps({"key": key, "row": row}, sort_keys=True, separators=(",", ":"))
-    return hashlib.sha256(body.encode("utf-8")).hexdigest()
-
-
-def journal_line(key: str, row: dict[str, Cell]) -> str:
-    """One journal line: the run's key, its row and the row's checksum (:func:`read_journal`)."""
-    return json.dumps({"key": key, "row": row, "sha256": _digest(key, row)}) + "\n"
-
-
-def read_journal(path: Path, warn: Callable[[str], None] | None = None) -> dict[str, dict[str, Cell]]:
-    """Rows of an unfinished sweep (``sweep.journal.jsonl``) by :func:`task_key`, each checked.
-
-    Every line carries the SHA-256 of its key and row (:func:`journal_line`). A line that is not
-    such an entry or whose checksum does not match -- a line torn by a kill or a full disk, a row
-    edited by hand, random bytes, a journal of an older format -- is not trusted: its run is
-    recomputed (the sweep is deterministic, so recomputing is always right), and ``warn`` is told
-    how many lines were dropped. Nothing from a rejected line reaches ``sweep.csv``.
-    """
-    done: dict[str, dict[str, Cell]] = {}
-    if not path.is_file():
-        return done
-    rejected = 0
-    for raw in path.read_bytes().split(b"\n"):
-        if not raw.strip():
-            continue
-        try:
-            entry = json.loads(raw.decode("utf-8"))
-            key, row = entry["key"], entry["row"]
-            ok = isinstance(key, str) and isinstance(row, dict) and entry["sha256"] == _digest(key, row)
-        except (UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError, RecursionError):
-            ok = False
-        if ok:
-            done[key] = row
-        else:
-            rejected += 1
-    if rejected and warn is not None:
-        warn(
-            f"warning: {path}: {rejected} line(s) failed their checksum (torn by an interrupted write, "
-            "edited or damaged); those runs are recomputed"
-        )
-    return done
 
 
 def run_sweep(
