@@ -230,3 +230,21 @@ def test_a_sweep_workers_warnings_are_one_line_each(tmp_path):
     assert proc.returncode == 0 and len(lines) == 1, proc.stderr
     assert lines[0].startswith("testbench: warning: sweep worker ")
     assert lines[0].endswith("RuntimeWarning: overflow encountered in multiply")
+
+
+@pytest.mark.parametrize("sig, code", SIGNALS, ids=["SIGINT", "SIGTERM"])
+def test_signal_inside_an_extension_import(world, capsys, monkeypatch, sig, code):
+    """A signal while a C extension initialises (mujoco) surfaces as ``ImportError: initialization
+    failed`` chained from the signal's exception: still one line and 130 / 143, not a failure log."""
+    from testbench.core.interrupts import Interrupted
+
+    def report_from_file(*a, **k):
+        try:
+            raise Interrupted(sig) if sig == signal.SIGTERM else KeyboardInterrupt
+        except BaseException as exc:
+            raise ImportError("initialization failed") from exc
+
+    monkeypatch.setattr("testbench.application.runner.report_from_file", report_from_file)
+    src = world.cfg / "x.mcap"
+    src.write_bytes(b"\x89MCAP0\r\ntestbench.run")  # taken for a testbench file: report runs
+    run_case(world, capsys, ["report", src, "--out", world.root / "rp"], None, code, "interrupted by")

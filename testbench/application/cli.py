@@ -544,11 +544,32 @@ def _dispatch(args: argparse.Namespace) -> int:
         _say(f"testbench: error: {where}: {exc.strerror or exc}")
         return 2
     except Exception as exc:  # a bug: one line with the log of the traceback, exit 1
+        cause = _interruption_in(exc)
+        if cause is not None:  # a signal inside an extension's import became its ImportError
+            _say(
+                f"testbench: {cause}"
+                if isinstance(cause, Interrupted)
+                else "testbench: interrupted by SIGINT"
+            )
+            return cause.exit_code if isinstance(cause, Interrupted) else 130
         if os.environ.get("TESTBENCH_DEBUG"):
             raise
         log = _failure_log()
         _say(f"testbench: failure: {type(exc).__name__}: {exc} (internal error; traceback in {log})")
         return 1
+
+
+def _interruption_in(exc: BaseException) -> BaseException | None:
+    """The :class:`Interrupted` or KeyboardInterrupt ``exc`` was raised from, if any (a signal during
+    a C extension's initialisation surfaces as ``ImportError: initialization failed``)."""
+    seen: set[int] = set()
+    cur: BaseException | None = exc
+    while cur is not None and id(cur) not in seen:
+        seen.add(id(cur))
+        if isinstance(cur, Interrupted | KeyboardInterrupt):
+            return cur
+        cur = cur.__cause__ or cur.__context__
+    return None
 
 
 def _say(line: str) -> None:
