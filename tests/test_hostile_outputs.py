@@ -248,3 +248,30 @@ def test_signal_inside_an_extension_import(world, capsys, monkeypatch, sig, code
     src = world.cfg / "x.mcap"
     src.write_bytes(b"\x89MCAP0\r\ntestbench.run")  # taken for a testbench file: report runs
     run_case(world, capsys, ["report", src, "--out", world.root / "rp"], None, code, "interrupted by")
+
+
+@pytest.mark.parametrize("sig, code", SIGNALS, ids=["SIGINT", "SIGTERM"])
+def test_signal_while_the_command_line_is_imported(tmp_path, sig, code):
+    """The console script's first line on: a signal while ``testbench.application.cli`` is being
+    imported (sent from inside that import, so no timing) is one line and 130 / 143."""
+    import subprocess
+    import sys
+
+    code_text = (
+        "import builtins, os, sys\n"
+        "real = builtins.__import__\n"
+        "def hook(name, *a, **k):\n"
+        "    if name == 'testbench.application' or name.startswith('testbench.application.'):\n"
+        "        builtins.__import__ = real\n"
+        f"        os.kill(os.getpid(), {int(sig)})\n"
+        "    return real(name, *a, **k)\n"
+        "builtins.__import__ = hook\n"
+        "from testbench.__main__ import console_main\n"
+        "sys.exit(console_main())\n"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", code_text], capture_output=True, text=True, timeout=60, cwd=tmp_path
+    )
+    assert proc.returncode == code, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert lines == [f"testbench: interrupted by {signal.Signals(sig).name} while starting"], proc.stderr
