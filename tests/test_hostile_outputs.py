@@ -275,3 +275,17 @@ def test_signal_while_the_command_line_is_imported(tmp_path, sig, code):
     assert proc.returncode == code, proc.stderr
     lines = proc.stderr.strip().splitlines()
     assert lines == [f"testbench: interrupted by {signal.Signals(sig).name} while starting"], proc.stderr
+
+
+def test_a_users_program_is_an_input(world, capsys):
+    """``filter = "program"``: the program an estimator runs is an input like the config."""
+    prog = world.cfg / "myfilter"
+    prog.write_text("#!/bin/sh\nexit 0\n")
+    prog.chmod(0o755)
+    text = TINY.replace(
+        "[scoring]", '[estimators.mine]\nfilter = "program"\ncommand = ["./myfilter"]\n\n[scoring]'
+    )
+    cfg = world.config(text)
+    before = prog.read_bytes()
+    run_case(world, capsys, ["simulate", cfg, "--out", prog, "--force"], None, 2, "input")
+    assert prog.read_bytes() == before

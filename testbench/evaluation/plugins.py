@@ -487,6 +487,10 @@ def plugin_spec_from_table(
         problem = startup_problem(command[0], search or None)
         if problem is not None:
             raise ConfigError(f"{path}.command", f"program {command[0]!r}{problem}")
+        if "/" in command[0]:  # the user's program is an input: no output may replace it
+            from testbench.core.outputs import note_input
+
+            note_input(Path(search or ".") / command[0])  # an absolute command[0] stays itself
         spec = PluginSpec(
             name=name, filter=kind, gyro=gyro, conventions=tuple(conventions), command=tuple(command),
             protocol=protocol, timeout_s=timeout, search_path=search,
