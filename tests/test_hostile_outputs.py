@@ -289,3 +289,14 @@ def test_a_users_program_is_an_input(world, capsys):
     before = prog.read_bytes()
     run_case(world, capsys, ["simulate", cfg, "--out", prog, "--force"], None, 2, "input")
     assert prog.read_bytes() == before
+
+
+def test_one_target_under_two_spellings_is_one_lock(world, capsys):
+    """``held``, ``./x/../held/`` and a path through a linked parent are one target, one lock."""
+    linked = world.root / "alias-of-root"
+    linked.symlink_to(world.root)
+    with claim_output(world.root / "held"):
+        for spelling in ("../held/", str(linked / "held")):
+            argv = ["run", world.config(), "--out", spelling]
+            run_case(world, capsys, argv, None, 2, "another testbench command")
+    _no_locks(world)

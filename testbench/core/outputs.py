@@ -213,12 +213,15 @@ def check_file_output(path: str | os.PathLike[str], force: bool, what: str = "")
 LOCK_SUFFIX = ".testbench.lock"
 
 
-def _lock_file(target: Path) -> Path:
-    """Where the lock of ``target`` lives: beside the topmost path component the command would create."""
+def _lock_file(target: Path) -> Path | None:
+    """Where the lock of ``target`` lives: beside the topmost path component the command would
+    create; None when a component on the way is not a directory (the command's checks refuse it)."""
     p = Path(os.path.abspath(target))
     child, parent = p, p.parent
-    while not parent.is_dir() and parent != parent.parent:
+    while not os.path.lexists(parent) and parent != parent.parent:
         child, parent = parent, parent.parent
+    if not parent.is_dir():
+        return None
     return parent.resolve() / f".{child.name}{LOCK_SUFFIX}"
 
 
@@ -278,10 +281,12 @@ def claim_output(target: str | os.PathLike[str]) -> Iterator[None]:
         raise TestbenchError(f"{str(p)[:120]!r}: cannot be an output ({exc})") from None
     if st is not None and stat.S_ISLNK(st.st_mode):
         raise TestbenchError(f"{p}: is a symbolic link; refusing to write through or replace it")
+    if st is not None and not (stat.S_ISREG(st.st_mode) or stat.S_ISDIR(st.st_mode)):
+        raise TestbenchError(f"{p}: is not a regular file (a device, FIFO or socket); refusing to replace it")
     check_not_input(p)
     lock = _lock_file(p)
     try:
-        fd: int | None = _try_lock(lock, p)
+        fd: int | None = None if lock is None else _try_lock(lock, p)
     except OSError as exc:
         if exc.errno == errno.ELOOP:
             raise TestbenchError(f"{lock}: is a symbolic link; refusing to use it as a lock") from None
@@ -291,7 +296,7 @@ def claim_output(target: str | os.PathLike[str]) -> Iterator[None]:
     try:
         yield
     finally:
-        if fd is not None:
+        if fd is not None and lock is not None:
             try:
                 os.unlink(lock)  # while still holding it: a waiter re-checks the inode (_try_lock)
             except OSError:
