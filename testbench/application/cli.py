@@ -507,7 +507,11 @@ def _outputs_guarded(args: argparse.Namespace) -> Iterator[None]:
     with inputs_scope():
         for dest in INPUT_ARGUMENTS:
             value = getattr(args, dest, None)
-            if isinstance(value, str) and value:
+            if not isinstance(value, str) or not value:
+                continue
+            # a positional input may be a directory (a ROS 2 bag); an option names a file or a word
+            # (--imu PRESET, --reference imu): a directory of that name is not what it means
+            if dest in ("file", "input") or os.path.isfile(value):
                 note_input(value)
         out = getattr(args, "out", None)
         if not isinstance(out, str):
