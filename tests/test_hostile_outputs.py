@@ -44,6 +44,7 @@ COMMAND_ARGS: dict[str, Callable[[World], list[str | Path]]] = {
     "allan": lambda w: [_csv(w)],
     "process": lambda w: [_csv(w)],
     "kalibr": lambda w: ["paper-3dm-e10a"],
+    "layout": lambda w: [_csv(w)],
     "sweep": lambda w: [w.config(), "--seeds", "1"],
     "map": lambda w: ["--config", w.config(), "--duration", "2"],
 }

@@ -241,14 +241,14 @@ def cmd_kalibr(args: argparse.Namespace) -> int:
 def cmd_layout(args: argparse.Namespace) -> int:
     """``testbench layout RUN.mcap --out layout.json``: a Foxglove layout plotting every estimator."""
     from testbench.core.errors import ConfigError
-    from testbench.core.outputs import refuse_existing
+    from testbench.core.outputs import check_file_output
     from testbench.recording.layout import write_layout
 
     src, out = Path(args.file), Path(args.out)
     if out.exists() and src.exists() and out.resolve() == src.resolve():
         raise ConfigError("--out", f"{out} is the input file")
-    refuse_existing([out], args.force)
     _require_directory(out)
+    check_file_output(out, args.force)
     names = write_layout(src, out)
     print(f"{out}: Foxglove layout, error plots of {', '.join(names) if names else 'no estimator'}")
     return 0
