@@ -15,6 +15,15 @@ naming the column: a median ``|a|`` near 1 read as m/s^2 (or near 9.8 read as g)
 above 35 rad/s (2000 deg/s, beyond any MEMS range) read as rad/s, a time column whose interval
 gives a rate outside 0.1 Hz .. 100 kHz. Time stamps are converted to integer ns exactly
 (decimal text is not rounded through binary floating point).
+
+Nothing is resolved silently (issue 25): a bracketed header unit this reader does not know
+(``gx [furlong]``) is refused, a unit stated on some columns of a group but not on the others, or
+different units in one group, is refused, two header columns that both read as one role (``gx``
+twice, ``gx`` beside ``gyro_x``) are refused, numbers follow the strict syntax of
+:func:`testbench.core.validate.is_number_text` (``1_0`` is not 10), a time beyond the int64 ns
+range is refused, and ``--rate`` beside a time column must agree with it within 1 %. The file is
+read through :func:`testbench.core.outputs.read_bounded` (a regular file of at most
+:data:`MAX_CSV_BYTES`).
 """
 
 from __future__ import annotations
