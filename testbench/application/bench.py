@@ -37,7 +37,9 @@ section, the paper run, the assembly (:func:`run_bench`), the report (:func:`for
 command line.
 
 No figure is a pass/fail: the tests check the structure only. ``quick=True`` shrinks every size
-for a smoke test (seconds instead of ~30 minutes).
+for a smoke test (3 min 8 s instead of ~30 minutes on the 2-core VM, measured with
+``time testbench bench --quick``: it still starts fresh processes -- the paper run, the memory
+runs, the sweeps -- each paying the imports and compilation; longer on a loaded machine).
 """
 
 from __future__ import annotations
@@ -264,10 +266,10 @@ def run_bench(
     Parameters
     ----------
     quick : bool
-        Small sizes (a smoke test of a few seconds; the numbers mean little).
+        Small sizes (a smoke test of about 3 minutes on the 2-core VM; the numbers mean little).
     include_24h : bool
         Include the 24 h memory runs (about 10 min each at 20 Hz on the reference machine, more at
-        100 Hz); they shrink to a few seconds with ``quick``.
+        100 Hz); they shrink to 35 s runs with ``quick``.
     progress : callable, optional
         Called with a short message as each measurement starts.
 
@@ -534,7 +536,7 @@ def add_bench_parser(subparsers: Any) -> argparse.ArgumentParser:
         ),
     )
     p.add_argument("--json", action="store_true", help="print the result as JSON instead of tables")
-    p.add_argument("--quick", action="store_true", help="small sizes: a smoke test of a few seconds")
+    p.add_argument("--quick", action="store_true", help="small sizes: a smoke test (about 3 min on 2 cores)")
     p.add_argument("--no-24h", dest="no_24h", action="store_true", help="skip the 24 h memory runs")
     p.set_defaults(func=cmd_bench)
     return p
