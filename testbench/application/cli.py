@@ -150,7 +150,14 @@ def cmd_rerun(args: argparse.Namespace) -> int:
     out = Path(args.out)
     _require_directory(out)
     with _live_server(args) as live:
-        rerun_file(Path(args.file), out, force=args.force, allow_large=args.allow_large, live=live)
+        rerun_file(
+            Path(args.file),
+            out,
+            force=args.force,
+            allow_large=args.allow_large,
+            live=live,
+            warn=lambda m: print(m, file=sys.stderr),
+        )
     print(f"{out}: re-simulated from {args.file}")
     return 0
 
@@ -219,13 +226,13 @@ def _add_allan_options(p: argparse.ArgumentParser) -> None:
 
 def cmd_kalibr(args: argparse.Namespace) -> int:
     """``testbench kalibr PRESET --out imu.yaml``: export an IMU preset as a Kalibr imu.yaml."""
-    from testbench.core.outputs import refuse_existing
+    from testbench.core.outputs import check_file_output
     from testbench.simulation.imu_presets import get_preset
     from testbench.simulation.kalibr import export_kalibr
 
     out = Path(args.out)
-    refuse_existing([out], args.force)
     _require_directory(out)
+    check_file_output(out, args.force)
     export_kalibr(get_preset(args.preset), out, reduce=args.reduce)
     print(f"{out}: Kalibr imu.yaml of preset {args.preset} (per-axis values reduced by {args.reduce})")
     return 0
@@ -234,14 +241,14 @@ def cmd_kalibr(args: argparse.Namespace) -> int:
 def cmd_layout(args: argparse.Namespace) -> int:
     """``testbench layout RUN.mcap --out layout.json``: a Foxglove layout plotting every estimator."""
     from testbench.core.errors import ConfigError
-    from testbench.core.outputs import refuse_existing
+    from testbench.core.outputs import check_file_output
     from testbench.recording.layout import write_layout
 
     src, out = Path(args.file), Path(args.out)
     if out.exists() and src.exists() and out.resolve() == src.resolve():
         raise ConfigError("--out", f"{out} is the input file")
-    refuse_existing([out], args.force)
     _require_directory(out)
+    check_file_output(out, args.force)
     names = write_layout(src, out)
     print(f"{out}: Foxglove layout, error plots of {', '.join(names) if names else 'no estimator'}")
     return 0
@@ -317,12 +324,6 @@ def _live_server(args: argparse.Namespace) -> Iterator[Any]:
 
     if not 0 <= args.live_port <= 65535:
         raise TestbenchError(f"--live-port {args.live_port}: not a TCP port (0-65535)")
-    if not is_loopback(args.live_host):
-        print(
-            f"testbench: warning: --live-host {args.live_host} serves the run to other machines "
-            "(no authentication)",
-            file=sys.stderr,
-        )
     try:
         server = LiveServer(args.live_host, args.live_port, args.live_pace)
     except ImportError:
@@ -331,6 +332,12 @@ def _live_server(args: argparse.Namespace) -> Iterator[Any]:
         ) from None
     except RuntimeError as exc:
         raise TestbenchError(f"--live: cannot serve on {args.live_host}:{args.live_port} ({exc})") from None
+    if not is_loopback(args.live_host):  # only for a host the server did bind
+        print(
+            f"testbench: warning: --live-host {args.live_host} serves the run to other machines "
+            "(no authentication)",
+            file=sys.stderr,
+        )
     print(f"live: {server.url} (Foxglove: Open connection -> Foxglove WebSocket), pace {args.live_pace}")
     try:
         yield server
@@ -467,17 +474,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``testbench`` console script."""
     from testbench.core.interrupts import raise_on_sigterm
 
-    parser = build_parser()
-    try:
-        args = parser.parse_args(argv)
-    except SystemExit as exc:  # --help (0) or a one-line argument error (2)
-        return int(exc.code or 0)
     previous = None
     if threading.current_thread() is threading.main_thread():
         previous = signal.getsignal(signal.SIGTERM)
-        raise_on_sigterm()  # SIGTERM outside a stage's own handling: exit 143 with cleanup
+        raise_on_sigterm()  # from the start (the parser's imports included): exit 143 with cleanup
     try:
+        try:
+            args = build_parser().parse_args(argv)
+        except SystemExit as exc:  # --help (0) or a one-line argument error (2)
+            return int(exc.code or 0)
         return _dispatch(args)
+    except Interrupted as exc:  # a signal while starting up, or just after the work was done
+        _say(f"testbench: {exc}")
+        return exc.exit_code
+    except KeyboardInterrupt:
+        _say("testbench: interrupted by SIGINT")
+        return 130
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
@@ -486,18 +498,57 @@ def main(argv: Sequence[str] | None = None) -> int:
 def console_main() -> int:
     """The ``testbench`` console script (and ``python -m testbench``): :func:`main` in a process
     that skips the interpreter's final garbage collection
-    (:func:`~testbench.core.shutdown.skip_final_collection`: about 1 s of a paper run).
+    (:func:`~testbench.core.shutdown.skip_final_collection`: about 1 s of a paper run) and ignores
+    SIGINT / SIGTERM once :func:`main` has returned its exit code.
     :func:`main` itself leaves the collector alone, for callers that go on in the same process."""
     from testbench.core.shutdown import skip_final_collection
 
     skip_final_collection()
-    return main()
+    code = main()
+    # the work is done and its exit code decided: a signal in the last moments of the interpreter
+    # (its shutdown) would only kill it without a word, so the few milliseconds left ignore them
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, signal.SIG_IGN)
+    return code
+
+
+#: Arguments that name a command's inputs (when they name an existing path): no output may be,
+#: contain or replace one of them (:func:`testbench.core.outputs.note_input`).
+INPUT_ARGUMENTS = ("config", "file", "input", "imu", "experiment", "reference")
+
+
+@contextlib.contextmanager
+def _outputs_guarded(args: argparse.Namespace) -> Iterator[None]:
+    """The one output-target rule for every command with an ``--out`` (README: Reliability).
+
+    Inputs noted, then ``--out`` claimed (:func:`testbench.core.outputs.claim_output`: no symbolic
+    link, not an input, one command per target) before the command runs; every member a command
+    writes is checked against the same inputs on its way (:func:`~testbench.core.outputs.check_target`).
+    """
+    from testbench.core.outputs import claim_output, inputs_scope, note_input
+
+    with inputs_scope():
+        for dest in INPUT_ARGUMENTS:
+            value = getattr(args, dest, None)
+            if not isinstance(value, str) or not value:
+                continue
+            # a positional input may be a directory (a ROS 2 bag); an option names a file or a word
+            # (--imu PRESET, --reference imu): a directory of that name is not what it means
+            if dest in ("file", "input") or os.path.isfile(value):
+                note_input(value)
+        out = getattr(args, "out", None)
+        if not isinstance(out, str):
+            yield
+            return
+        with claim_output(Path(out)):
+            yield
 
 
 def _dispatch(args: argparse.Namespace) -> int:
     """Run the command; every exception becomes one stderr line and an exit code."""
     try:
-        return int(run_captured(args.func, args))  # warnings: one summary line on success
+        with _outputs_guarded(args):
+            return int(run_captured(args.func, args))  # warnings: one summary line on success
     except Interrupted as exc:
         _say(f"testbench: {exc}")
         return exc.exit_code
@@ -520,11 +571,32 @@ def _dispatch(args: argparse.Namespace) -> int:
         _say(f"testbench: error: {where}: {exc.strerror or exc}")
         return 2
     except Exception as exc:  # a bug: one line with the log of the traceback, exit 1
+        cause = _interruption_in(exc)
+        if cause is not None:  # a signal inside an extension's import became its ImportError
+            _say(
+                f"testbench: {cause}"
+                if isinstance(cause, Interrupted)
+                else "testbench: interrupted by SIGINT"
+            )
+            return cause.exit_code if isinstance(cause, Interrupted) else 130
         if os.environ.get("TESTBENCH_DEBUG"):
             raise
         log = _failure_log()
         _say(f"testbench: failure: {type(exc).__name__}: {exc} (internal error; traceback in {log})")
         return 1
+
+
+def _interruption_in(exc: BaseException) -> BaseException | None:
+    """The :class:`Interrupted` or KeyboardInterrupt ``exc`` was raised from, if any (a signal during
+    a C extension's initialisation surfaces as ``ImportError: initialization failed``)."""
+    seen: set[int] = set()
+    cur: BaseException | None = exc
+    while cur is not None and id(cur) not in seen:
+        seen.add(id(cur))
+        if isinstance(cur, Interrupted | KeyboardInterrupt):
+            return cur
+        cur = cur.__cause__ or cur.__context__
+    return None
 
 
 def _say(line: str) -> None:

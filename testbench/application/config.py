@@ -51,6 +51,9 @@ from testbench.simulation.mounting import Mounting, mounting_from_config
 MAX_PHYSICS_STEPS = 1e12
 #: Largest gravity accepted (m/s^2): far beyond any planet, small enough to stay finite in the physics.
 MAX_GRAVITY = 1000.0
+#: Smallest gravity accepted (m/s^2, about a small moon's): the accelerometer-aided estimators divide
+#: by it (eq. (11)'s beta in g); 1e-300 would make every gain infinite.
+MIN_GRAVITY = 0.01
 
 TOP_LEVEL = ("experiment", "simulation", "imu", "motion", "denoisers", "estimators", "scoring", "mounting")
 
@@ -329,13 +332,18 @@ def config_from_table(
         check_resolution(motion[j], 1.0 / physics_rate, f"motion.{j}", list(motion_table[j]))
     _check_filter_sizes(top["denoisers"])
     mounting = None if "mounting" not in table else mounting_from_config(top["mounting"], "mounting")
+    if mounting is not None and mounting.shaker is not None:
+        from testbench.simulation.shaker import check_nyquist
+
+        check_nyquist(mounting.shaker, physics_rate)
     model_path = _resolve_model(string(sim["model"], "simulation.model"), base_dir)
     if mounting is not None:
         check_mounting(model_path, mounting)  # ConfigError naming the mounting.* key that does not fit
     gravity = number(sim["gravity_m_s2"], "simulation.gravity_m_s2", positive=True)
-    if gravity > MAX_GRAVITY:
+    if not MIN_GRAVITY <= gravity <= MAX_GRAVITY:
         raise ConfigError(
-            "simulation.gravity_m_s2", f"must be at most {MAX_GRAVITY:g} m/s^2, got {gravity:g}"
+            "simulation.gravity_m_s2",
+            f"must be within {MIN_GRAVITY:g} .. {MAX_GRAVITY:g} m/s^2, got {gravity:g}",
         )
     estimation = estimation_from_config(
         top,
@@ -526,5 +534,11 @@ def load_suite(
         reference = p.parent / string(run["reference"], "run.reference")
         if not reference.is_file():
             raise ConfigError("run.reference", f"reference file {run['reference']!r} not found")
+        from testbench.evaluation.paper import load_reference
+
+        try:  # checked now, not after the experiments have run
+            load_reference(reference)
+        except ValueError as exc:
+            raise ConfigError("run.reference", str(exc)) from None
     study = None if top["study"] is None else study_settings(top["study"], names)
     return Suite(plain_name(run["name"], "run.name"), tuple(experiments), reference, study)

@@ -115,6 +115,7 @@ def compute_map(
     import numpy as np
 
     from testbench.application.config import apply_overrides, config_from_table, read_toml
+    from testbench.core.errors import ConfigError
     from testbench.core.paths import resolve_experiment
     from testbench.evaluation.class_scores import classify, truth_alpha
     from testbench.simulation.imu_presets import PRESETS
@@ -132,6 +133,12 @@ def compute_map(
         trace = None
         for preset in presets:
             config = config_from_table(apply_overrides(table, {"imu.preset": preset}), base_dir=path.parent)
+            if not config.duration_s > config.estimation.warmup_s:  # before any simulation
+                raise ConfigError(
+                    "--duration",
+                    f"{config.duration_s:g} s leaves nothing to score after the warm-up of "
+                    f"{config.estimation.warmup_s:g} s (scoring.warmup_s of {path.name})",
+                )
             if trace is None:
                 trace = simulate_truth(config)  # physics once per scale: it does not depend on the IMU
             cf_name, acf_names = _chains(config, estimators)
@@ -314,7 +321,7 @@ def add_map_parser(subparsers: Any) -> argparse.ArgumentParser:
 def cmd_map(args: argparse.Namespace) -> int:
     """``testbench map --out DIR``: the map of where adaptation pays."""
     from testbench.core.errors import ConfigError
-    from testbench.core.outputs import atomic_write, refuse_existing
+    from testbench.core.outputs import atomic_write, check_dir_output
     from testbench.evaluation.adaptation_map import map_figure_png
     from testbench.simulation.imu_presets import PRESETS
 
@@ -335,7 +342,7 @@ def cmd_map(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise ConfigError("--out", f"{out} is not a directory")
-    refuse_existing([out / n for n in OUTPUTS], args.force)
+    check_dir_output(out, OUTPUTS, args.force)
     estimators = [e.strip() for e in args.estimators.split(",") if e.strip()] or None
     records = compute_map(
         args.config,

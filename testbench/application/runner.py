@@ -46,10 +46,9 @@ from testbench.core.errors import ConfigError, TestbenchError, TruncatedMcapErro
 from testbench.core.interrupts import Interrupted, StopFlag, deferred_signals
 from testbench.core.outputs import (
     StagedSet,
-    check_inside,
-    check_target,
+    check_dir_output,
+    check_file_output,
     clean_stale_partials,
-    refuse_existing,
 )
 from testbench.core.paths import experiments_dir
 from testbench.core.results import RunResult
@@ -149,20 +148,13 @@ def compute_run(
 
 
 def _check_file_output(out: Path, force: bool) -> None:
-    """A file output (``simulate``, ``rerun``): its directory exists, the target absent or a regular file."""
-    refuse_existing([out], force)
-    check_target(out.parent, directory=True)
-    if not out.parent.is_dir():
-        raise TestbenchError(f"{out.parent}: output directory does not exist")
+    """A file output (``simulate``, ``rerun``): :func:`~testbench.core.outputs.check_file_output`."""
+    check_file_output(out, force)
 
 
 def _check_dir_output(out_dir: Path, files: list[str], force: bool, what: str) -> None:
-    """A directory output (``run``, ``report``): absent or a directory; figures/ a directory."""
-    check_target(out_dir, directory=True)
-    check_target(out_dir / "figures", directory=True)
-    for name in files:
-        check_inside(out_dir, out_dir / name)
-    refuse_existing([out_dir / n for n in files], force, what)
+    """A directory output (``run``, ``report``): :func:`~testbench.core.outputs.check_dir_output`."""
+    check_dir_output(out_dir, files, force, what, trees=["figures"])
 
 
 #: Every member of a run directory's set besides the MCAP files (replaced together, StagedSet).
@@ -518,16 +510,22 @@ def rerun_file(
     force: bool = False,
     allow_large: bool = False,
     live: Any | None = None,
+    warn: Callable[[str], None] | None = None,
 ) -> Path:
     """``testbench rerun``: re-simulate from the config and seed embedded in ``mcap_path``.
 
     The new file is written the way ``testbench run`` writes it (the same pipeline and MCAP sink);
     on SIGINT / SIGTERM it keeps what was written, marked incomplete. The embedded config is
     validated and bounded like a config file (:func:`~testbench.application.budget.check_budget`).
+    A file whose CRCs are absent (zeroed) may carry an edited config that nothing can detect: the
+    warning ``report`` gives (:func:`~testbench.evaluation.report.crc_note`) goes to ``warn``.
     """
+    from testbench.evaluation.report import crc_note
+
     _check_file_output(out_path, force)
     with deferred_signals() as stop:
         config = config_of_file(mcap_path)
+        note = crc_note(_file_facts(mcap_path))
         stop.check()
         check_budget(config, out_path, allow_large=allow_large, in_memory=False)
         table = preflight(config)
@@ -536,4 +534,6 @@ def rerun_file(
         run_experiment(
             config, [McapSink(out_path, force=force), *_live_sinks(live, stop)], table=table, stop=stop
         )
+    if note and warn is not None:
+        warn(f"warning: {note}; the config re-simulated from it is unchecked")
     return out_path

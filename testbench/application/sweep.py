@@ -55,6 +55,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import Executor
@@ -72,6 +73,7 @@ from testbench.application.sweep_executors import (
     run_groups,
 )
 from testbench.application.sweep_grid import RESERVED_KEYS, grid_label, parse_grid
+from testbench.application.sweep_journal import journal_line, read_journal
 from testbench.core.errors import ConfigError, TestbenchError
 
 if TYPE_CHECKING:
@@ -379,20 +381,6 @@ def group_tasks(tasks: Sequence[Task], workers: int) -> list[Group]:
     return groups
 
 
-def read_journal(path: Path) -> dict[str, dict[str, Cell]]:
-    """Rows of an unfinished sweep (``sweep.journal.jsonl``) by :func:`task_key` (a torn line is skipped)."""
-    done: dict[str, dict[str, Cell]] = {}
-    if not path.is_file():
-        return done
-    for line in path.read_text(encoding="utf-8").splitlines():
-        try:
-            entry = json.loads(line)
-            done[entry["key"]] = entry["row"]
-        except (json.JSONDecodeError, KeyError, TypeError):
-            continue  # a line cut by a kill or a full disk
-    return done
-
-
 def run_sweep(
     tasks: Sequence[Task],
     out_dir: str | Path,
@@ -405,6 +393,7 @@ def run_sweep(
     title: str = "sweep",
     source: str = "",
     handle_signals: bool = False,
+    warn: Callable[[str], None] | None = None,
 ) -> Path:
     """Run a sweep's tasks and write ``sweep.csv`` and ``sweep.md`` into ``out_dir``.
 
@@ -438,6 +427,8 @@ def run_sweep(
     handle_signals : bool
         Catch SIGINT / SIGTERM (the command does): the first stops after the running batches (their
         rows kept), a second terminates the workers at once; :class:`Interrupted` is raised.
+    warn : callable, optional
+        Told when journal lines fail their checksum and their runs are recomputed (:func:`read_journal`).
 
     Returns
     -------
@@ -455,17 +446,18 @@ def run_sweep(
     from testbench.application.sweep_physics import physics_job, seed_rows
     from testbench.application.sweep_table import format_csv, read_csv_text
     from testbench.core.interrupts import Interrupted
-    from testbench.core.outputs import atomic_write, refuse_existing
+    from testbench.core.outputs import atomic_write, check_dir_output, check_target
 
     if not tasks:
         raise TestbenchError("the sweep has no runs")
     out = Path(out_dir)
     csv_path, md_path, journal = out / CSV_NAME, out / MD_NAME, out / JOURNAL_NAME
-    refuse_existing([csv_path, md_path], force, "the sweep")
+    check_dir_output(out, [CSV_NAME, MD_NAME], force, "the sweep")
+    check_target(journal)  # resumed, never replaced: a regular file (or nothing), not an input
     keys = [task_key(t) for t in tasks]
     index = {k: n for n, k in enumerate(keys)}
     rows: list[dict[str, Cell] | None] = [None] * len(tasks)
-    for key, row in read_journal(journal).items():
+    for key, row in read_journal(journal, warn).items():
         if key in index:
             rows[index[key]] = _identity(tasks[index[key]], row)
     todo = [t for t, r in zip(tasks, rows, strict=True) if r is None]
@@ -483,7 +475,7 @@ def run_sweep(
         lines = []
         for task, row in zip(batch, got, strict=True):
             rows[index[task_key(task)]] = row
-            lines.append(json.dumps({"key": task_key(task), "row": row}) + "\n")
+            lines.append(journal_line(task_key(task), row))
         if fh is None:
             out.mkdir(parents=True, exist_ok=True)
             fh = open(journal, "a", encoding="utf-8")  # noqa: SIM115  (closed below)
@@ -665,6 +657,7 @@ def _sweep_command(args: argparse.Namespace, pool: Executor | None) -> int:
         title=suite.name,
         source=str(args.config),
         handle_signals=True,
+        warn=lambda m: print(f"testbench: {m}", file=sys.stderr),
     )
     wall = time.perf_counter() - t0
     print(

@@ -590,6 +590,9 @@ def allan_from_recording(
         )
         g, a = rec.gyro - rec.body_rate, rec.accel - rec.specific_force
     else:
+        from testbench.evaluation.allan_static import check_static
+
+        check_static(rec.gyro, rec.accel, rate, label or "recording")
         static = True
         g, a = rec.gyro - rec.gyro.mean(axis=0), rec.accel - rec.accel.mean(axis=0)
     return allan_from_series(

@@ -15,17 +15,27 @@ naming the column: a median ``|a|`` near 1 read as m/s^2 (or near 9.8 read as g)
 above 35 rad/s (2000 deg/s, beyond any MEMS range) read as rad/s, a time column whose interval
 gives a rate outside 0.1 Hz .. 100 kHz. Time stamps are converted to integer ns exactly
 (decimal text is not rounded through binary floating point).
+
+Nothing is resolved silently (issue 25): a bracketed header unit this reader does not know
+(``gx [furlong]``) is refused, a unit stated on some columns of a group but not on the others, or
+different units in one group, is refused, two header columns that both read as one role (``gx``
+twice, ``gx`` beside ``gyro_x``) are refused, numbers follow the strict syntax of
+:func:`testbench.core.validate.is_number_text` (``1_0`` is not 10), a time beyond the int64 ns
+range is refused, and ``--rate`` beside a time column must agree with it within 1 %. The file is
+read through :func:`testbench.core.outputs.read_bounded` (a regular file of at most
+:data:`MAX_CSV_BYTES`).
 """
 
 from __future__ import annotations
 
 import re
-from decimal import Decimal, InvalidOperation
+from decimal import Decimal
 from pathlib import Path
 
 import numpy as np
 
 from filters.conventions import STANDARD_GRAVITY
+from testbench.core.validate import NUMBER_PATTERN, is_number_text
 from testbench.recording.ingest import CsvOptions, IngestError, IngestReport, RawImu, RawPose
 
 #: What a CSV header name or cell may look like to be quoted in an error message (a column name or a
@@ -48,6 +58,10 @@ def shown_header(header: list[str]) -> str:
         return ", ".join(header)
     return f"{len(header)} columns, not shown"
 
+
+#: Largest CSV recording read (bytes): about 8 million rows (over 2 h at 1 kHz), several GiB once
+#: parsed; a longer log is better split or recorded as a ROS 2 bag.
+MAX_CSV_BYTES = 512 << 20
 
 ROLES = ("time", "gx", "gy", "gz", "ax", "ay", "az", "qw", "qx", "qy", "qz")
 GROUP = {
@@ -135,19 +149,29 @@ def _sniff(line: str) -> str | None:
 
 
 def _is_number(text: str) -> bool:
-    try:
-        float(text)
-    except ValueError:
-        return False
-    return True
+    """A number in the strict syntax (:func:`testbench.core.validate.is_number_text`: ``1_0`` is not)."""
+    return is_number_text(text)
+
+
+def _all_numbers(cells: list[str]) -> bool:
+    """Every cell a number in the strict syntax (one regular-expression scan over the column)."""
+    return _COLUMN.fullmatch("\n".join(cells) + "\n") is not None
+
+
+_COLUMN = re.compile(f"(?:(?:{NUMBER_PATTERN.pattern})\n)*", re.IGNORECASE)
 
 
 def read_csv(path: Path, opts: CsvOptions, report: IngestReport) -> tuple[RawImu, list[RawPose]]:
     """Read the IMU columns (and an optional quaternion reference) of a CSV file."""
-    try:
-        text = path.read_text(encoding="utf-8-sig")
+    from testbench.core.errors import TestbenchError
+    from testbench.core.outputs import read_bounded
+
+    try:  # the size and regular-file rules of every reader (a device, a FIFO: refused unread)
+        text = read_bounded(path, MAX_CSV_BYTES, "CSV recording").decode("utf-8-sig")
     except UnicodeDecodeError:
         raise IngestError(f"{path}: not a text (CSV) file") from None
+    except TestbenchError as exc:
+        raise IngestError(str(exc)) from None
     lines = [
         (k + 1, ln)
         for k, ln in enumerate(text.splitlines())
@@ -181,8 +205,11 @@ def read_csv(path: Path, opts: CsvOptions, report: IngestReport) -> tuple[RawImu
 
     def column(role: str) -> np.ndarray:
         i = mapping[role]
+        cells = [r[i] for r in table]
         try:
-            vals = np.asarray([r[i] for r in table], dtype=np.float64)
+            if not _all_numbers(cells):
+                raise ValueError(role)
+            vals = np.asarray(cells, dtype=np.float64)
         except ValueError:
             k = next(k for k, r in enumerate(table) if not _is_number(r[i]))
             raise IngestError(
@@ -204,11 +231,15 @@ def read_csv(path: Path, opts: CsvOptions, report: IngestReport) -> tuple[RawImu
     accel = np.column_stack([column(r) for r in ("ax", "ay", "az")]) * UNITS["accel"][units["accel"]]
     _check_units(path, gyro, accel, units, header, mapping)
     if opts.rate_hz is not None:
-        if not opts.rate_hz > 0:
-            raise IngestError(f"--rate: expected a positive rate in Hz, got {opts.rate_hz!r}")
+        if not 0.1 <= opts.rate_hz <= 100_000.0:  # inf and nan too: the option is wrong, not the data
+            raise IngestError(f"--rate: expected a rate of 0.1 .. 100000 Hz, got {opts.rate_hz!r}")
         t_ns = np.round(np.arange(len(table)) * (1e9 / opts.rate_hz)).astype(np.int64)
         report.details["time"] = f"fixed rate {opts.rate_hz:g} Hz"
         if "time" in mapping:
+            name = header[mapping["time"]]
+            _check_rate_against_column(
+                path, opts.rate_hz, [r[mapping["time"]] for r in table], units["time"], name
+            )
             report.notes.append(f"time column {header[mapping['time']]!r} ignored: --rate given")
     elif "time" in mapping:
         t_ns = _time_ns(
@@ -243,6 +274,8 @@ def _map_columns(path: Path, header: list[str], has_header: bool, opts: CsvOptio
                     f"--columns {role}={value}: the file has {len(header)} columns (0-based index)"
                 )
         elif value in header:
+            if header.count(value) > 1:
+                raise IngestError(f"--columns {role}={value}: {header.count(value)} columns have that name")
             i = header.index(value)
         else:
             raise IngestError(f"--columns {role}={value}: no such column (header: {shown_header(header)})")
@@ -253,6 +286,13 @@ def _map_columns(path: Path, header: list[str], has_header: bool, opts: CsvOptio
             if role in mapping:
                 continue
             hits = [i for i, k in enumerate(keys) if k in _candidates(role) and i not in mapping.values()]
+            if role == "time":  # %time beside field.header.stamp (rostopic echo -p): the first; a repeat: no
+                hits = [i for i in hits if keys[i] == keys[hits[0]]] if hits else hits
+            if len(hits) > 1:
+                names = " and ".join(shown(header[i]) for i in hits[:2])
+                raise IngestError(
+                    f"{path}: columns {names} both read as {role}; choose one with --columns {role}=NAME"
+                )
             if hits:
                 mapping[role] = hits[0]
     elif not opts.columns:
@@ -285,10 +325,37 @@ def _unit(path: Path, group: str, opts: CsvOptions, header: list[str], mapping: 
         if unit not in UNITS[group]:
             raise IngestError(f"--units {group}={unit}: expected one of {', '.join(UNITS[group])}")
         return unit
-    found = {_header_unit(group, header[mapping[r]]) for r in roles if r in mapping} - {None}
+    present = [r for r in roles if r in mapping]
+    stated = {r: _header_unit(group, header[mapping[r]]) for r in present}
+    for r in present:  # a bracketed unit this reader does not know is refused, never read as the default
+        text = _bracketed(header[mapping[r]])
+        if text is not None and stated[r] is None:
+            raise IngestError(
+                f"{path}: column {shown(header[mapping[r]])} ({r}): unknown unit {shown(text)} "
+                f"(known for {group}: {', '.join(UNITS[group])}); or give --units {group}=UNIT"
+            )
+    found = set(stated.values()) - {None}
+    if len(found) > 1:
+        raise IngestError(
+            f"{path}: the {group} columns state different units ({', '.join(sorted(map(str, found)))}); "
+            f"one unit per group: give --units {group}=UNIT"
+        )
+    if found and None in stated.values():  # a unit on gx alone says nothing about gy and gz
+        named = ", ".join(header[mapping[r]] for r in present if stated[r] is not None)
+        bare = ", ".join(header[mapping[r]] for r in present if stated[r] is None)
+        raise IngestError(
+            f"{path}: a unit on {shown(named, quote=False)} but none on {shown(bare, quote=False)}; "
+            f"state it on every {group} column or give --units {group}=UNIT"
+        )
     if len(found) == 1:
         return str(found.pop())
     return DEFAULT_UNITS[group]
+
+
+def _bracketed(name: str) -> str | None:
+    """The text in brackets or parentheses of a header name (``gx [deg/s]`` -> ``deg/s``), if any."""
+    m = re.search(r"[\[(]\s*([^\])]*?)\s*[\])]", name)
+    return m.group(1) if m else None
 
 
 def _check_units(
@@ -322,15 +389,41 @@ def _check_units(
 
 def _time_ns(path: Path, texts: list[str], unit: str, name: str, rows: list[tuple[int, str]]) -> np.ndarray:
     scale = UNITS["time"][unit]
-    try:
-        if all(t.lstrip("-").isdigit() for t in texts):
-            return np.asarray([int(t) * scale for t in texts], dtype=np.int64)
-        return np.asarray([int((Decimal(t) * scale).to_integral_value()) for t in texts], dtype=np.int64)
-    except (InvalidOperation, ValueError, OverflowError):
-        k = next(k for k, t in enumerate(texts) if not _is_number(t) or not np.isfinite(float(t)))
+    bad = next((k for k, t in enumerate(texts) if not _is_number(t) or not np.isfinite(float(t))), None)
+    if bad is not None:
         raise IngestError(
-            f"{path}: line {rows[k][0]} column {shown(name)} (time): {shown(texts[k])} is not a time"
-        ) from None
+            f"{path}: line {rows[bad][0]} column {shown(name)} (time): {shown(texts[bad])} is not a time"
+        )
+    if all(t.lstrip("-").isdigit() for t in texts):
+        ns = [int(t) * scale for t in texts]
+    else:
+        ns = [int((Decimal(t) * scale).to_integral_value()) for t in texts]
+    limit = 2**63 - 1
+    k = next((k for k, v in enumerate(ns) if not -limit <= v <= limit), None)
+    if k is not None:  # int64 ns ends in the year 2262: 1e18 s is not a time stamp
+        raise IngestError(
+            f"{path}: line {rows[k][0]} column {shown(name)} (time): {shown(texts[k])} {unit} is beyond "
+            "the int64 nanosecond range (+-292 years); wrong --units time?"
+        )
+    return np.asarray(ns, dtype=np.int64)
+
+
+def _check_rate_against_column(path: Path, rate_hz: float, texts: list[str], unit: str, name: str) -> None:
+    """``--rate`` beside a time column: the two must agree within 1 % (else which one is right?)."""
+    if len(texts) < 2 or not all(_is_number(t) for t in texts):
+        return  # a column that is not a time: --rate stands (the note says the column is ignored)
+    scale = UNITS["time"][unit]
+    t = np.asarray([float(Decimal(x) * scale) for x in texts], dtype=np.float64)
+    d = np.diff(t)
+    d = d[d > 0]
+    if len(d) == 0 or not np.all(np.isfinite(d)):
+        return
+    column = 1e9 / float(np.median(d))
+    if abs(column - rate_hz) > 0.01 * rate_hz:
+        raise IngestError(
+            f"{path}: --rate {rate_hz:g} Hz disagrees with the time column {shown(name)} "
+            f"({column:.4g} samples/s in {unit}); give one of them"
+        )
 
 
 def _check_rate(path: Path, t_ns: np.ndarray, name: str, unit: str) -> None:
