@@ -8,8 +8,9 @@ file, the tests run with ``-x`` in a fresh process), then the report: the surviv
 line, function, the changed line) and a score per module, ``killed / (killed + survived)`` with
 the survivors judged equivalent left out. A timeout counts as killed (cosmic-ray's rule).
 
-Usage: ``python mutation/run.py [--module NAME ...] [--max-mutants N] [--list]``; ``make mutate`` runs it
-(``MUTATE_ARGS`` passes arguments). Sessions and ``report.md`` / ``report.json`` go to
+Usage: ``python mutation/run.py [--python PATH] [--module NAME ...] [--max-mutants N] [--list]``
+(run with a Python that has cosmic-ray; ``--python``: the one with the project and its tests);
+``make mutate`` runs it (``MUTATE_ARGS`` passes arguments). Sessions and ``report.md`` / ``report.json`` go to
 ``runs/mutation/``. The source file is restored after each mutant by cosmic-ray and, whatever
 happens, by this script (its original bytes are kept); a module with uncommitted changes is run
 as it is on disk.
@@ -36,7 +37,9 @@ from typing import Any
 ROOT = Path(__file__).resolve().parent.parent
 CONFIG = ROOT / "mutation" / "modules.toml"
 OUT = ROOT / "runs" / "mutation"
-BIN = Path(sys.executable).parent
+BIN = Path(sys.executable).parent  # cosmic-ray's own environment (make mutate: .venv-mutate)
+#: The Python the tests run with (``--python``; make mutate: the project's .venv).
+TEST_PYTHON = [sys.executable]
 
 
 @dataclass(frozen=True)
@@ -98,7 +101,7 @@ def load_modules(path: Path = CONFIG) -> tuple[list[re.Pattern[str]], re.Pattern
 def pytest_command(module: Module) -> list[str]:
     """The module's test command: quick tier, stop at the first failure, no cache writes."""
     return [
-        sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", "-o", "addopts=",
+        TEST_PYTHON[0], "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", "-o", "addopts=",
         "-m", "not slow", *module.tests,
     ]  # fmt: skip
 
@@ -264,8 +267,11 @@ def main(argv: list[str] | None = None) -> int:
         help="this budget per module instead of the configured one (0: every mutant)",
     )
     parser.add_argument("--list", action="store_true", help="list the modules and exit")
+    parser.add_argument("--python", help="the Python that runs the tests (default: this one)")
     args = parser.parse_args(argv)
     operators, number, modules = load_modules()
+    if args.python:
+        TEST_PYTHON[0] = str(Path(args.python).absolute())
     if args.list:
         for m in modules.values():
             print(f"{m.name}: {m.path} ({', '.join(m.functions)}); tests {' '.join(m.tests)}")
