@@ -462,6 +462,8 @@ def test_one_correction_step_is_eq_8_9_with_dt(dt: float) -> None:
     assert np.linalg.norm(e) > 0.08  # sin(5 deg): a real error to integrate
     np.testing.assert_allclose(r.bias[1], -ki * e * dt, rtol=1e-12, atol=0)
     np.testing.assert_allclose(f.error, e, rtol=1e-12, atol=1e-15)
+    # scipy's rotation vector (sin, cos) and product against the kernel's exp_step: a few dozen
+    # roundings of unit values, so 1e-14 (the missing dt moves the posterior by about 3e-4)
     rot = Rotation.from_quat(q0, scalar_first=True) * Rotation.from_rotvec((kp + ki * dt) * e * dt)
     np.testing.assert_allclose(cv.canonical(r.quaternion[1]), cv.canonical(rot.as_quat(scalar_first=True)),
-                               rtol=0, atol=1e-15)  # fmt: skip
+                               rtol=0, atol=1e-14)  # fmt: skip

@@ -224,6 +224,8 @@ def test_prediction_adds_the_process_noise_of_continuous_densities(dt: float) ->
         want[axis, axis], want[3 + axis, 3 + axis] = a, d
         want[axis, 3 + axis] = want[3 + axis, axis] = c
     np.testing.assert_allclose(np.diag(want)[3:], p0[3:] + n * sb * sb * dt, rtol=1e-12)
+    # the same 400-step recursion in another operation order: SAFETY n u ~ 4e-13 of well-conditioned
+    # sums of positive terms, so rtol 1e-10 (a dt^2 process noise is 94 % off in the tilt block)
     np.testing.assert_allclose(ekf.covariance, want, rtol=1e-10, atol=1e-18)
     assert want[0, 0] > 2.0 * p0[0]  # the premise: the prediction's own noise dominates the tilt block
     np.testing.assert_allclose(res.tilt_std[-1], np.sqrt(np.diag(want)[:2]), rtol=1e-10)
