@@ -269,3 +269,27 @@ def test_divergence_monitor_tracks_the_input_mean_and_variance() -> None:
     np.testing.assert_allclose(mon[:, rk.MON_VAR], var, rtol=1e-9)
     np.testing.assert_allclose(mon[:, rk.MON_ERR_POW], power, rtol=1e-9)
     assert np.all(np.abs(var - 0.01) < 0.005)  # the premise: about sigma^2
+
+
+def test_a_step_that_loses_positive_definiteness_reinitialises_the_axis() -> None:
+    """The Cholesky guard of a badly conditioned step (``x^T P x > 1e8 lambda``, issue 28's last RLS
+    survivor): with P(0) = 1e6 I and a regressor of 1000 rad/s samples the exact update of eq. (17)
+    (rational arithmetic, no rounding) leaves a second Cholesky pivot below 1e-10 of the largest
+    diagonal entry, so the kernel must refuse the step and re-initialise the axis on each sample."""
+    from fractions import Fraction
+
+    from filters._rls_kernels import _RLS_CHECK_QUAD, _RLS_PIVOT_MIN
+
+    p0, lam, s = Fraction(10**6), Fraction(995, 1000), Fraction(1000)
+    x = (s, s)
+    quad = p0 * (x[0] ** 2 + x[1] ** 2)
+    assert quad > _RLS_CHECK_QUAD * lam  # the badly conditioned branch
+    p = [[(p0 * (i == j) - p0 * x[i] * p0 * x[j] / (lam + quad)) / lam for j in range(2)] for i in range(2)]
+    pivot2 = p[1][1] - p[0][1] ** 2 / p[0][0]
+    assert pivot2 > 0 and pivot2 / max(p[0][0], p[1][1]) < Fraction(_RLS_PIVOT_MIN)  # PD, but not usable
+    d = filters.RLSDenoiser(order=2, forgetting=0.995, p0=1e6)
+    out = d.run(np.full((3, 3), 1000.0))
+    # every sample: the regressor starts filled with the first sample, so its update is this step too
+    assert d.n_resets.tolist() == [3, 3, 3]
+    assert np.array_equal(out, np.full((3, 3), 1000.0))  # a re-initialised axis outputs the sample
+    assert np.array_equal(d.covariance, np.broadcast_to(1e6 * np.eye(2), (3, 2, 2)))
