@@ -160,6 +160,7 @@ def compute_map(
                     records.append(
                         {
                             "acf": acf,
+                            "filter": spec.filter,
                             "cf": cf_name,
                             "preset": preset,
                             "scale": float(scale),
@@ -273,7 +274,9 @@ def render_map(records: Sequence[dict[str, Any]], command: str, base_name: str) 
         lines += ["", f"## `{acf}` / `{cf}`", ""]
         lines += map_table(cells, acf)
         lines += ["", "What it shows:", ""]
-        lines += [f"- {s}" for s in findings(cells, acf)]
+        kinds = {r.get("filter", "acf") for r in records if r["acf"] == acf}
+        subject = "The ACF" if kinds == {"acf"} else f"`{acf}`"
+        lines += [f"- {s}" for s in findings(cells, acf, subject)]
     doc = {"command": command, "base_experiment": base_name, "cells": cells, "records": list(records)}
     return "\n".join(lines) + "\n", doc
 

@@ -99,13 +99,14 @@ def map_table(cells: Sequence[Mapping[str, Any]], acf: str) -> list[str]:
     return markdown_table(header, rows)
 
 
-def findings(cells: Sequence[Mapping[str, Any]], acf: str) -> list[str]:
-    """Plain sentences: where the ACF is better, worse, equal, or undecided (generated from the cells)."""
+def findings(cells: Sequence[Mapping[str, Any]], acf: str, subject: str = "The ACF") -> list[str]:
+    """Plain sentences: where the ACF (or ``subject``, another estimator set against the CF) is better,
+    worse, equal, or undecided (generated from the cells)."""
     mine = sorted((c for c in cells if c["acf"] == acf), key=lambda c: (c["preset"], c["scale"]))
     out = []
     for where, say in (
-        ("below 1", "The ACF is **better** than the CF (ratio below 1 with 95 % confidence)"),
-        ("above 1", "The ACF is **worse** than the CF (ratio above 1 with 95 % confidence)"),
+        ("below 1", f"{subject} is **better** than the CF (ratio below 1 with 95 % confidence)"),
+        ("above 1", f"{subject} is **worse** than the CF (ratio above 1 with 95 % confidence)"),
         ("at 1", "The two are **equal** within the 0.5 % tie band"),
         ("inconclusive", "The seeds **do not decide**"),
     ):
