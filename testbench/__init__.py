@@ -18,30 +18,21 @@ from typing import TYPE_CHECKING, Any
 
 from testbench.core.version import __version__
 
-_API = (
-    "Recording",
-    "RunOutput",
-    "Scores",
-    "TestbenchError",
-    "Truth",
-    "run",
-    "run_filter",
-    "score",
-    "simulate",
-)
+if TYPE_CHECKING:  # the names for type checkers and IDEs (explicit re-exports)
+    from testbench.api import Recording as Recording
+    from testbench.api import RunOutput as RunOutput
+    from testbench.api import Scores as Scores
+    from testbench.api import TestbenchError as TestbenchError
+    from testbench.api import Truth as Truth
+    from testbench.api import run as run
+    from testbench.api import run_filter as run_filter
+    from testbench.api import score as score
+    from testbench.api import simulate as simulate
 
-if TYPE_CHECKING:
-    from testbench.api import (
-        Recording,
-        RunOutput,
-        Scores,
-        TestbenchError,
-        Truth,
-        run,
-        run_filter,
-        score,
-        simulate,
-    )
+#: The public API's names (``testbench.api.__all__``), resolved on first access.
+_API = frozenset(
+    ("Recording", "RunOutput", "Scores", "TestbenchError", "Truth", "run", "run_filter", "score", "simulate")
+)
 
 
 def __getattr__(name: str) -> Any:
@@ -56,15 +47,4 @@ def __dir__() -> list[str]:
     return sorted([*globals(), *_API])
 
 
-__all__ = [
-    "__version__",
-    "Recording",
-    "RunOutput",
-    "Scores",
-    "TestbenchError",
-    "Truth",
-    "run",
-    "run_filter",
-    "score",
-    "simulate",
-]
+__all__ = ["__version__", *sorted(_API)]
