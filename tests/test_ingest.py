@@ -285,3 +285,37 @@ def test_report_and_run_name_the_process_command(tmp_path, capsys):
         code, _, err = _run_cli([cmd, str(bag), "--out", str(tmp_path / "o")], capsys)
         assert code == 2
         assert f"use `testbench process {bag} --out DIR`" in err and len(err.strip().splitlines()) == 1
+
+
+def test_a_placeholder_orientation_is_not_the_reference(tmp_path, capsys):
+    """A driver that fills every Imu orientation with one constant quaternion (the identity with
+    covariance 0, as a public Razor IMU bag does) has no attitude to score against: by default no
+    reference and a note saying why; ``--reference imu`` uses it, with a note."""
+    t_ns, w, f, _ = _tilting(120)
+    placeholder = np.tile([1.0, 0.0, 0.0, 0.0], (len(t_ns), 1))
+    bag = write_ros2_mcap(tmp_path / "razor.mcap", t_ns, w, f, quat=placeholder)
+    code, stdout, err = _run_cli(
+        ["process", str(bag), "--out", str(tmp_path / "out"), "--estimators", "cf", "--warmup", "0"], capsys
+    )
+    assert code == 0, err
+    assert "reference: none" in stdout
+    metrics = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    assert "scores" not in metrics
+    assert any("same quaternion in all 120 messages" in n for n in metrics["input"]["notes"])
+    code, stdout, err = _run_cli(
+        ["process", str(bag), "--out", str(tmp_path / "forced"), "--estimators", "cf", "--warmup", "0",
+         "--reference", "imu"],
+        capsys,
+    )  # fmt: skip
+    assert code == 0, err
+    assert "reference: /imu/data orientation" in stdout
+    forced = json.loads((tmp_path / "forced" / "metrics.json").read_text())
+    assert any("used as asked" in n for n in forced["input"]["notes"]) and "scores" in forced
+    # a measured orientation (it changes) is the reference as before
+    t_ns, w, f, q = _tilting(120)
+    bag = write_ros2_mcap(tmp_path / "real.mcap", t_ns, w, f, quat=q)
+    code, stdout, err2 = _run_cli(
+        ["process", str(bag), "--out", str(tmp_path / "real"), "--estimators", "cf", "--warmup", "0"], capsys
+    )
+    assert code == 0, err2
+    assert "reference: /imu/data orientation" in stdout

@@ -400,6 +400,13 @@ def build_recording(
     return rec, ref
 
 
+def _placeholder(q: FloatArray | None) -> bool:
+    """Whether orientations ``q`` (N, 4) are one quaternion repeated bit for bit in every message: a
+    driver's placeholder (an identity it always sends), not a measured attitude -- a real AHRS output
+    changes in its last bits from sample to sample even at rest."""
+    return q is not None and len(q) > 1 and bool(np.all(q == q[0]))
+
+
 def _reference(
     path: Path,
     raw: RawImu,
@@ -421,6 +428,17 @@ def _reference(
         report.reference = "none"
         return None
     if choice is None or choice == "imu":
+        if has_orientation and _placeholder(raw.orientation):
+            assert raw.orientation is not None
+            what = (
+                f"{report.topic} orientation is the same quaternion in all {len(raw.orientation)} messages "
+                "(a driver's placeholder, not a measured attitude)"
+            )
+            if choice is None:  # not scored against by default; --reference imu uses it, said so
+                report.notes.append(f"no reference used: {what}; --reference imu uses it anyway")
+                has_orientation = False
+            else:
+                report.notes.append(f"reference: {what}, used as asked (--reference imu)")
         if has_orientation:
             assert raw.orientation is not None
             q = attitude_to_ours(raw.orientation[order], report.body_frame, report.reference_nav)
