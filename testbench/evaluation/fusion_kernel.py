@@ -28,7 +28,8 @@ threshold. The rest of the C struct is recomputed before use each sample (the ac
 residual, the ignored flags) or only reported (overrange recovery flag). So feeding consecutive
 chunks equals one call. The settings' derived constants are :func:`fusion_settings`
 (``FusionAhrsSetSettings``). tests/test_fusion_kernel.py checks the kernel against imufusion's
-``Ahrs`` bit for bit.
+``Ahrs`` to its float32 rounding spread (bit for bit with the x86-64 wheel measured, a property of
+that build; tests/README.md).
 """
 
 from __future__ import annotations

@@ -20,16 +20,18 @@ ahrs/common/quaternion.py), keeping its operation order and its quirks:
   differs in the last bit for ~1 value in 1000): the kernels call ``math.pow(x, two)`` with
   ``two = 2.0`` passed in at run time so that LLVM cannot fold it to ``x * x``.
 - Madgwick's ``J.T @ f`` (a 4x3 by 3 OpenBLAS ``dgemv``) is ``fma(J0, f0, J1 f1) + J2 f2`` per
-  component (found by exhaustive comparison against NumPy on this OpenBLAS; tests/test_peer_kernels.py
-  checks the result bit for bit).
+  component (found by exhaustive comparison against NumPy on the OpenBLAS these kernels were written
+  on; tests/test_peer_kernels.py checks the result to rounding, tests/README.md).
 
 - The EKF's small matrix products are OpenBLAS ``dgemm``: a sequential fma over the inner index
   (:func:`_matmul`); its matrix-vector products are ``dgemv`` (orders in :func:`ekf_imu`) and its
   ``np.linalg.inv(S)`` is LAPACK ``dgesv`` as OpenBLAS implements it (:func:`inv3`).
 
-All three therefore reproduce ahrs bit for bit on this NumPy / OpenBLAS build (numpy's
-scipy-openblas 0.3.x, Haswell kernels; tests/test_peer_kernels.py asserts it and, as a floor that
-holds whatever the BLAS, a max abs difference <= 1e-12).
+All three therefore reproduced ahrs bit for bit on the NumPy / OpenBLAS build they were written on
+(numpy's scipy-openblas 0.3.x, Haswell kernels). OpenBLAS picks its kernel per CPU, so elsewhere the
+last bits differ (Madgwick by up to 2.4e-12 on an AMD EPYC): tests/test_peer_kernels.py asserts
+equality within 8 times ahrs' own spread under 2-ulp input changes, which a gain off by 1e-6 exceeds
+more than a hundredfold (the tolerance policy of tests/README.md).
 """
 
 from __future__ import annotations

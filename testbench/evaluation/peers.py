@@ -69,14 +69,15 @@ By default the ahrs peers run as a **compiled re-implementation** of ahrs 0.4.0'
 (:mod:`testbench.evaluation.peer_kernels`, numba): the same batch loop, the same operations in the
 same order, the filter's constructor parameters read back from a real ahrs object (so every
 keyword ahrs accepts, and its validation, apply). tests/test_peer_kernels.py checks it against the
-ahrs objects, bit for bit (quaternion, Mahony's bias and the EKF's covariance, every sample: the
-kernels follow NumPy's OpenBLAS summation orders, see the kernels' docstring). ``implementation="ahrs"``
+ahrs objects to rounding (quaternion, Mahony's bias and the EKF's covariance, every sample: the
+kernels follow NumPy's OpenBLAS summation orders, bit for bit on the build they were written on; see
+the kernels' docstring). ``implementation="ahrs"``
 calls the ahrs objects one sample at a time as before (about 100x slower; for tests and
 ``testbench bench``). A state the kernels do not model (a non-float Mahony ``b0``, an EKF ``P``
 that is not 4x4) falls back to the ahrs path (:attr:`PeerFilter.implementation` says which ran).
 For ``"fusion"``, ``"compiled"`` runs :mod:`testbench.evaluation.fusion_kernel`, a numba
 transcription of imufusion 1.3.3's C update in single precision (its state carried across
-chunks), tested bit for bit against imufusion's ``Ahrs`` (tests/test_fusion_kernel.py; 0.3 ms
+chunks), tested against imufusion's ``Ahrs`` to its float32 rounding (tests/test_fusion_kernel.py; 0.3 ms
 against about 12 ms for 8,600 per-sample library calls); ``"ahrs"`` calls imufusion one sample
 at a time. imufusion is still needed for ``"compiled"``: the adapter builds its object to
 validate the settings, so a missing install or a bad setting fails the same way in both.

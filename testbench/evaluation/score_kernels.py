@@ -1,4 +1,5 @@
-"""Compiled error statistics of the scores, equal to NumPy's bit for bit.
+"""Compiled error statistics of the scores, equal to NumPy's (bit for bit where NumPy sums as below;
+tested to the pairwise-sum rounding bound, tests/README.md).
 
 A sweep scores ten estimators per run; their statistics were some 60 small NumPy calls each.
 These kernels compute the same numbers in one pass per estimator and reproduce NumPy's arithmetic
