@@ -163,12 +163,6 @@ def _truth(config: ExperimentConfig) -> PhysicsTrace:
     return trace
 
 
-def _run_result(samples: Samples, config: ExperimentConfig) -> RunResult:
-    from testbench.core.results import RunResult
-
-    return RunResult(recording=samples, settings=config.estimation.as_settings())
-
-
 def simulate(
     experiment: str | Path | ExperimentConfig,
     *,
@@ -206,7 +200,10 @@ def simulate(
     samples = measure(_truth(config), config.imu, config.physics_rate_hz, config.seed)
     samples = dataclasses.replace(samples, metadata=run_metadata(config))
     filters = {n: s.filter for n, s in config.estimation.estimators.items()}
-    classes = truth_classes_of(_run_result(samples, config), filters)[0]
+    from testbench.core.results import RunResult
+
+    run = RunResult(recording=samples, settings=config.estimation.as_settings())
+    classes = truth_classes_of(run, filters)[0]  # the run's classes: its reference ACF's thresholds
     truth = Truth(
         quaternion=samples.quaternion,
         euler=samples.euler,
@@ -260,17 +257,13 @@ def score(estimate: ArrayLike | Any, recording: Recording, *, warmup_s: float | 
         )
     if not np.isfinite(q).all():
         raise ValueError("estimate has non-finite quaternions")
-    from filters.conventions import quat_to_euler
-
-    q = np.asarray(q, dtype=np.float64)
     return attitude_scores(
         recording.time,
-        q,
+        np.asarray(q, dtype=np.float64),
         recording.truth.quaternion,
         warmup_s=recording.warmup_s if warmup_s is None else float(warmup_s),
         classes=recording.truth.motion_class,
         true_euler=recording.truth.euler,
-        est_euler=quat_to_euler(q),
     )
 
 

@@ -32,7 +32,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from filters.conventions import euler_error, quat_conjugate, quat_multiply, quat_to_dcm, quat_to_euler
+from filters.conventions import (
+    euler_error,
+    quat_conjugate,
+    quat_multiply,
+    quat_to_dcm,
+    quat_to_euler,
+    wrap_angle,
+)
 
 FloatArray = NDArray[np.float64]
 
@@ -57,8 +64,7 @@ def tilt_error(q_est: ArrayLike, q_true: ArrayLike) -> FloatArray:
 def heading_error(q_est: ArrayLike, q_true: ArrayLike) -> FloatArray:
     """Rotation (rad, [-pi, pi)) about the nav vertical of ``E = C_est C_true^T``, (N,)."""
     e = quat_multiply(np.asarray(q_est, dtype=np.float64), quat_conjugate(q_true))
-    twist = 2.0 * np.arctan2(e[..., 3], e[..., 0])
-    return (twist + np.pi) % (2.0 * np.pi) - np.pi
+    return wrap_angle(2.0 * np.arctan2(e[..., 3], e[..., 0]))
 
 
 def heading_drift_rate(time: ArrayLike, heading_error_deg: ArrayLike) -> float:

@@ -136,6 +136,7 @@ def class_scores(
     acf_role: str | None = None,
     *,
     errors_deg: Mapping[str, ArrayLike] | None = None,
+    truth: tuple[NDArray[np.int8], float, float] | None = None,
 ) -> dict[str, Any]:
     """Per-class roll and pitch error statistics of every estimator, JSON-ready.
 
@@ -149,6 +150,8 @@ def class_scores(
     errors_deg : mapping, optional
         Each estimator's ``degrees(run.attitude_error(name))``, already formed by the caller (the
         same values; computed here where missing).
+    truth : tuple, optional
+        :func:`truth_classes` of ``run`` and ``acf_role``, already formed by the caller.
 
     Returns
     -------
@@ -158,7 +161,7 @@ def class_scores(
         (``roll``, ``pitch``), ``rmse``, ``mean``, ``max_abs`` (deg; None for an empty class).
     """
     mask = np.asarray(scored, dtype=bool)
-    classes, beta, h = truth_classes(run, acf_role)
+    classes, beta, h = truth_classes(run, acf_role) if truth is None else truth
     cls = classes[mask]
     total = int(cls.size)
     # the scored rows grouped by class, each group in time order: one gather per estimator, and each

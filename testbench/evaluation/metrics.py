@@ -248,7 +248,8 @@ def score_run(
     t_scored = t[rows]
 
     onboard = next((n for n, tr in run.estimates.items() if tr.filter == "onboard"), None)
-    classes = truth_classes(run, role["acf"])[0]
+    truth = truth_classes(run, role["acf"])  # formed once: the scores and the class tables read it
+    classes = truth[0]
     attitude: dict[str, dict[str, Any]] = {}
     errors_deg: dict[str, NDArray[np.float64]] = {}  # formed once, read by the class scores too
     for name, track in run.estimates.items():
@@ -327,6 +328,6 @@ def score_run(
         "roles": {"raw": RAW, **role},
         "gyro_rmse": gyro,
         "attitude": attitude,
-        "motion_classes": class_scores(run, scored, role["acf"], errors_deg=errors_deg),
+        "motion_classes": class_scores(run, scored, role["acf"], errors_deg=errors_deg, truth=truth),
         "ratios": {"gyro_rmse": gyro_ratios, "attitude": att_ratios},
     }

@@ -88,7 +88,8 @@ from filters.conventions import (
     is_our_convention,
     quaternion_to_ours,
 )
-from testbench.core.errors import TestbenchError
+from testbench.core.errors import ConfigError, TestbenchError
+from testbench.core.validate import REQUIRED, number, string, take_keys
 
 FloatArray = NDArray[np.float64]
 
@@ -279,7 +280,7 @@ class PluginOutput:
 
 def _float_array(name: str, value: Any, what: str, shape: tuple[int, ...]) -> FloatArray:
     """``value`` as float64 of ``shape``: a real floating (or, for diagnostics, integer) array."""
-    a = np.asarray(value) if not isinstance(value, np.ndarray) else value
+    a = np.asarray(value)
     if a.dtype.kind not in "fiu" or (what == "quaternion" and a.dtype.kind != "f"):
         raise PluginError(name, f"run() returned a {what} of dtype {a.dtype}, expected real floating numbers")
     if a.shape != shape:
@@ -399,21 +400,11 @@ def probe_recording(n: int = 96, dt: float = 0.01, gravity: float = 9.80665) -> 
     """Gyro and accelerometer of a body turning about all three axes (rates up to 0.5 rad/s) with its
     specific force consistent with the rotation: the data of the chunking probe."""
     from filters.conventions import nav_to_body
+    from filters.kinematics import integrate_gyro
 
     t = np.arange(n) * dt
     rate = np.stack([0.3 * np.sin(2.0 * t), 0.5 * np.cos(1.3 * t), 0.2 + 0.0 * t], axis=1)
-    q = np.empty((n, 4))
-    q[0] = (1.0, 0.0, 0.0, 0.0)
-    for k in range(1, n):  # exact exponential map of the constant rate over each step
-        w = rate[k]
-        ang = np.linalg.norm(w) * dt
-        axis = w / np.linalg.norm(w)
-        dq = np.concatenate([[np.cos(ang / 2)], np.sin(ang / 2) * axis])
-        a, b = q[k - 1], dq
-        q[k] = (
-            a[0] * b[0] - a[1:] @ b[1:],
-            *(a[0] * b[1:] + b[0] * a[1:] + np.cross(a[1:], b[1:])),
-        )
+    q = integrate_gyro((1.0, 0.0, 0.0, 0.0), rate, dt)  # the exact exponential map of each step's rate
     accel = nav_to_body(q, np.tile([0.0, 0.0, gravity], (n, 1)))
     return rate, accel
 
@@ -452,9 +443,6 @@ def plugin_spec_from_table(
     """Validate ``[estimators.<name>]`` of a user's estimator and build it once (the import, the
     options, the object, its conventions and, for a Python object, the chunking probe), so a bad
     plugin is refused before anything runs."""
-    from testbench.core.errors import ConfigError
-    from testbench.core.validate import REQUIRED, number, string, take_keys
-
     kind = string(table.get("filter"), f"{path}.filter")
     program = kind == PROGRAM
     allowed: dict[str, Any] = {"filter": REQUIRED, "gyro": "raw", **{k: None for k in CONVENTIONS}}
