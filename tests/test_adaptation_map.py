@@ -77,15 +77,15 @@ def test_scaled_table_scales_rates_and_ramps() -> None:
 
 
 def _tilt_rmse_scipy(q_est: np.ndarray, q_true: np.ndarray, scored: np.ndarray) -> float:
-    """Roll/pitch (C = Rz Rx Ry: scipy intrinsic ZXY) errors from scipy rotations, wrapped, RMS."""
+    """Frame-free tilt RMSE from scipy rotations: the angle between the nav vertical seen in each
+    body (``R^-1 e_z`` of ``q_b^n``, scalar first here, scalar last in scipy), RMS in degrees."""
 
-    def rp(q: np.ndarray) -> np.ndarray:
-        zxy = Rotation.from_quat(q[:, [1, 2, 3, 0]]).as_euler("ZXY")  # heading, pitch, roll
-        return np.column_stack([zxy[:, 2], zxy[:, 1]])
+    def up(q: np.ndarray) -> np.ndarray:
+        return Rotation.from_quat(q[:, [1, 2, 3, 0]]).inv().apply([0.0, 0.0, 1.0])
 
-    e = np.degrees((rp(q_est) - rp(q_true) + np.pi) % (2 * np.pi) - np.pi)[scored]
-    r, p = np.sqrt(np.mean(e**2, axis=0))
-    return math.sqrt(0.5 * (r * r + p * p))
+    cos = np.clip(np.einsum("ij,ij->i", up(q_est), up(q_true)), -1.0, 1.0)
+    e = np.degrees(np.arccos(cos))[scored]
+    return math.sqrt(float(np.mean(e * e)))
 
 
 def test_one_cell_recomputed_independently() -> None:

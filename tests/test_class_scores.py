@@ -183,8 +183,11 @@ def test_class_table_rows() -> None:
     lines = class_table(scores)
     text = "\n".join(lines)
     assert "static 100 (52.6 %), low 60 (31.6 %), high 30 (15.8 %)" in text
-    row = next(line for line in lines if line.startswith("| `cf`"))
-    assert row.split(" | ")[2:] == ["0.10000", "0.10000", "0.20000", "0.20000", "0.30000", "0.30000 |"]
+    tilt_row, euler_row = [line for line in lines if line.startswith("| `cf`")]
+    # roll and pitch errors of 0.1 / 0.2 / 0.3 deg per class: the tilt is their hypotenuse
+    assert tilt_row.split(" | ")[2:] == ["0.14142", "0.28284", "0.42426 |"]
+    assert euler_row.split(" | ")[2:] == ["0.10000", "0.10000", "0.20000", "0.20000", "0.30000", "0.30000 |"]
+    assert "static roll RMSE (deg, 100 samples)" in text  # the Euler samples counted per class
     assert "`acf` 0.0 % / 100.0 % / 0.0 %" in text  # the ACF's own (noisy) detector beside the truth's
 
 
@@ -218,17 +221,6 @@ def test_diagnostics_figure_shows_kp_from_zero_and_class_shares() -> None:
     a_lo, a_hi = ax_alpha.get_ylim()
     assert a_lo < 3 * (SIGMA / G) ** 2 and a_hi > 0.3  # beta and h both in view
     plt.close(fig)
-
-
-def test_tilt_rmse_is_the_rms_of_roll_and_pitch_and_none_when_either_is_missing() -> None:
-    from testbench.evaluation.class_scores import tilt_rmse
-
-    assert tilt_rmse({"roll": {"rmse": 3.0}, "pitch": {"rmse": 4.0}}) == pytest.approx(
-        np.sqrt(12.5), rel=1e-15
-    )
-    assert tilt_rmse({"roll": {"rmse": None}, "pitch": {"rmse": 4.0}}) is None
-    assert tilt_rmse({"roll": {"rmse": 3.0}, "pitch": {"rmse": None}}) is None
-    assert tilt_rmse({}) is None
 
 
 def test_without_an_acf_the_classes_use_beta_0_and_the_default_h() -> None:

@@ -20,6 +20,7 @@ import pytest
 from filters.conventions import euler_to_quat
 from testbench.core.results import EstimateTrack, RunResult
 from testbench.core.samples import Recording
+from testbench.evaluation.attitude_scores import heading_drift_rate
 from testbench.evaluation.figures import write_figures
 from testbench.evaluation.formatting import fmt
 from testbench.evaluation.metrics import (
@@ -27,7 +28,6 @@ from testbench.evaluation.metrics import (
     attitude_stats,
     attitude_stats_of_error,
     gyro_rmse,
-    heading_drift_rate,
     score_run,
     scored_rows,
     time_to_stay_within,

@@ -40,6 +40,7 @@ from testbench.application.sweep_markdown import render_markdown
 from testbench.application.sweep_table import claim_shares, claim_verdicts, format_csv, read_csv
 from testbench.core.errors import ConfigError
 from testbench.core.errors import TestbenchError as BenchError
+from testbench.evaluation.formatting import fmt
 from testbench.evaluation.paper import TIE_REL
 from testbench.evaluation.statistics import summarize, wilson_interval
 
@@ -387,6 +388,13 @@ def test_markdown_reports_statistics_and_claims(sweep_two_workers):
         assert name in md
     assert "RW-RLS < RLS (gyro RMSE)" in md and "|ACF mean error\\| < \\|CF mean error\\|" in md
     assert "seeds 20190701 .. 20190703" in md
+    # the frame-free scores: the CF's tilt RMSE cell is the mean over the seeds of its CSV column
+    static = [r for r in rows if r["experiment"] == "static"]
+    tilt = [float(r["attitude.cf.scores.tilt_rmse_deg"]) for r in static]
+    assert len(tilt) >= 2
+    section = md.split("## static", 1)[1].split("### Frame-free scores", 1)[1]
+    row = next(line for line in section.splitlines() if line.startswith("| tilt RMSE (deg) |"))
+    assert row.split(" | ")[1].startswith(fmt(float(np.mean(tilt))) + " [")
 
 
 # ------------------------------------------------------------------------------------------- CLI

@@ -81,20 +81,16 @@ def _chains(config: Any, estimators: Sequence[str] | None = None) -> tuple[str, 
 
 
 def _tilt(spec: Any, gravity: float, rec: Any, warmup_s: float) -> float:
-    """Tilt RMSE (deg) of one configured chain on one recording's raw data, scored window."""
-    from filters.conventions import quat_to_euler
-    from testbench.evaluation.adaptation_map import tilt_rmse
-    from testbench.evaluation.metrics import attitude_stats
+    """Tilt RMSE (deg, frame-free: :mod:`testbench.evaluation.attitude_scores`) of one configured
+    chain on one recording's raw data, scored window."""
+    from testbench.evaluation.attitude_scores import attitude_scores
 
     filt = spec.build(gravity)
     res = filt.run(rec.gyro, rec.accel, rec.dt)
     close = getattr(filt, "close", None)
     if callable(close):  # a user's program: its exit is checked
         close()
-    euler = getattr(res, "euler", None)
-    euler = quat_to_euler(res.quaternion) if euler is None else euler
-    st = attitude_stats(rec.time, euler, rec.euler, warmup_s)
-    return tilt_rmse(st["roll"].rmse, st["pitch"].rmse)
+    return attitude_scores(rec.time, res.quaternion, rec.quaternion, warmup_s=warmup_s).tilt_rmse_deg
 
 
 def compute_map(

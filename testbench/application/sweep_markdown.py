@@ -49,6 +49,31 @@ def _mean_table(
     return markdown_table([first, *(ROLE_LABELS[r] for r in roles)], rows)
 
 
+#: The frame-free scores in ``sweep.md`` (column under ``attitude.<estimator>.``, label).
+FRAME_FREE = (
+    ("scores.tilt_rmse_deg", "tilt RMSE (deg)"),
+    ("scores.tilt_max_deg", "tilt max (deg)"),
+    ("heading_drift_deg_per_s", "heading drift (deg/s)"),
+)
+
+
+def _frame_free_table(group: Sequence[Row], roles: Sequence[str]) -> list[str]:
+    """Mean and confidence interval of the frame-free scores (tilt, heading drift) of each role's
+    estimator over the group's seeds (:mod:`testbench.evaluation.attitude_scores`)."""
+
+    def number(v: Cell) -> float | None:
+        return float(v) if isinstance(v, int | float) and not isinstance(v, bool) else None
+
+    rows = []
+    for col, label in FRAME_FREE:
+        cells = [label]
+        for role in roles:
+            s = summarize(number(r.get(f"attitude.{DEFAULT_ROLES[role]}.{col}")) for r in group)
+            cells.append(f"{_fmt(s.mean)} {_ci(s)}" if s.n else "n/a")
+        rows.append(cells)
+    return markdown_table(["score", *(ROLE_LABELS[r] for r in roles)], rows)
+
+
 def group_title(name: str, grid: Mapping[str, Cell]) -> str:
     """``swing (estimators.cf.kp = 1)``: an experiment and its grid values."""
     label = ", ".join(f"{k[len(GRID_PREFIX) :]} = {v}" for k, v in grid.items())
@@ -144,6 +169,8 @@ def render_markdown(rows: Sequence[Mapping[str, Cell]], *, title: str = "sweep",
         )
         lines += ["", f"### Gyro RMSE (rad/s): mean and {conf} CI", ""]
         lines += _mean_table(g, "axis", GYRO_AXES, "gyro_rmse", (RAW, "rls", "rwrls"))
+        lines += ["", f"### Frame-free scores (tilt, heading drift): mean and {conf} CI", ""]
+        lines += _frame_free_table(g, ("cf", "acf"))
         lines += ["", f"### Mean attitude error (deg, estimate - truth): mean and {conf} CI", ""]
         lines += _mean_table(g, "angle", ANGLES, "attitude_mean_error", ("cf", "acf"))
         lines += ["", "### Every metric", ""]

@@ -1,9 +1,10 @@
 """The map of where adaptation pays: ACF / CF tilt-RMSE ratio over motion intensity x IMU grade.
 
 Input: one record per (IMU preset, motion scale, seed, ACF) with the ratio ``r = tilt RMSE of the
-ACF / tilt RMSE of the CF`` on the same data (tilt RMSE = root mean square of the roll and pitch
-RMSE over the scored window; heading is unobservable) and the motion's intensity (the truth's
-largest ``alpha_true = | |f_true|/g - 1 |`` and its share of high-class samples,
+ACF / tilt RMSE of the CF`` on the same data (tilt RMSE: the frame-free tilt error of
+:mod:`testbench.evaluation.attitude_scores`, the angle between the true and the estimated gravity
+direction in the body, RMS over the scored window; heading is unobservable) and the motion's
+intensity (the truth's largest ``alpha_true = | |f_true|/g - 1 |`` and its share of high-class samples,
 :mod:`testbench.evaluation.class_scores`). Per cell the seeds give a 95 % Student-t interval of
 ``log r`` (:func:`testbench.evaluation.claim_stats.ratio_stats`, as the readings study), and a verdict
 on the claim "ACF < CF":
@@ -34,11 +35,6 @@ from testbench.evaluation.formatting import markdown_table  # noqa: E402
 
 #: Verdict of "ACF < CF" -> what it says about the ratio.
 WHERE = {HOLDS: "below 1", FAILS: "above 1", TIE: "at 1", INCONCLUSIVE: "inconclusive"}
-
-
-def tilt_rmse(roll_rmse: float, pitch_rmse: float) -> float:
-    """Root mean square of roll and pitch RMSE (deg)."""
-    return math.sqrt(0.5 * (roll_rmse * roll_rmse + pitch_rmse * pitch_rmse))
 
 
 def map_cells(records: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
@@ -176,4 +172,4 @@ def map_figure_png(cells: Sequence[Mapping[str, Any]], title: str, dpi: int = 11
     return buf.getvalue()
 
 
-__all__ = ["WHERE", "findings", "map_cells", "map_figure_png", "map_table", "tilt_rmse"]
+__all__ = ["WHERE", "findings", "map_cells", "map_figure_png", "map_table"]

@@ -13,9 +13,11 @@ Definitions (each angle in degrees; ``C`` is ``C_b^n`` of :mod:`filters.conventi
   ``e = q_est q_true^*``, wrapped to [-180, 180)), positive counter-clockwise seen from above. Its
   least-squares slope over the scored window is the heading drift (deg/s).
 - **roll / pitch error** (paper eq. (7) Euler angles, ``euler_error``): scored only on the samples
-  whose true pitch is within :data:`EULER_DEFINED_PITCH_DEG` of level, where the ZXY sequence is
-  far from gimbal lock (at 90 deg pitch roll and heading are one angle); ``roll_pitch_samples``
-  says how many that was. NaN when there are none.
+  whose true pitch is more than :data:`EULER_SINGULARITY_MARGIN_DEG` from the sequence's
+  singularity (:func:`euler_defined`: ``|pitch| < 75 deg``; at 90 deg pitch roll and heading are
+  one angle). In the ZXY sequence only the middle angle, pitch, has a singularity: roll and heading
+  span the full circle, so no roll mask is needed. ``roll_pitch_samples`` says how many samples
+  were scored. NaN when there are none.
 - **per motion class**: tilt RMSE over the scored samples of each truth class (static / low /
   high, rules 1-3 on the true specific force, :mod:`testbench.evaluation.class_scores`).
 
@@ -43,10 +45,19 @@ from filters.conventions import (
 
 FloatArray = NDArray[np.float64]
 
-#: Roll and pitch are scored only where the true pitch is within this of level (deg).
-EULER_DEFINED_PITCH_DEG = 60.0
+#: Euler errors are masked within this of the sequence's singularity (pitch +-90 deg), in deg.
+EULER_SINGULARITY_MARGIN_DEG = 15.0
+#: Roll and pitch are scored only where the true |pitch| is below this (deg): 90 - the margin.
+EULER_DEFINED_PITCH_DEG = 90.0 - EULER_SINGULARITY_MARGIN_DEG
 #: Motion class names by code (rules 1-3).
 CLASS_NAMES = ("static", "low", "high")
+
+
+def euler_defined(true_euler: ArrayLike) -> NDArray[np.bool_]:
+    """Samples whose Euler angles (``(N, 3)`` rad, :data:`filters.conventions.EULER_NAMES` order)
+    are more than :data:`EULER_SINGULARITY_MARGIN_DEG` from gimbal lock (``|pitch| < 75 deg``)."""
+    e = np.asarray(true_euler, dtype=np.float64)
+    return np.abs(np.degrees(e[..., 1])) < EULER_DEFINED_PITCH_DEG
 
 
 def gravity_direction(q: ArrayLike) -> FloatArray:
@@ -160,7 +171,7 @@ def attitude_scores(
     heading = np.degrees(heading_error(qe[scored], qt[scored]))
     te = quat_to_euler(qt) if true_euler is None else np.asarray(true_euler, dtype=np.float64)
     ee = quat_to_euler(qe) if est_euler is None else np.asarray(est_euler, dtype=np.float64)
-    defined = scored & (np.abs(np.degrees(te[:, 1])) < EULER_DEFINED_PITCH_DEG)
+    defined = scored & euler_defined(te)
     rp = np.degrees(euler_error(ee[defined, :2], te[defined, :2]))
     class_samples: dict[str, int] = {}
     class_tilt: dict[str, float] = {}

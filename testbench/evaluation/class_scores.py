@@ -137,6 +137,7 @@ def class_scores(
     *,
     errors_deg: Mapping[str, ArrayLike] | None = None,
     truth: tuple[NDArray[np.int8], float, float] | None = None,
+    euler_defined: ArrayLike | None = None,
 ) -> dict[str, Any]:
     """Per-class roll and pitch error statistics of every estimator, JSON-ready.
 
@@ -152,24 +153,34 @@ def class_scores(
         same values; computed here where missing).
     truth : tuple, optional
         :func:`truth_classes` of ``run`` and ``acf_role``, already formed by the caller.
+    euler_defined : (N,) bool array_like, optional
+        The samples whose Euler angles are defined
+        (:func:`testbench.evaluation.attitude_scores.euler_defined` of the truth): the roll/pitch
+        statistics leave the others out (``n_euler`` per class says how many were kept); the class
+        shares (``n_samples``, ``fraction``, ``n``) count every scored sample. All when None.
 
     Returns
     -------
     dict
         ``definition`` (text), ``reference_acf``, ``beta``, ``h`` (g), ``n_samples`` and ``fraction``
-        per class (scored samples), and ``estimators``: name -> class -> ``n`` and, per angle
-        (``roll``, ``pitch``), ``rmse``, ``mean``, ``max_abs`` (deg; None for an empty class).
+        per class (scored samples), and ``estimators``: name -> class -> ``n``, ``n_euler`` and, per
+        angle (``roll``, ``pitch``), ``rmse``, ``mean``, ``max_abs`` (deg, over the ``n_euler``
+        samples; None when there are none).
     """
     mask = np.asarray(scored, dtype=bool)
     classes, beta, h = truth_classes(run, acf_role) if truth is None else truth
     cls = classes[mask]
     total = int(cls.size)
-    # the scored rows grouped by class, each group in time order: one gather per estimator, and each
-    # class's rows a slice of it (the same values in the same order as a per-class mask)
-    order = np.argsort(cls, kind="stable")
-    bounds = np.searchsorted(cls[order], np.arange(len(CLASS_NAMES) + 1))
-    counts = {label: int(bounds[c + 1] - bounds[c]) for c, label in enumerate(CLASS_NAMES)}
-    rows = np.flatnonzero(mask)[order]
+    counts = {label: int(np.count_nonzero(cls == c)) for c, label in enumerate(CLASS_NAMES)}
+    # the Euler statistics over the scored samples away from gimbal lock, grouped by class, each group
+    # in time order: one gather per estimator, and each class's rows a slice of it (the same values
+    # in the same order as a per-class mask)
+    emask = mask if euler_defined is None else mask & np.asarray(euler_defined, dtype=bool)
+    ecls = classes[emask]
+    eorder = np.argsort(ecls, kind="stable")
+    bounds = np.searchsorted(ecls[eorder], np.arange(len(CLASS_NAMES) + 1))
+    n_euler = {label: int(bounds[c + 1] - bounds[c]) for c, label in enumerate(CLASS_NAMES)}
+    rows = np.flatnonzero(emask)[eorder]
     angles = [(i, angle) for i, angle in enumerate(EULER_NAMES) if angle in CLASS_ANGLES]
     columns = np.array([i for i, _ in angles], dtype=np.int64)
     per_est: dict[str, dict[str, Any]] = {}
@@ -181,12 +192,12 @@ def class_scores(
         class_stats(np.ascontiguousarray(err), rows, bounds, columns, stats_of)
         entry: dict[str, Any] = {}
         for code, label in enumerate(CLASS_NAMES):
-            stats: dict[str, Any] = {"n": counts[label]}
+            stats: dict[str, Any] = {"n": counts[label], "n_euler": n_euler[label]}
             for a, (_, angle) in enumerate(angles):
                 rmse, mean, max_abs = stats_of[code, a]
                 stats[angle] = (
                     {"rmse": _json(rmse), "mean": _json(mean), "max_abs": _json(max_abs)}
-                    if counts[label]
+                    if n_euler[label]
                     else {"rmse": None, "mean": None, "max_abs": None}
                 )
             entry[label] = stats
@@ -202,14 +213,6 @@ def class_scores(
     }
 
 
-def tilt_rmse(entry: Mapping[str, Any]) -> float | None:
-    """Root mean square of a class entry's roll and pitch RMSE (deg), None when empty."""
-    r, p = entry.get("roll", {}).get("rmse"), entry.get("pitch", {}).get("rmse")
-    if r is None or p is None:
-        return None
-    return float(np.sqrt(0.5 * (r * r + p * p)))
-
-
 __all__ = [
     "CLASS_ANGLES",
     "CLASS_NAMES",
@@ -220,7 +223,6 @@ __all__ = [
     "classify",
     "reference_acf",
     "run_gravity",
-    "tilt_rmse",
     "truth_alpha",
     "truth_classes",
 ]

@@ -19,7 +19,11 @@ from numpy.typing import ArrayLike, NDArray
 
 from filters.conventions import EULER_NAMES, euler_error
 from testbench.core.results import RAW, RunResult
-from testbench.evaluation.attitude_scores import attitude_scores, heading_drift_rate
+from testbench.evaluation.attitude_scores import (
+    EULER_DEFINED_PITCH_DEG,
+    attitude_scores,
+    euler_defined,
+)
 from testbench.evaluation.class_scores import class_scores, truth_classes
 from testbench.evaluation.score_kernels import angle_stats
 from testbench.simulation.imu_config import imu_si_summary
@@ -99,13 +103,25 @@ def scored_rows(scored: NDArray[np.bool_]) -> slice | NDArray[np.bool_]:
     return slice(first, None) if scored[first:].all() and scored[first] else scored
 
 
-def attitude_stats_of_error(time: ArrayLike, err: ArrayLike, warmup_s: float) -> dict[str, AngleStats]:
-    """:func:`attitude_stats` of an error track already formed (``(N, 3)``, deg, wrapped)."""
+def attitude_stats_of_error(
+    time: ArrayLike, err: ArrayLike, warmup_s: float, defined: ArrayLike | None = None
+) -> dict[str, AngleStats]:
+    """:func:`attitude_stats` of an error track already formed (``(N, 3)``, deg, wrapped).
+
+    ``defined`` (N,) bool: the samples where the Euler angles are defined
+    (:func:`testbench.evaluation.attitude_scores.euler_defined` of the truth); the others are left
+    out of every statistic, the settle time included (it is then taken over the defined samples).
+    All samples when None. NaN statistics when no scored sample is defined.
+    """
     t = np.asarray(time, dtype=np.float64)
     err = np.asarray(err, dtype=np.float64)
     scored = t >= t[0] + warmup_s
     if not np.any(scored):
         raise ValueError(f"warm-up of {warmup_s:g} s leaves no samples to score")
+    if defined is not None:
+        ok = np.asarray(defined, dtype=bool)
+        if not ok.all():
+            return _masked_stats(t, err, scored, ok)
     rows = scored_rows(scored)
     if isinstance(rows, slice) and err.shape[1:] == (3,):  # the compiled pass: NumPy's bits
         stats = np.empty((3, 5))
@@ -129,6 +145,28 @@ def attitude_stats_of_error(time: ArrayLike, err: ArrayLike, warmup_s: float) ->
             max_abs=float(np.max(np.abs(e))),
             std=float(np.std(e)),
             settle_s=time_to_stay_within(t, err[:, k], SETTLE_THRESHOLD_DEG),
+        )
+    return out
+
+
+def _masked_stats(
+    t: FloatArray, err: FloatArray, scored: NDArray[np.bool_], defined: NDArray[np.bool_]
+) -> dict[str, AngleStats]:
+    """:func:`attitude_stats_of_error` over the scored samples that are ``defined``."""
+    rows = scored & defined
+    nan = float("nan")
+    out = {}
+    for k, name in enumerate(EULER_NAMES):
+        e = err[rows, k]
+        if e.size == 0:
+            out[name] = AngleStats(mean=nan, rmse=nan, max_abs=nan, std=nan, settle_s=nan)
+            continue
+        out[name] = AngleStats(
+            mean=float(np.mean(e)),
+            rmse=float(np.sqrt(np.mean(e * e))),
+            max_abs=float(np.max(np.abs(e))),
+            std=float(np.std(e)),
+            settle_s=time_to_stay_within(t[defined], err[defined, k], SETTLE_THRESHOLD_DEG),
         )
     return out
 
@@ -196,15 +234,19 @@ def score_run(
     dict
         - ``run``: experiment, description, seed, IMU preset, duration, output rate, samples,
           package versions (from the recording metadata);
-        - ``warmup_s``; ``scored``: ``start_s``, ``end_s``, ``n_samples``; ``settle_threshold_deg``;
+        - ``warmup_s``; ``scored``: ``start_s``, ``end_s``, ``n_samples``, ``euler_samples``,
+          ``euler_masked``, ``euler_mask``; ``settle_threshold_deg``;
         - ``roles``: role -> stream/estimator name (``raw`` included);
         - ``gyro_rmse``: stream -> axis -> rad/s, eq. (22) against the true body rate (erratum 4.7);
-        - ``attitude``: estimator -> ``filter``, ``gyro_source``, ``heading_drift_deg_per_s``,
+        - ``attitude``: estimator -> ``filter``, ``gyro_source``, ``heading_drift_deg_per_s`` (slope of
+          the frame-free heading error, the nav-frame error rotation's twist about the vertical),
           ``kp_mean``, ``motion_class_fraction`` (ACF only: share of scored samples in each class
           ``static``/``low``/``high``; None for the CF), and angle -> ``mean``, ``rmse``,
           ``max_abs``, ``std`` (deg) and ``settle_s`` (s; None if the error never stays within the
-          threshold). ``mean`` is the paper's Table 3/5 statistic; ``scores``: the frame-free
-          scores of :mod:`testbench.evaluation.attitude_scores` (``tilt_rmse_deg``, ...), what
+          threshold), over the scored samples away from gimbal lock (``scored.euler_samples``; the
+          ``scored.euler_masked`` ones with ``|true pitch| >= 75 deg`` left out). ``mean`` is the
+          paper's Table 3/5 statistic; ``scores``: the frame-free scores of
+          :mod:`testbench.evaluation.attitude_scores` (``tilt_rmse_deg``, ...), what
           :func:`testbench.score` gives for the same estimate;
         - ``motion_classes``: error statistics per motion class, the class of each sample from rules
           1-3 on the truth's specific force with the reference ACF's beta and h
@@ -245,21 +287,31 @@ def score_run(
         name: dict(zip(GYRO_AXES, (float(v) for v in gyro_rmse(g, rec.body_rate, scored)), strict=True))
         for name, g in streams.items()
     }
-    t_scored = t[rows]
 
     onboard = next((n for n, tr in run.estimates.items() if tr.filter == "onboard"), None)
     truth = truth_classes(run, role["acf"])  # formed once: the scores and the class tables read it
     classes = truth[0]
     attitude: dict[str, dict[str, Any]] = {}
     errors_deg: dict[str, NDArray[np.float64]] = {}  # formed once, read by the class scores too
+    defined = euler_defined(rec.euler)  # Euler errors only away from gimbal lock (|pitch| < 75 deg)
     for name, track in run.estimates.items():
         errors_deg[name] = np.degrees(run.attitude_error(name))
-        stats = attitude_stats_of_error(t, errors_deg[name], warmup_s)
+        stats = attitude_stats_of_error(t, errors_deg[name], warmup_s, defined)
         mc = np.asarray(track.motion_class)[rows]
+        scores = attitude_scores(
+            t,
+            track.quaternion,
+            rec.quaternion,
+            warmup_s=warmup_s,
+            classes=classes,
+            true_euler=rec.euler,
+            est_euler=track.euler,
+        ).json_dict()
         entry: dict[str, Any] = {
             "filter": track.filter,
             "gyro_source": track.gyro_source,
-            "heading_drift_deg_per_s": _json_float(heading_drift_rate(t_scored, errors_deg[name][rows, 2])),
+            # the slope of the nav-frame error rotation's twist about the vertical (frame-free)
+            "heading_drift_deg_per_s": scores["heading_drift_deg_per_s"],
             "kp_mean": _json_float(np.mean(np.asarray(track.kp)[rows])),
             "motion_class_fraction": (
                 {label: float(np.mean(mc == code)) for code, label in enumerate(MOTION_CLASS_NAMES)}
@@ -270,15 +322,7 @@ def score_run(
         for angle, s in stats.items():
             entry[angle] = {k: _json_float(v) for k, v in s.as_dict().items()}
         # frame-free scores (tilt, heading, roll/pitch where defined): testbench.score's numbers
-        entry["scores"] = attitude_scores(
-            t,
-            track.quaternion,
-            rec.quaternion,
-            warmup_s=warmup_s,
-            classes=classes,
-            true_euler=rec.euler,
-            est_euler=track.euler,
-        ).json_dict()
+        entry["scores"] = scores
         if onboard is not None and name != onboard:
             # scored like the paper: against the on-board AHRS on the same raw data (design.md 4.10)
             err = np.degrees(euler_error(track.euler[rows], run.estimates[onboard].euler[rows]))
@@ -323,11 +367,18 @@ def score_run(
             "start_s": float(t[scored][0]),
             "end_s": float(t[-1]),
             "n_samples": int(np.count_nonzero(scored)),
+            # Euler statistics (Tables 3/5, the per-angle rows) leave out the samples near gimbal
+            # lock; the frame-free scores (tilt, heading) count every scored sample
+            "euler_samples": int(np.count_nonzero(scored & defined)),
+            "euler_masked": int(np.count_nonzero(scored & ~defined)),
+            "euler_mask": f"|true pitch| >= {EULER_DEFINED_PITCH_DEG:g} deg",
         },
         "settle_threshold_deg": SETTLE_THRESHOLD_DEG,
         "roles": {"raw": RAW, **role},
         "gyro_rmse": gyro,
         "attitude": attitude,
-        "motion_classes": class_scores(run, scored, role["acf"], errors_deg=errors_deg, truth=truth),
+        "motion_classes": class_scores(
+            run, scored, role["acf"], errors_deg=errors_deg, truth=truth, euler_defined=defined
+        ),
         "ratios": {"gyro_rmse": gyro_ratios, "attitude": att_ratios},
     }

@@ -121,12 +121,14 @@ def render_report(
             lines += [f"- {o}" for o in obs]
         lines += [""]
         lines += heading_note(scores, att_t)
-        lines += ["", "### Leaderboard: roll and pitch error on identical data", ""]
+        lines += ["", "### Leaderboard: tilt error on identical data", ""]
         lines += [
-            "Every estimator of the run, ranked by the mean of its roll and pitch RMSE over the scored "
-            "window; samples/s is the wall time of the estimator's own stage in this run (its denoiser "
-            "not included; `mahony`, `madgwick`, `ekf` are ahrs 0.4.0 and `fusion` x-io's Fusion, behind our "
-            "conventions adapter).",
+            "Every estimator of the run, ranked by its tilt RMSE over the scored window (tilt: the angle "
+            "between the true and the estimated gravity direction in the body, frame-free and defined at "
+            "every attitude; heading drift: the slope of the nav-frame error rotation about the vertical, "
+            "unobservable without a magnetometer); samples/s is the wall time of the estimator's own "
+            "stage in this run (its denoiser not included; `mahony`, `madgwick`, `ekf` are ahrs 0.4.0 "
+            "and `fusion` x-io's Fusion, behind our conventions adapter).",
             "",
         ]
         lines += leaderboard(scores, (speeds or {}).get(name))

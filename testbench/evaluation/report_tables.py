@@ -217,7 +217,8 @@ def attitude_ratio_table(scores: Mapping[str, Any], table: PaperTable | None) ->
 
 
 def stats_table(scores: Mapping[str, Any]) -> list[str]:
-    """Mean, RMSE, max abs, std and settle time of every estimator and angle."""
+    """Mean, RMSE, max abs, std and settle time of every estimator and angle: the frame-free tilt
+    and heading errors first, then the Euler angles (masked near gimbal lock)."""
     header = [
         "estimator",
         "filter",
@@ -231,14 +232,26 @@ def stats_table(scores: Mapping[str, Any]) -> list[str]:
     ]
     rows = []
     for name, e in scores.get("attitude", {}).items():
+        ident = [f"`{name}`", e.get("filter", ""), e.get("gyro_source", "")]
+        sc = e.get("scores") or {}
+        for a in ("tilt", "heading"):
+            rows.append(
+                ident
+                + [
+                    f"{a} (frame-free)",
+                    fmt(sc.get(f"{a}_mean_deg")),
+                    fmt(sc.get(f"{a}_rmse_deg")),
+                    fmt(sc.get(f"{a}_max_deg")),
+                    "",
+                    "",
+                ]
+            )
         for a in ANGLES:
             s = e[a]
             rows.append(
-                [
-                    f"`{name}`",
-                    e.get("filter", ""),
-                    e.get("gyro_source", ""),
-                    a,
+                ident
+                + [
+                    f"{a} (Euler)",
                     fmt(s["mean"]),
                     fmt(s["rmse"]),
                     fmt(s["max_abs"]),
@@ -246,7 +259,9 @@ def stats_table(scores: Mapping[str, Any]) -> list[str]:
                     fmt_s(s["settle_s"]),
                 ]
             )
-    return markdown_table(header, rows)
+    out = markdown_table(header, rows)
+    note = euler_mask_note(scores)
+    return out + (["", note] if note else [])
 
 
 def filter_state_table(scores: Mapping[str, Any]) -> list[str]:
@@ -325,14 +340,16 @@ def observations(scores: Mapping[str, Any], tables: Sequence[PaperTable]) -> lis
 def heading_note(scores: Mapping[str, Any], table: PaperTable | None) -> list[str]:
     """Why heading is not judged: unobservable without a magnetometer, its error is gyro drift."""
     drift = ", ".join(
-        f"`{n}` {fmt(e.get('heading_drift_deg_per_s'), 3)} deg/s (mean {fmt(e['heading']['mean'], 4)} deg)"
+        f"`{n}` {fmt(e.get('heading_drift_deg_per_s'), 3)} deg/s (mean "
+        f"{fmt((e.get('scores') or {}).get('heading_mean_deg'), 4)} deg)"
         for n, e in scores.get("attitude", {}).items()
     )
     text = (
         "**Heading.** Without a magnetometer heading is unobservable: no filter here has a heading "
         "reference, so the heading error is the integral of the gyro z error left after the filter "
         "(drift), and its mean depends on run length and on the gyro bias draw, not on the filter's "
-        f"accuracy. Heading drift rate (slope of the error over the scored window): {drift}. "
+        "accuracy. Heading error: the rotation about the vertical of the nav-frame error rotation "
+        f"(frame-free); its drift rate (slope over the scored window) and mean: {drift}. "
     )
     if table is not None:
         text += (
@@ -342,30 +359,48 @@ def heading_note(scores: Mapping[str, Any], table: PaperTable | None) -> list[st
     return [text]
 
 
+def _tilt_key(att: Mapping[str, Any], name: str) -> float:
+    """Sort key: the estimator's frame-free tilt RMSE (deg), missing last."""
+    v = (att.get(name, {}).get("scores") or {}).get("tilt_rmse_deg")
+    return float("inf") if v is None else float(v)
+
+
+def euler_mask_note(scores: Mapping[str, Any]) -> str:
+    """How many scored samples the Euler statistics left out (near gimbal lock), one sentence."""
+    sc = scores.get("scored", {})
+    masked, kept = sc.get("euler_masked"), sc.get("euler_samples")
+    if masked is None or kept is None:
+        return ""
+    if not masked:
+        return f"Roll/pitch over all {kept:,} scored samples (none within 15 deg of gimbal lock)."
+    return (
+        f"Roll/pitch over {kept:,} scored samples: {masked:,} with "
+        f"{sc.get('euler_mask', 'the truth near gimbal lock')} "
+        "(within 15 deg of the Euler sequence's gimbal lock, where roll and heading are one angle) are "
+        "left out of every Euler statistic; tilt and heading count them."
+    )
+
+
 def leaderboard(scores: Mapping[str, Any], speeds: Mapping[str, float] | None) -> list[str]:
-    """Every estimator ranked by the mean of its roll and pitch RMSE (heading is not observable)."""
+    """Every estimator ranked by its frame-free tilt RMSE (heading is not observable), with the
+    heading drift of its nav-frame error and the masked Euler roll/pitch RMSE beside it."""
     header = [
         "rank",
         "estimator",
         "filter",
         "gyro",
+        "tilt RMSE (deg)",
+        "tilt max (deg)",
+        "heading drift (deg/s)",
         "roll RMSE (deg)",
         "pitch RMSE (deg)",
-        "roll mean (deg)",
-        "pitch mean (deg)",
-        "max abs roll (deg)",
-        "max abs pitch (deg)",
         "samples/s",
     ]
     att = scores.get("attitude", {})
-
-    def key(name: str) -> float:
-        r, p = att[name]["roll"]["rmse"], att[name]["pitch"]["rmse"]
-        return float("inf") if r is None or p is None else 0.5 * (r + p)
-
     rows = []
-    for rank, name in enumerate(sorted(att, key=key), start=1):
+    for rank, name in enumerate(sorted(att, key=lambda n: _tilt_key(att, n)), start=1):
         e = att[name]
+        sc = e.get("scores") or {}
         speed = (speeds or {}).get(name)
         rows.append(
             [
@@ -373,21 +408,23 @@ def leaderboard(scores: Mapping[str, Any], speeds: Mapping[str, float] | None) -
                 f"`{name}`",
                 e.get("filter", ""),
                 e.get("gyro_source", ""),
+                fmt(sc.get("tilt_rmse_deg")),
+                fmt(sc.get("tilt_max_deg")),
+                fmt(e.get("heading_drift_deg_per_s"), 3),
                 fmt(e["roll"]["rmse"]),
                 fmt(e["pitch"]["rmse"]),
-                fmt(e["roll"]["mean"]),
-                fmt(e["pitch"]["mean"]),
-                fmt(e["roll"]["max_abs"]),
-                fmt(e["pitch"]["max_abs"]),
                 f"{speed:,.0f}" if speed is not None and speed == speed else "n/a",
             ]
         )
-    return markdown_table(header, rows)
+    out = markdown_table(header, rows)
+    note = euler_mask_note(scores)
+    return out + (["", note] if note else [])
 
 
 def class_table(scores: Mapping[str, Any]) -> list[str]:
-    """Roll and pitch RMSE of every estimator per motion class (truth classes, the same for all),
-    with the samples of each class and the ACFs' own class shares beside them."""
+    """Tilt RMSE (frame-free) and the masked Euler roll and pitch RMSE of every estimator per motion
+    class (truth classes, the same for all), with the samples of each class and the ACFs' own class
+    shares beside them."""
     mc = scores.get("motion_classes")
     if not mc:
         return ["No motion classes in these scores."]
@@ -408,20 +445,36 @@ def class_table(scores: Mapping[str, Any]) -> list[str]:
             " The ACFs' own detectors (their noisy alpha) put static / low / high at: " + ", ".join(own) + "."
         )
     lines.append("")
-    header = ["estimator", "filter"] + [f"{c} {a} RMSE (deg)" for c in CLASS_NAMES for a in CLASS_ANGLES]
     att = scores.get("attitude", {})
     per = mc["estimators"]
-
-    def key(name: str) -> float:
-        r, p = att[name]["roll"]["rmse"], att[name]["pitch"]["rmse"]
-        return float("inf") if r is None or p is None else 0.5 * (r + p)
-
+    order = sorted(per, key=lambda n: _tilt_key(att, n))
+    header = ["estimator", "filter"] + [f"{c} tilt RMSE (deg)" for c in CLASS_NAMES]
     rows = []
-    for name in sorted(per, key=lambda x: key(x) if x in att else float("inf")):
+    for name in order:
+        sc = att.get(name, {}).get("scores") or {}
+        row = [f"`{name}`", att.get(name, {}).get("filter", "")]
+        row += [fmt(sc.get(f"tilt_rmse_deg.{c}")) if n[c] else "n/a" for c in CLASS_NAMES]
+        rows.append(row)
+    lines += markdown_table(header, rows)
+    lines += [
+        "",
+        "Tilt: the angle between the true and the estimated gravity direction in the body (frame-free, "
+        "defined at every attitude). The Euler roll and pitch RMSE per class, over each class's samples "
+        "away from gimbal lock (the count below each class name):",
+        "",
+    ]
+    first = next(iter(per.values()), None)
+    ne = {c: (first[c].get("n_euler", first[c]["n"]) if first else 0) for c in CLASS_NAMES}
+    header = ["estimator", "filter"] + [
+        f"{c} {a} RMSE (deg, {ne[c]:,} samples)" for c in CLASS_NAMES for a in CLASS_ANGLES
+    ]
+    rows = []
+    for name in order:
         row = [f"`{name}`", att.get(name, {}).get("filter", "")]
         for c in CLASS_NAMES:
             for a in CLASS_ANGLES:
-                row.append(fmt(per[name][c][a]["rmse"]) if per[name][c]["n"] else "n/a")
+                kept = per[name][c].get("n_euler", per[name][c]["n"])
+                row.append(fmt(per[name][c][a]["rmse"]) if kept else "n/a")
         rows.append(row)
     lines += markdown_table(header, rows)
     lines += [
