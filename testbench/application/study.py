@@ -99,6 +99,30 @@ def run_readings_study(
     progress: ProgressCallback | None = None,
     truth_of: TruthSource | None = None,
 ) -> StudyResult:
-    """Data for every preset and replica, then every variant through the paper's claims."""
-    data = build_study_data(settings, experiments, stop=stop, progress=progress, truth_of=truth_of)
-    return run_study_shared(data)
+    """Data for every preset and replica, then every variant through the paper's claims, and the
+    bandwidth sensitivity of the static RLS/raw ratio
+    (:mod:`testbench.evaluation.bandwidth_sensitivity`, on the static truth and the study's seeds)."""
+    from dataclasses import replace
+
+    from testbench.evaluation.bandwidth_sensitivity import bandwidth_rows
+
+    truths: dict[str, PhysicsTrace] = {}
+
+    def keep(name: str, config: ExperimentConfig, table: Turntable) -> PhysicsTrace:
+        trace = truth_of(name, config, table) if truth_of else simulate_truth(config, table=table)
+        truths[name] = trace
+        return trace
+
+    data = build_study_data(settings, experiments, stop=stop, progress=progress, truth_of=keep)
+    result = run_study_shared(data)
+    if stop is not None:
+        stop.check()
+    config, _ = experiments[settings.static]
+    rows = bandwidth_rows(
+        truths[settings.static],
+        config.physics_rate_hz,
+        config.seed,
+        config.estimation.warmup_s,
+        settings.seeds,
+    )
+    return replace(result, bandwidth=rows)

@@ -332,6 +332,9 @@ class StudyResult:
 
     values: dict[str, dict[str, dict[str, list[float]]]]  # preset -> variant -> key -> per seed
     variants: tuple[Variant, ...]
+    #: bandwidth (Hz, as text) -> ``zero_rate`` / ``constant_rate`` -> per seed: the static RLS/raw
+    #: ratio under other output-chain bandwidths (:mod:`testbench.evaluation.bandwidth_sensitivity`)
+    bandwidth: dict[str, dict[str, list[float]]] | None = None
     #: :meth:`stats` computed so far (the report reads each key's twice, for its table and its JSON)
     _stats: dict[tuple[str, str, str], RatioStats] = field(default_factory=dict, compare=False, repr=False)
 

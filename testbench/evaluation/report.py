@@ -294,7 +294,9 @@ def write_report(
     ``metrics.json``: ``schema_version``; ``reference`` (``path``, ``paper``, ``tables``: key ->
     ``title``, ``experiment``, ``quantity``, ``unit``, ``columns``, ``printed`` and ``values`` per
     row); ``experiments``: name -> the :func:`score_run` dict plus ``paper_tables`` (keys of the
-    tables compared) and ``claims`` (the :func:`check_claims` records); ``timings_s``.
+    tables compared) and ``claims`` (the :func:`check_claims` records); ``timings_s``; with a study,
+    ``readings_study`` and ``bandwidth_sensitivity``
+    (:func:`~testbench.evaluation.bandwidth_sensitivity.bandwidth_json`).
     Non-finite numbers are written as null.
     """
     out = Path(out_dir)
@@ -324,6 +326,11 @@ def write_report(
             + study_markdown(study, paper_ratios(reference), seeds=study_seeds, command="make reproduce")
         )
         doc["readings_study"] = study.as_dict()
+        if study.bandwidth is not None:
+            from testbench.evaluation.bandwidth_sensitivity import bandwidth_json, bandwidth_markdown
+
+            text = text.rstrip("\n") + "\n\n" + "\n".join(bandwidth_markdown(study.bandwidth)) + "\n"
+            doc["bandwidth_sensitivity"] = bandwidth_json(study.bandwidth)
     report_path, metrics_path = out / "report.md", out / "metrics.json"
     atomic_write(metrics_path, (json.dumps(doc, indent=2, allow_nan=False) + "\n").encode("utf-8"))
     atomic_write(report_path, text.encode("utf-8"))

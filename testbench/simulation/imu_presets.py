@@ -232,9 +232,17 @@ def _paper_white() -> ImuModel:
 
 
 def _paper() -> ImuModel:
+    return paper_preset_at_bandwidth(PAPER_CHAIN_BANDWIDTH_HZ)
+
+
+def paper_preset_at_bandwidth(bandwidth_hz: float) -> ImuModel:
+    """The ``paper-3dm-e10a`` preset with its output chain's low-pass at ``bandwidth_hz``, the gyro
+    noise density recalibrated so the static raw RMSE still matches Table 2 (only the correlation of
+    the error changes): the readings study's bandwidth-sensitivity rows. ``bandwidth_hz = 5`` is the
+    shipped preset (the assumed f_out / 4), bit for bit."""
     chain = {
         "internal_rate_hz": PAPER_INTERNAL_RATE_HZ,
-        "bandwidth_hz": PAPER_CHAIN_BANDWIDTH_HZ,
+        "bandwidth_hz": float(bandwidth_hz),
         "filter_order": PAPER_CHAIN_FILTER_ORDER,
     }
     template = SensorModel(
@@ -259,7 +267,10 @@ def _paper() -> ImuModel:
         bias_instability_tau_s=(1.0, 100.0),
         **chain,
     )
-    return ImuModel(name="paper-3dm-e10a", gyro=gyro, accel=accel, output_rate_hz=PAPER_OUTPUT_RATE_HZ)
+    name = (
+        "paper-3dm-e10a" if bandwidth_hz == PAPER_CHAIN_BANDWIDTH_HZ else f"paper-3dm-e10a@{bandwidth_hz:g}Hz"
+    )
+    return ImuModel(name=name, gyro=gyro, accel=accel, output_rate_hz=PAPER_OUTPUT_RATE_HZ)
 
 
 def _mpu6050() -> ImuModel:
