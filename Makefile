@@ -4,7 +4,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 OUT    ?= runs/paper
 
-.PHONY: reproduce experiments test test-slow test-all test-other-cpu test-latest test-example lint lock js versions clean mutate
+.PHONY: reproduce experiments readme test test-slow test-all test-other-cpu test-latest test-example lint lock js versions clean mutate
 
 # Every run-time and test dependency (and pip and setuptools) at the locked version with its hash,
 # then the project itself on top (editable, no dependency resolution of its own). `make lock`
@@ -50,6 +50,11 @@ reproduce: $(BIN)/testbench
 ## The motion-class experiments (issue 11) into runs/motion_classes/ (experiments/README.md).
 experiments: $(BIN)/testbench
 	MPLBACKEND=Agg $(BIN)/testbench run experiments/motion_classes.toml --out runs/motion_classes --force
+
+## The README's generated findings (testbench/evaluation/findings.py) from fresh runs of both jobs.
+readme: reproduce experiments
+	$(BIN)/python -m testbench.evaluation.findings --paper $(OUT)/metrics.json \
+		--motion runs/motion_classes/metrics.json --readme README.md
 
 ## The test suite (quick tier; a few minutes on 2 cores).
 test: $(BIN)/testbench js

@@ -798,14 +798,15 @@ def test_scene_validates_against_the_official_schema(scene: dict[str, Any]) -> N
 # --------------------------------------------------------------------------------------------------
 # The channel contract: README tables, joint names, what `testbench info` checks and imports.
 
-README = Path(__file__).resolve().parents[1] / "README.md"
+CHANNELS_DOC = Path(__file__).resolve().parents[1] / "docs" / "channels.md"
+RECORDINGS_DOC = Path(__file__).resolve().parents[1] / "docs" / "recordings.md"
 
 
 def readme_channel_rows() -> list[tuple[str, str, str]]:
-    """(topic, schema, fields cell) of every row of the README's "MCAP channels" tables."""
-    text = README.read_text(encoding="utf-8")
-    section = text[text.index("## MCAP channels") :]
-    section = section[: section.index("\n## ", 4)]
+    """(topic, schema, fields cell) of every row of the channel tables of docs/channels.md (the
+    README links there)."""
+    text = CHANNELS_DOC.read_text(encoding="utf-8")
+    section = text[: text.index("\n## ")]
     rows = []
     for line in section.splitlines():
         cells = [c.strip() for c in line.strip().strip("|").split("|")]
@@ -1124,10 +1125,10 @@ def test_scene_has_one_entity_per_visual_body(scene: dict[str, Any], turntable: 
 
 
 def test_readme_channel_tables_are_the_contract() -> None:
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    channels = CHANNELS_DOC.read_text(encoding="utf-8")
     every, runs = chn.markdown_tables()
-    assert every in readme and runs in readme
-    assert chn.markdown_processed_table() in readme
+    assert every in channels and runs in channels
+    assert chn.markdown_processed_table() in RECORDINGS_DOC.read_text(encoding="utf-8")
 
 
 def test_leaves_carry_units() -> None:

@@ -1,4 +1,4 @@
-"""Resource bounds of one run, checked before any work starts (README "Reliability").
+"""Resource bounds of one run, checked before any work starts (docs/reliability.md).
 
 :func:`estimate` turns a validated :class:`~testbench.application.config.ExperimentConfig` into the
 planned work -- physics steps, output samples -- and an estimate of its wall time, memory and disk

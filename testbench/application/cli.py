@@ -355,7 +355,7 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--allow-large",
         action="store_true",
-        help="accept a run above the resource limits (README: Reliability) on purpose",
+        help="accept a run above the resource limits (docs/reliability.md) on purpose",
     )
 
 
@@ -519,7 +519,7 @@ INPUT_ARGUMENTS = ("config", "file", "input", "imu", "experiment", "reference")
 
 @contextlib.contextmanager
 def _outputs_guarded(args: argparse.Namespace) -> Iterator[None]:
-    """The one output-target rule for every command with an ``--out`` (README: Reliability).
+    """The one output-target rule for every command with an ``--out`` (docs/reliability.md).
 
     Inputs noted, then ``--out`` claimed (:func:`testbench.core.outputs.claim_output`: no symbolic
     link, not an input, one command per target) before the command runs; every member a command

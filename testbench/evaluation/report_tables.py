@@ -480,7 +480,7 @@ def class_table(scores: Mapping[str, Any]) -> list[str]:
     lines += [
         "",
         "Where the adaptation pays over motion intensity x IMU grade, with seed intervals: "
-        "`testbench map --out DIR` (README, section Motion classes; committed copy "
+        "`testbench map --out DIR` (docs/motion_classes.md; committed copy "
         "`docs/adaptation_map/map.md`).",
     ]
     return lines

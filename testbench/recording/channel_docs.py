@@ -1,5 +1,5 @@
-"""The README's channel tables, generated from :data:`testbench.recording.channels.CHANNELS`
-(the contract; tests/test_mcap.py checks the README against them)."""
+"""The channel tables of docs/channels.md, generated from :data:`testbench.recording.channels.CHANNELS`
+(the contract; tests/test_mcap.py checks docs/channels.md and docs/recordings.md against them)."""
 
 from __future__ import annotations
 
@@ -27,7 +27,7 @@ def fields_text(spec: ChannelSpec) -> str:
 
 
 def simulated_tables() -> tuple[str, str]:
-    """The README's two channel tables (every file; what runs add), generated from :data:`CHANNELS`."""
+    """The two channel tables of docs/channels.md (every file; what runs add), from :data:`CHANNELS`."""
     head = "| topic | message type | carries | fields (units) |\n|---|---|---|---|\n"
 
     def row(spec: ChannelSpec, what: str) -> str:
@@ -43,7 +43,7 @@ def simulated_tables() -> tuple[str, str]:
 
 
 def processed_table() -> str:
-    """The README's table of the channels of a processed recording (``testbench process``)."""
+    """The table (docs/recordings.md) of the channels of a processed recording (``testbench process``)."""
     head = "| topic | message type | in the file | carries |\n|---|---|---|---|\n"
     return head + "".join(
         f"| `{c.topic}` | `{c.schema_name}` | {c.processed} | {c.processed_what or c.what} |\n"

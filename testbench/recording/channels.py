@@ -19,8 +19,8 @@ and the message definition:
 - **checks**: :func:`columns` and :func:`strings` read fields of decoded messages with errors naming
   the message and field; :func:`check_channels` checks a file's channel list against the contract;
   :func:`check_message` one decoded message;
-- **docs**: :func:`markdown_tables` and :func:`markdown_processed_table` give the README's channel
-  tables (tests/test_mcap.py checks them).
+- **docs**: :func:`markdown_tables` and :func:`markdown_processed_table` give the channel
+  tables of docs/channels.md and docs/recordings.md (tests/test_mcap.py checks them).
 
 The writer (:mod:`testbench.recording.writer`), the reader (:mod:`testbench.recording.reader`), the summary
 of ``testbench info`` (:mod:`testbench.recording.summary`), the Foxglove layout check and the tests use it.
@@ -281,7 +281,7 @@ class ChannelSpec:
     run_only : bool
         Written by ``testbench run`` only (not by ``testbench simulate``).
     what : str
-        What the channel carries (the README's description).
+        What the channel carries (the description in docs/channels.md).
     run_what : str
         For a recording channel that runs extend: what runs add (``/tf``).
     units : mapping
@@ -687,14 +687,14 @@ def check_message(spec: ChannelSpec, msg: Any) -> str | None:
 
 
 def markdown_tables() -> tuple[str, str]:
-    """The README's two channel tables of simulated files (every file; what runs add)."""
+    """The two channel tables of docs/channels.md of simulated files (every file; what runs add)."""
     from testbench.recording.channel_docs import simulated_tables
 
     return simulated_tables()
 
 
 def markdown_processed_table() -> str:
-    """The README's table of the channels of a processed recording (``testbench process``)."""
+    """The table (docs/recordings.md) of the channels of a processed recording (``testbench process``)."""
     from testbench.recording.channel_docs import processed_table
 
     return processed_table()

@@ -1,0 +1,201 @@
+"""The README's findings, generated from ``metrics.json``: no typed number can go stale.
+
+Two blocks, each between ``<!-- findings:NAME:begin -->`` and ``<!-- findings:NAME:end -->`` in
+``README.md``:
+
+- ``paper``: what the paper reproduction finds (``make reproduce``'s ``metrics.json``: the readings
+  study, the bandwidth sensitivity), every number and verdict read from it;
+- ``motion``: the high-class tilt RMSE of the motion-class experiments (``make experiments``'s
+  ``metrics.json``), with the integration floor and the masked Euler roll beside it.
+
+``python -m testbench.evaluation.findings --paper runs/paper/metrics.json --motion
+runs/motion_classes/metrics.json --readme README.md`` rewrites the blocks (``make readme``);
+``tests/test_readme_findings.py`` regenerates them from fresh runs and fails when the README's
+differ. Numbers are printed to 2-3 significant figures, so the blocks are the same on any x86-64
+machine unless a value sits on a rounding boundary.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import sys
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from testbench.evaluation.formatting import fmt
+
+PAPER = "paper-3dm-e10a"
+WHITE = "paper-3dm-e10a-white"
+AXES = ("x", "y", "z")
+
+
+def _g(x: float | None, digits: int = 2) -> str:
+    """``x`` to ``digits`` significant figures, positional."""
+    if x is None:
+        return "n/a"
+    return fmt(float(x), digits)
+
+
+def _mean_axes(study: Mapping[str, Any], preset: str, key: str) -> float:
+    entries = study[preset]["default"]
+    return sum(entries[key.format(ax=ax)]["mean"] for ax in AXES) / len(AXES)
+
+
+def _verdicts(entries: Mapping[str, Any], pattern: str, keys: Sequence[str]) -> str:
+    """``holds on x, z; fails on y``: the study's verdict of ``pattern`` on each key, grouped."""
+    groups: dict[str, list[str]] = {}
+    for k in keys:
+        v = entries[pattern.format(k=k)]["verdict"] or "no verdict"
+        groups.setdefault(v, []).append(k)
+    words = {"tie": "ties (within 0.5 %)"}
+    return "; ".join(f"{words.get(v, v)} on {', '.join(ks)}" for v, ks in groups.items())
+
+
+def paper_findings(doc: Mapping[str, Any]) -> list[str]:
+    """The findings bullets of the paper reproduction (``metrics.json`` of ``make reproduce``)."""
+    study = doc["readings_study"]
+    bw = doc["bandwidth_sensitivity"]
+    zero = _mean_axes(study, PAPER, "rls<raw|static|truth|{ax}")
+    zero_w = _mean_axes(study, WHITE, "rls<raw|static|truth|{ax}")
+    const = _mean_axes(study, PAPER, "rls.constant_rate|static|truth|{ax}")
+    const_w = _mean_axes(study, WHITE, "rls.constant_rate|static|truth|{ax}")
+    paper_ratio = (0.78 + 0.77 + 0.78) / 3.0
+    bws = sorted(bw, key=float)
+    const_bw = " / ".join(_g(bw[b]["constant_rate"]["mean"]) for b in bws)
+    zero_bw = " / ".join(_g(bw[b]["zero_rate"]["mean"]) for b in bws)
+    near_zero = min(bws, key=lambda b: abs(bw[b]["zero_rate"]["mean"] - paper_ratio))
+    d = study[PAPER]["default"]
+    dw = study[WHITE]["default"]
+    alpha = max(
+        study[p]["default"][f"acf.alpha_p99_g|{e}|none|-"]["mean"]
+        for p in (PAPER, WHITE)
+        for e in ("static", "swing")
+    )
+    kp = min(
+        min(study[p]["default"][f"acf.kp_min_over_max|{e}|none|-"]["values"])
+        for p in (PAPER, WHITE)
+        for e in ("static", "swing")
+    )
+    return [
+        f"- **RLS < raw holds on the static table, but is partly shrinkage.** Static RLS/raw (mean of the "
+        f"three axes, 5 seeds) is {_g(zero)} with the sensor's assumed output chain (`{PAPER}`) and "
+        f"{_g(zero_w)} with white error (`{WHITE}`): at a true rate of exactly zero the predictor shrinks "
+        f"its output towards zero. On a constant 1 deg/s true rate the ratio is {_g(const)} ({_g(const_w)} "
+        f"with white error), which equals the paper's static ratio ({_g(paper_ratio)}) *under the assumed "
+        f"5 Hz chain*: with the chain's low-pass at {' / '.join(bws)} Hz it is {const_bw}, and at zero "
+        f"true rate (the paper's own condition) {zero_bw}, nearest the paper's at {near_zero} Hz. The "
+        "chain is not documented; the match is a consequence of our assumption.",
+        "- **RW-RLS < RLS (Table 2) on the static table**: "
+        f"{_verdicts(d, 'rwrls<rls|static|truth|{k}', AXES)} (`{PAPER}`); "
+        f"{_verdicts(dw, 'rwrls<rls|static|truth|{k}', AXES)} (`{WHITE}`), with the default reading "
+        "of eq. (18)-(21). On the swing axis: "
+        f"{_verdicts(d, 'rwrls<rls|swing|truth|{k}', ('y',))}"
+        + (
+            " (the RLS's longer lag costs it more there)."
+            if d["rwrls<rls|swing|truth|y"]["verdict"] == "holds"
+            else "."
+        ),
+        "- **The adaptation barely acts on the paper's experiments**: against the truth the raw-gyro ACF vs "
+        f"the CF (|mean error|) {_verdicts(d, 'acf_raw<cf|static|truth|{k}', ('roll', 'pitch'))} on the "
+        f"static table and {_verdicts(d, 'acf_raw<cf|swing|truth|{k}', ('roll', 'pitch'))} on the swing "
+        f"(`{PAPER}`): alpha's 99th percentile (at most {_g(alpha)} g) never approaches h = 0.3 g, and kp "
+        f"stays at or above {_g(kp, 3)} kp_max on every seed.",
+        "- Table 4 is compared like with like: the paper's swing row x against our swing axis y.",
+        "- Heading is not observable without a magnetometer: its error is gyro drift, reported as such "
+        "(the frame-free heading error, the nav-frame error rotation about the vertical).",
+    ]
+
+
+def _best(att: Mapping[str, Any], names: Sequence[str]) -> tuple[str, float] | None:
+    vals = [(n, att[n]["scores"]["tilt_rmse_deg.high"]) for n in names if n in att]
+    vals = [(n, v) for n, v in vals if v is not None]
+    return min(vals, key=lambda nv: nv[1]) if vals else None
+
+
+#: Peers of the motion table (the ahrs filters and x-io's Fusion).
+PEERS = ("mahony", "madgwick", "ekf", "fusion")
+#: The integration floor's estimator name, when the run has it.
+FLOOR = "gyro_only"
+
+
+def motion_table(doc: Mapping[str, Any]) -> list[str]:
+    """High-class tilt RMSE per motion-class experiment (``metrics.json`` of ``make experiments``)."""
+    exps = doc["experiments"]
+    names = list(exps)
+    rows: list[tuple[str, list[str]]] = []
+
+    def cell(att: Mapping[str, Any], n: str) -> str:
+        e = att.get(n)
+        return _g(e["scores"]["tilt_rmse_deg.high"], 3) if e else "n/a"
+
+    rows.append(("`cf`", [cell(exps[x]["attitude"], "cf") for x in names]))
+    rows.append(("`acf`", [cell(exps[x]["attitude"], "acf") for x in names]))
+    if any(FLOOR in exps[x]["attitude"] for x in names):
+        rows.append((f"`{FLOOR}` (integration floor)", [cell(exps[x]["attitude"], FLOOR) for x in names]))
+    rows.append(("`fusion` (x-io)", [cell(exps[x]["attitude"], "fusion") for x in names]))
+    best = []
+    for x in names:
+        b = _best(exps[x]["attitude"], PEERS)
+        best.append(f"`{b[0]}` {_g(b[1], 3)}" if b else "n/a")
+    rows.append(("best peer", best))
+    masked = []
+    for x in names:
+        sc = exps[x]["scored"]
+        masked.append(f"{100.0 * sc['euler_masked'] / sc['n_samples']:.1f} %")
+    rows.append(("samples near gimbal lock (Euler masked)", masked))
+    roll = []
+    for x in names:
+        e = exps[x]["attitude"]
+        roll.append(f"{_g(e['cf']['roll']['rmse'], 3)} / {_g(e['acf']['roll']['rmse'], 3)}")
+    rows.append(("all-class Euler roll RMSE, `cf` / `acf` (masked)", roll))
+    header = "| estimator | " + " | ".join(f"`{x}`" for x in names) + " |"
+    out = [header, "|" + "---|" * (len(names) + 1)]
+    out += [f"| {label} | " + " | ".join(cells) + " |" for label, cells in rows]
+    return out
+
+
+def _block(name: str, lines: Sequence[str]) -> str:
+    return f"<!-- findings:{name}:begin -->\n" + "\n".join(lines) + f"\n<!-- findings:{name}:end -->"
+
+
+def block_pattern(name: str) -> re.Pattern[str]:
+    """The README block ``name`` (markers included)."""
+    return re.compile(rf"<!-- findings:{name}:begin -->\n(?:.*?\n)?<!-- findings:{name}:end -->", re.S)
+
+
+def readme_block(readme: str, name: str) -> str:
+    """The text between the markers of block ``name`` (ValueError if absent)."""
+    m = block_pattern(name).search(readme)
+    if m is None:
+        raise ValueError(f"README has no findings:{name} block")
+    return m.group(0)
+
+
+def render_block(name: str, doc: Mapping[str, Any]) -> str:
+    """Block ``name`` generated from ``doc`` (its markers included)."""
+    lines = paper_findings(doc) if name == "paper" else motion_table(doc)
+    return _block(name, lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m testbench.evaluation.findings", description=__doc__)
+    ap.add_argument("--paper", type=Path, help="metrics.json of make reproduce")
+    ap.add_argument("--motion", type=Path, help="metrics.json of make experiments")
+    ap.add_argument("--readme", type=Path, required=True)
+    a = ap.parse_args(argv)
+    text = a.readme.read_text(encoding="utf-8")
+    for name, path in (("paper", a.paper), ("motion", a.motion)):
+        if path is None:
+            continue
+        doc = json.loads(path.read_text(encoding="utf-8"))
+        readme_block(text, name)  # the block must exist
+        text = block_pattern(name).sub(lambda _m, n=name, d=doc: render_block(n, d), text)
+    a.readme.write_text(text, encoding="utf-8")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
