@@ -54,7 +54,7 @@ experiments: $(BIN)/testbench
 ## The README's generated findings (testbench/evaluation/findings.py) from fresh runs of both jobs.
 readme: reproduce experiments
 	$(BIN)/python -m testbench.evaluation.findings --paper $(OUT)/metrics.json \
-		--motion runs/motion_classes/metrics.json --readme README.md
+		--motion runs/motion_classes/metrics.json --readme README.md --readings docs/readings.md
 
 ## The test suite (quick tier; a few minutes on 2 cores).
 test: $(BIN)/testbench js

@@ -1,4 +1,4 @@
-"""The README's findings are generated from fresh runs' metrics.json: a typed number cannot go stale.
+"""The README's findings (and docs/readings.md's numbers) are generated from fresh runs' metrics.json: a typed number cannot go stale.
 
 ``make readme`` rewrites the blocks (testbench/evaluation/findings.py); these tests regenerate them
 from a fresh ``make reproduce``-equivalent run (quick tier) and a fresh ``make experiments`` run
@@ -18,6 +18,7 @@ from testbench.evaluation.findings import readme_block, render_block
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
+READINGS = ROOT / "docs" / "readings.md"
 
 
 def _fresh(tmp_path: Path, config: str) -> dict:
@@ -30,6 +31,9 @@ def test_the_paper_findings_are_those_of_a_fresh_reproduction(tmp_path) -> None:
     doc = _fresh(tmp_path, "paper.toml")
     assert render_block("paper", doc) == readme_block(README.read_text(encoding="utf-8"), "paper"), (
         "README's findings differ from a fresh run: `make readme` regenerates them"
+    )
+    assert render_block("readings", doc) == readme_block(READINGS.read_text(encoding="utf-8"), "readings"), (
+        "docs/readings.md's table differs from a fresh run: `make readme` regenerates it"
     )
 
 

@@ -5,11 +5,13 @@ Two blocks, each between ``<!-- findings:NAME:begin -->`` and ``<!-- findings:NA
 
 - ``paper``: what the paper reproduction finds (``make reproduce``'s ``metrics.json``: the readings
   study, the bandwidth sensitivity), every number and verdict read from it;
+- ``readings`` (in ``docs/readings.md``): the readings study's numbers that page quotes;
 - ``motion``: the high-class tilt RMSE of the motion-class experiments (``make experiments``'s
   ``metrics.json``), with the integration floor and the masked Euler roll beside it.
 
 ``python -m testbench.evaluation.findings --paper runs/paper/metrics.json --motion
-runs/motion_classes/metrics.json --readme README.md`` rewrites the blocks (``make readme``);
+runs/motion_classes/metrics.json --readme README.md --readings docs/readings.md`` rewrites the
+blocks (``make readme``);
 ``tests/test_readme_findings.py`` regenerates them from fresh runs and fails when the README's
 differ. Numbers are printed to 2-3 significant figures, so the blocks are the same on any x86-64
 machine unless a value sits on a rounding boundary.
@@ -157,6 +159,74 @@ def motion_table(doc: Mapping[str, Any]) -> list[str]:
     return out
 
 
+#: The readings block of docs/readings.md: (label, variant, key patterns) -- each pattern's seed
+#: mean (with the study's verdict for a claim), the patterns of a row joined by " / ".
+def _xyz(pattern: str) -> tuple[str, ...]:
+    return tuple(pattern.format(a) for a in AXES)
+
+
+def _pair(pattern: str, a: str, b: str) -> tuple[str, str]:
+    return pattern.format(a), pattern.format(b)
+
+
+E_STAR = "rwrls.e_star_in_update"
+READINGS_ROWS: tuple[tuple[str, str, tuple[str, ...]], ...] = (
+    ("static RLS/raw x / y / z (Table 2; paper 0.78 / 0.77 / 0.78)", "default",
+     _xyz("rls<raw|static|truth|{}")),
+    ("static RLS/raw x / y / z at a 1 deg/s true rate", "default", _xyz("rls.constant_rate|static|truth|{}")),
+    ("static RW-RLS/RLS x / y / z (paper 0.69), bias correction (default)", "default",
+     _xyz("rwrls<rls|static|truth|{}")),
+    ("the same, e* in eq. (16)", E_STAR, _xyz("rwrls<rls|static|truth|{}")),
+    ("the same, uniform weights", "rwrls.uniform", _xyz("rwrls<rls|static|truth|{}")),
+    ("static error growth (last / first quarter): raw / RW-RLS (default)", "default",
+     ("raw.error_growth|static|none|-", "rwrls.error_growth|static|none|-")),
+    ("the same, RW-RLS with e* in eq. (16)", E_STAR, ("rwrls.error_growth|static|none|-",)),
+    ("swing axis y (paper row x): RLS/raw / RW-RLS/raw / RW-RLS/RLS", "default",
+     ("rls<raw|swing|truth|y", "rwrls<raw|swing|truth|y", "rwrls<rls|swing|truth|y")),
+    ("the same, RW-RLS with e* in eq. (16): RW-RLS/RLS", E_STAR, ("rwrls<rls|swing|truth|y",)),
+    ("swing, non-swing axes x / z: RLS/raw", "default", _pair("rls<raw|swing|truth|{}", "x", "z")),
+    ("swing, non-swing axes x / z: RW-RLS/RLS", "default", _pair("rwrls<rls|swing|truth|{}", "x", "z")),
+    ("swing axis lag (s): RLS / RW-RLS", "default", _pair("{}.lag_s|swing|truth|y", "rls", "rwrls")),
+    ("swing axis amplitude gain: RLS / RW-RLS", "default", _pair("{}.gain|swing|truth|y", "rls", "rwrls")),
+    ("swing axis, RMS about the mean: RLS/raw / RW-RLS/raw", "default",
+     _pair("{}<raw.about_mean|swing|none|y", "rls", "rwrls")),
+    ("raw-gyro ACF / CF, abs(mean error) vs truth, static roll / pitch", "default",
+     _pair("acf_raw<cf|static|truth|{}", "roll", "pitch")),
+    ("the same, swing roll / pitch", "default", _pair("acf_raw<cf|swing|truth|{}", "roll", "pitch")),
+    ("ACF (RW-RLS) / CF vs the on-board AHRS, swing roll / pitch", "default",
+     _pair("acf<cf|swing|onboard|{}", "roll", "pitch")),
+    ("alpha 99th percentile (g), static / swing", "default",
+     _pair("acf.alpha_p99_g|{}|none|-", "static", "swing")),
+    ("smallest kp / kp_max of the raw-gyro ACF, static / swing", "default",
+     _pair("acf.kp_min_over_max|{}|none|-", "static", "swing")),
+    ("rule 2 as printed: ACF / CF vs the on-board AHRS, static roll / pitch", "acf.rule2_printed",
+     _pair("acf<cf|static|onboard|{}", "roll", "pitch")),
+    ("slow paper CF: ACF / CF vs the on-board AHRS, static roll / pitch", "cf.paper",
+     _pair("acf<cf|static|onboard|{}", "roll", "pitch")),
+    ("slow paper CF: ACF / CF vs truth, static roll / pitch", "cf.paper",
+     _pair("acf<cf|static|truth|{}", "roll", "pitch")),
+)  # fmt: skip
+
+
+def readings_table(doc: Mapping[str, Any]) -> list[str]:
+    """The readings study's numbers docs/readings.md quotes (seed means, verdicts of the claims)."""
+    study = doc["readings_study"]
+
+    def cell(preset: str, variant: str, keys: Sequence[str]) -> str:
+        entries = study[preset][variant]
+        parts = []
+        for k in keys:
+            e = entries[k]
+            v = _g(e["mean"], 3)
+            parts.append(f"{v} {e['verdict']}" if e.get("verdict") else v)
+        return " / ".join(parts)
+
+    out = [f"| quantity (reading) | `{PAPER}` | `{WHITE}` |", "|---|---|---|"]
+    for label, variant, keys in READINGS_ROWS:
+        out.append(f"| {label} | {cell(PAPER, variant, keys)} | {cell(WHITE, variant, keys)} |")
+    return out
+
+
 def _block(name: str, lines: Sequence[str]) -> str:
     return f"<!-- findings:{name}:begin -->\n" + "\n".join(lines) + f"\n<!-- findings:{name}:end -->"
 
@@ -176,7 +246,7 @@ def readme_block(readme: str, name: str) -> str:
 
 def render_block(name: str, doc: Mapping[str, Any]) -> str:
     """Block ``name`` generated from ``doc`` (its markers included)."""
-    lines = paper_findings(doc) if name == "paper" else motion_table(doc)
+    lines = {"paper": paper_findings, "motion": motion_table, "readings": readings_table}[name](doc)
     return _block(name, lines)
 
 
@@ -185,15 +255,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--paper", type=Path, help="metrics.json of make reproduce")
     ap.add_argument("--motion", type=Path, help="metrics.json of make experiments")
     ap.add_argument("--readme", type=Path, required=True)
+    ap.add_argument("--readings", type=Path, help="docs/readings.md (its block from --paper)")
     a = ap.parse_args(argv)
-    text = a.readme.read_text(encoding="utf-8")
-    for name, path in (("paper", a.paper), ("motion", a.motion)):
-        if path is None:
-            continue
-        doc = json.loads(path.read_text(encoding="utf-8"))
-        readme_block(text, name)  # the block must exist
-        text = block_pattern(name).sub(lambda _m, n=name, d=doc: render_block(n, d), text)
-    a.readme.write_text(text, encoding="utf-8")
+    targets = [
+        (a.readme, "paper", a.paper),
+        (a.readme, "motion", a.motion),
+        (a.readings, "readings", a.paper),
+    ]
+    for path in dict.fromkeys(p for p, _, _ in targets if p is not None):
+        text = path.read_text(encoding="utf-8")
+        for target, name, source in targets:
+            if target != path or source is None:
+                continue
+            doc = json.loads(source.read_text(encoding="utf-8"))
+            readme_block(text, name)  # the block must exist
+            text = block_pattern(name).sub(lambda _m, n=name, d=doc: render_block(n, d), text)
+        path.write_text(text, encoding="utf-8")
     return 0
 
 
