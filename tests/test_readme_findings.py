@@ -1,4 +1,4 @@
-"""The README's findings (and docs/readings.md's numbers) are generated from fresh runs' metrics.json: a typed number cannot go stale.
+"""The README's findings and docs/readings.md's numbers come from fresh runs' metrics.json: none goes stale.
 
 ``make readme`` rewrites the blocks (testbench/evaluation/findings.py); these tests regenerate them
 from a fresh ``make reproduce``-equivalent run (quick tier) and a fresh ``make experiments`` run
