@@ -452,10 +452,12 @@ def build_parser() -> argparse.ArgumentParser:
     from testbench.application.bench import add_bench_parser
     from testbench.application.map_command import add_map_parser
     from testbench.application.sweep import add_sweep_parser
+    from testbench.application.tune import add_tune_parser
 
     add_sweep_parser(sub)
     add_bench_parser(sub)
     add_map_parser(sub)
+    add_tune_parser(sub)
     p = sub.add_parser(
         "layout", help="a Foxglove layout that plots every estimator of a run (yours included)"
     )
