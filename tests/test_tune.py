@@ -64,7 +64,8 @@ def test_a_seed_identical_rerun_gives_identical_gains_and_a_journal_resumes(prob
     journal.write_text("\n".join(lines[:-3] + ["{torn"]) + "\n")  # a stop mid-write: the last lines lost
     again = tune(problem, seed=3, budget=30, journal=journal)
     assert again.best == a.best and again.reused == len(lines) - 3
-    assert tune(problem, seed=4, budget=30, journal=journal).reused >= 0  # another seed still runs
+    # processes do not change the result (the generation is evaluated at once, updated once)
+    assert tune(problem, seed=3, budget=30, workers=2).best == a.best
 
 
 def test_an_optimum_on_a_bound_is_flagged(bad_cf) -> None:

@@ -44,8 +44,9 @@ What it does
   held-out values) and ``history.png`` (the optimisation history).
 
 Limits (decided here, the issue is silent): the estimator must read the raw gyro (a denoiser-fed
-chain is tuned through its ``gyro = "raw"`` twin), and evaluations run in this process (an
-evaluation is milliseconds for the shipped filters at 20 Hz; a slow plugin is the user's choice).
+chain is tuned through its ``gyro = "raw"`` twin); evaluations run in this process, or with
+``--workers N`` in N local processes (an evaluation is milliseconds for the shipped filters at 20 Hz,
+so workers pay only for slow plugins; the result does not depend on N); no Dask cluster.
 """
 
 from __future__ import annotations
@@ -343,6 +344,22 @@ class TuneResult:
     reused: int
 
 
+_WORKER_PROBLEM: Problem | None = None
+
+
+def _worker_init(problem: Problem) -> None:
+    global _WORKER_PROBLEM
+    _WORKER_PROBLEM = problem
+
+
+def _worker_objective(values: dict[str, float]) -> float:
+    """The tuning objective of ``values`` in a worker process (its own copy of the problem)."""
+    import numpy as np
+
+    assert _WORKER_PROBLEM is not None
+    return float(np.mean(_WORKER_PROBLEM.scores(values, held_out=False)))
+
+
 def tune(
     problem: Problem,
     *,
@@ -350,8 +367,14 @@ def tune(
     budget: int = 200,
     journal: Path | None = None,
     check: Callable[[], None] | None = None,
+    workers: int = 1,
 ) -> TuneResult:
-    """Run the optimiser (module docstring) and score the optimum and the default on the held-out seeds."""
+    """Run the optimiser (module docstring) and score the optimum and the default on the held-out seeds.
+
+    ``workers > 1`` evaluates each generation's new candidates in that many processes (spawned, each
+    with its own copy of the problem); the optimiser updates once per generation (scipy's
+    ``updating="deferred"``) whatever the worker count, so the result does not depend on it.
+    """
     import numpy as np
     from scipy.optimize import differential_evolution
 
@@ -385,6 +408,40 @@ def tune(
         history.append((problem.values(x), value))
         return value
 
+    pool = None
+    if workers > 1:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        pool = ProcessPoolExecutor(
+            max_workers=workers,
+            mp_context=multiprocessing.get_context("spawn"),
+            initializer=_worker_init,
+            initargs=(problem,),
+        )
+
+    def population(func: Callable[[Any], float], xs: Any) -> list[float]:
+        """scipy's ``workers`` map: the new candidates of a generation at once, then each in order."""
+        xs = [np.asarray(x, dtype=np.float64) for x in xs]
+        if pool is not None:
+            new = {}
+            for x in xs:
+                key = tuple(float(v).hex() for v in x)
+                if key not in cache and key not in new:
+                    new[key] = x
+            if check is not None:
+                check()
+            for (key, x), value in zip(
+                new.items(),
+                pool.map(_worker_objective, [problem.values(x) for x in new.values()]),
+                strict=True,
+            ):
+                cache[key] = value
+                if out is not None:
+                    out.write(_journal_line(fp, x, value))
+                    out.flush()
+        return [f(x) for x in xs]
+
     x0 = [
         min(max(p.to_search(problem.default[p.key]), lo), hi)
         for p, (lo, hi) in zip(problem.params, bounds, strict=True)
@@ -401,6 +458,8 @@ def tune(
             atol=0.0,
             x0=np.asarray(x0),
             init="sobol" if pop >= 2 and (pop & (pop - 1)) == 0 else "latinhypercube",
+            updating="deferred",
+            workers=population,
         )
         # the edges: each parameter at its bounds, the others at the optimum; an edge that scores as
         # well as the optimum means the optimum sits on the range's bound (flagged, and taken if better)
@@ -419,6 +478,8 @@ def tune(
     finally:
         if out is not None:
             out.close()
+        if pool is not None:
+            pool.shutdown(cancel_futures=True)
     best = problem.values(best_x)
     return TuneResult(
         best=best,
@@ -570,6 +631,7 @@ def add_tune_parser(subparsers: Any) -> argparse.ArgumentParser:
         "--budget", type=int, default=200, metavar="EVALS", help="evaluations at most (default 200)"
     )
     p.add_argument("--seed", type=int, default=0, help="optimiser seed (default 0)")
+    p.add_argument("--workers", type=int, default=1, metavar="N", help="evaluation processes (default 1)")
     p.add_argument(
         "--duration", type=float, default=None, metavar="S", help="override each experiment's duration"
     )
@@ -590,6 +652,8 @@ def cmd_tune(args: argparse.Namespace) -> int:
 
     if args.budget < 1:
         raise ConfigError("--budget", f"expected at least 1 evaluation, got {args.budget}")
+    if args.workers < 1:
+        raise ConfigError("--workers", f"expected at least 1, got {args.workers}")
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise ConfigError("--duration", f"expected a positive duration, got {args.duration}")
     params = [parse_param(t) for t in args.param]
@@ -610,7 +674,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
     )
     out.mkdir(parents=True, exist_ok=True)
     journal = out / JOURNAL
-    result = tune(problem, seed=args.seed, budget=args.budget, journal=journal)
+    result = tune(problem, seed=args.seed, budget=args.budget, journal=journal, workers=args.workers)
     command = "testbench tune " + " ".join(shlex.quote(a) for a in _argv(args))
     text, doc = report(problem, result, command)
     atomic_write(out / "history.png", history_png(result, f"tune {problem.estimator}"))
