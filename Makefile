@@ -4,7 +4,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 OUT    ?= runs/paper
 
-.PHONY: reproduce experiments readme test test-slow test-all test-other-cpu test-latest test-example lint lock js versions clean mutate
+.PHONY: reproduce experiments readme tuned test test-slow test-all test-other-cpu test-latest test-example lint lock js versions clean mutate
 
 # Every run-time and test dependency (and pip and setuptools) at the locked version with its hash,
 # then the project itself on top (editable, no dependency resolution of its own). `make lock`
@@ -55,6 +55,11 @@ experiments: $(BIN)/testbench
 readme: reproduce experiments
 	$(BIN)/python -m testbench.evaluation.findings --paper $(OUT)/metrics.json \
 		--motion runs/motion_classes/metrics.json --readme README.md --readings docs/readings.md
+
+## The tuned leaderboard (issue 27): CF and ACF tuned per IMU preset on the motion-class set, peers
+## beside at their published settings, into docs/tuned/ (about 5 minutes on 2 cores).
+tuned: $(BIN)/testbench
+	MPLBACKEND=Agg $(BIN)/python -m testbench.application.tuned_board --out docs/tuned
 
 ## The test suite (quick tier; a few minutes on 2 cores).
 test: $(BIN)/testbench js

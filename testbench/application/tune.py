@@ -193,9 +193,10 @@ class Problem:
         objective: Objective,
         duration_s: float | None = None,
         imu: str | None = None,
+        peers: bool = False,
     ) -> None:
         from testbench.api import simulate
-        from testbench.application.config import apply_overrides, config_from_table, read_toml
+        from testbench.application.config import apply_overrides, config_from_table, read_toml, with_peers
         from testbench.core.errors import ConfigError
         from testbench.core.paths import resolve_experiment
 
@@ -224,6 +225,8 @@ class Problem:
                 table = apply_overrides(table, {"experiment.duration_s": float(duration_s)})
             if imu is not None:
                 table = apply_overrides(table, {"imu.preset": imu})
+            if peers:  # the peers beside (scored with :meth:`scores`'s ``estimator``)
+                table = with_peers(table)
             config = config_from_table(table, base_dir=path.parent)
             specs = config.estimation.estimators
             if estimator not in specs:
@@ -271,17 +274,20 @@ class Problem:
         """The option values of a point of the search space."""
         return {p.key: p.from_search(float(v)) for p, v in zip(self.params, x, strict=True)}
 
-    def scores(self, values: Mapping[str, float], held_out: bool) -> list[float]:
-        """The objective of each (experiment, replica) with the options ``values``."""
+    def scores(
+        self, values: Mapping[str, float], held_out: bool, estimator: str | None = None
+    ) -> list[float]:
+        """The objective of each (experiment, replica) with the options ``values`` of ``estimator``
+        (default: the tuned one; another of the experiments' estimators for a comparison)."""
         from testbench.api import score
         from testbench.application.config import apply_overrides, config_from_table
 
+        name = self.estimator if estimator is None else estimator
         out = []
         for e in self.experiments:
-            over = {f"estimators.{self.estimator}.{k}": v for k, v in values.items()}
-            spec = config_from_table(
-                apply_overrides(e.table, over), base_dir=e.base_dir
-            ).estimation.estimators[self.estimator]
+            over = {f"estimators.{name}.{k}": v for k, v in values.items()}
+            config = config_from_table(apply_overrides(e.table, over), base_dir=e.base_dir)
+            spec = config.estimation.estimators[name]
             for rec in e.hold if held_out else e.tune:
                 filt = spec.build(e.gravity)
                 res = filt.run(rec.gyro, rec.accel, rec.dt)

@@ -1,0 +1,190 @@
+"""The tuned leaderboard (``make tuned``): the CF and the paper's ACF each at its best per IMU preset.
+
+For each IMU preset the CF and the raw-gyro ACF of the motion-class experiments are tuned together
+on all four of them ("one set of gains for these motions": ``testbench tune`` over several
+experiments, :mod:`testbench.application.tune`), ``kp`` (the ACF's ``kp_max``) and ``ki`` on log
+ranges, objective ``tilt``, on tuning replicas; the tuned filters, their untuned defaults and the
+peers at their published settings (ahrs' Mahony, Madgwick and EKF; x-io's Fusion) are then scored on
+the same held-out replicas. The verdict on the paper's ACF at its best is the paired difference
+tuned ACF - tuned CF over the held-out (experiment, replica) pairs, with its 95 % interval.
+
+The peers are not tuned here: their gains are not config keys yet (issue 27 stays open for that);
+they are listed at their published settings, labelled so.
+
+Writes ``DIR/leaderboard.md`` and ``DIR/leaderboard.json``; ``python -m
+testbench.application.tuned_board --out DIR``. The committed copy is ``docs/tuned/``; the README's
+table is generated from its JSON (:func:`readme_table`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+EXPERIMENTS = ("motion_steps", "motion_aggressive", "vibration", "mission")
+PRESETS = ("paper-3dm-e10a", "paper-3dm-e10a-white", "mpu-6050")
+TUNED = ("cf", "acf")
+PEERS = ("mahony", "madgwick", "ekf", "fusion")
+RANGES = ("kp=0.05:20:log", "ki=0.000001:2:log")
+SEEDS, HOLDOUT, BUDGET, SEED = 3, 3, 100, 0
+
+
+def _ci(values: Sequence[float]) -> dict[str, Any]:
+    from testbench.evaluation.statistics import summarize
+
+    s = summarize(values)
+    return {"mean": s.mean, "ci95": [s.ci_low, s.ci_high] if s.n > 1 else None, "values": list(values)}
+
+
+def compute(
+    presets: Sequence[str] = PRESETS,
+    experiments: Sequence[str] = EXPERIMENTS,
+    *,
+    seeds: int = SEEDS,
+    holdout: int = HOLDOUT,
+    budget: int = BUDGET,
+    duration_s: float | None = None,
+) -> dict[str, Any]:
+    """The leaderboard's JSON (module docstring)."""
+    from testbench.application.tune import Objective, Problem, parse_param, tune
+
+    params = [parse_param(t) for t in RANGES]
+    out: dict[str, Any] = {
+        "experiments": list(experiments),
+        "ranges": list(RANGES),
+        "seeds": seeds,
+        "holdout": holdout,
+        "budget": budget,
+        "optimiser_seed": SEED,
+        "presets": {},
+    }
+    for preset in presets:
+        cell: dict[str, Any] = {}
+        held: dict[str, list[float]] = {}
+        problem = None
+        for name in TUNED:
+            problem = Problem(
+                list(experiments), name, params, seeds=seeds, holdout=holdout, objective=Objective("tilt"),
+                duration_s=duration_s, imu=preset, peers=True,
+            )  # fmt: skip
+            r = tune(problem, seed=SEED, budget=budget)
+            held[name] = r.held_tuned
+            cell[name] = {
+                "tuned": r.best,
+                "default": r.default,
+                "on_bound": r.on_bound,
+                "held_tuned": _ci(r.held_tuned),
+                "held_default": _ci(r.held_default),
+            }
+        assert problem is not None
+        for peer in PEERS:
+            cell[peer] = {"held_default": _ci(problem.scores({}, held_out=True, estimator=peer))}
+        diff = [a - b for a, b in zip(held["acf"], held["cf"], strict=True)]
+        cell["acf_minus_cf"] = _ci(diff)
+        out["presets"][preset] = cell
+    return out
+
+
+def verdict(entry: Mapping[str, Any]) -> str:
+    """``better`` / ``worse`` / ``tie or inconclusive`` of the tuned ACF against the tuned CF."""
+    ci = entry["acf_minus_cf"]["ci95"]
+    if ci is None:
+        return "inconclusive"
+    if ci[1] < 0:
+        return "ACF better"
+    if ci[0] > 0:
+        return "ACF worse"
+    return "not distinguishable"
+
+
+def readme_table(doc: Mapping[str, Any]) -> list[str]:
+    """Held-out tilt RMSE (deg) per preset: tuned CF / ACF, untuned, peers, and the verdict."""
+    from testbench.evaluation.formatting import fmt
+
+    def m(e: Mapping[str, Any]) -> str:
+        return fmt(e["mean"], 3)
+
+    presets = list(doc["presets"])
+    rows = [
+        ("`cf` tuned (untuned)", lambda c: f"{m(c['cf']['held_tuned'])} ({m(c['cf']['held_default'])})"),
+        ("`acf` tuned (untuned)", lambda c: f"{m(c['acf']['held_tuned'])} ({m(c['acf']['held_default'])})"),
+        *[(f"`{p}` (published settings)", lambda c, p=p: m(c[p]["held_default"])) for p in PEERS],
+        (
+            "tuned `acf` - tuned `cf` [95 % CI]",
+            lambda c: (
+                f"{fmt(c['acf_minus_cf']['mean'], 3)} [{fmt(c['acf_minus_cf']['ci95'][0], 3)}, "
+                f"{fmt(c['acf_minus_cf']['ci95'][1], 3)}]: {verdict(c)}"
+            ),
+        ),
+        (
+            "tuned gains kp / ki, `cf`; `acf`",
+            lambda c: (
+                f"{fmt(c['cf']['tuned']['kp'], 3)} / {fmt(c['cf']['tuned']['ki'], 3)}; "
+                f"{fmt(c['acf']['tuned']['kp'], 3)} / {fmt(c['acf']['tuned']['ki'], 3)}"
+            ),
+        ),
+    ]
+    out = ["| held-out tilt RMSE (deg) | " + " | ".join(f"`{p}`" for p in presets) + " |"]
+    out.append("|" + "---|" * (len(presets) + 1))
+    for label, f in rows:
+        out.append(f"| {label} | " + " | ".join(f(doc["presets"][p]) for p in presets) + " |")
+    return out
+
+
+def markdown(doc: Mapping[str, Any], command: str) -> str:
+    """``leaderboard.md``."""
+    lines = [
+        "# Tuned leaderboard: the CF and the paper's ACF each at its best",
+        "",
+        f"Regenerate: `{command}`",
+        "",
+        "One set of gains per filter and IMU preset for all of "
+        + ", ".join(f"`{e}`" for e in doc["experiments"])
+        + " (`testbench tune` over several experiments), ranges "
+        + ", ".join(f"`{r}`" for r in doc["ranges"])
+        + f", objective `tilt` (tilt RMSE over the scored window), {doc['budget']} evaluations, tuned on "
+        f"replicas 0..{doc['seeds'] - 1} and scored on the held-out replicas {doc['seeds']}.."
+        f"{doc['seeds'] + doc['holdout'] - 1} of every experiment (mean over experiments and replicas; the "
+        "interval of the difference is over the paired (experiment, replica) values). The peers are at their "
+        "published settings (not tuned: their gains are not config keys yet).",
+        "",
+        *readme_table(doc),
+        "",
+    ]
+    bound = [
+        f"`{n}` under `{p}`: {', '.join(c[n]['on_bound'])}"
+        for p, c in doc["presets"].items()
+        for n in TUNED
+        if c[n]["on_bound"]
+    ]
+    if bound:
+        lines += ["**Optima on a bound of their range**: " + "; ".join(bound) + ".", ""]
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m testbench.application.tuned_board", description=__doc__)
+    ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--duration", type=float, default=None, help="shorten every experiment (a quick look)")
+    a = ap.parse_args(argv)
+    from testbench.core.outputs import atomic_write
+
+    doc = compute(duration_s=a.duration)
+    a.out.mkdir(parents=True, exist_ok=True)
+    command = (
+        "make tuned"
+        if a.duration is None
+        else f"python -m testbench.application.tuned_board --duration {a.duration:g}"
+    )
+    atomic_write(a.out / "leaderboard.json", (json.dumps(doc, indent=1, allow_nan=False) + "\n").encode())
+    atomic_write(a.out / "leaderboard.md", markdown(doc, command).encode())
+    print(f"{a.out / 'leaderboard.md'}, {a.out / 'leaderboard.json'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
