@@ -76,8 +76,9 @@ class Kernel:
         q = np.full((gyro_deg.shape[0], 4), np.nan)
         period, rate, over_on, over_thr, rejection, timeout = self.settings
         g32, a32 = gyro_deg.astype(np.float32), accel_g.astype(np.float32)
+        periods = np.array([period], dtype=np.float32)  # one value: the settings' period
         fk.fusion_imu(
-            g32, a32, self.state, period, self.gain, rate, over_on, over_thr, rejection, timeout, q, 0
+            g32, a32, self.state, periods, self.gain, rate, over_on, over_thr, rejection, timeout, q, 0
         )
         return q
 

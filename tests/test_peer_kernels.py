@@ -150,13 +150,14 @@ def test_kernels_equal_ahrs_batch_mode(peer: str) -> None:
     state = np.zeros(0)
     if peer == "mahony":
         state = np.zeros(3)
-        peer_kernels.mahony_imu(q[0], gyro, accel, state, 1.0, 0.3, DT, two, q, np.empty((n, 3)), 1)
+        steps = np.array([DT])  # one step: uniform sampling
+        peer_kernels.mahony_imu(q[0], gyro, accel, state, 1.0, 0.3, steps, two, q, np.empty((n, 3)), 1)
     elif peer == "madgwick":
-        peer_kernels.madgwick_imu(q[0], gyro, accel, 0.033, DT, two, q, 1)
+        peer_kernels.madgwick_imu(q[0], gyro, accel, 0.033, np.array([DT]), two, q, 1)
     else:
         state = np.identity(4)
         peer_kernels.ekf_imu(
-            q[0], gyro, accel, state, 0.3**2, 0.5**2, np.array([0.0, 0.0, 1.0]), DT, two, q, 1
+            q[0], gyro, accel, state, 0.3**2, 0.5**2, np.array([0.0, 0.0, 1.0]), np.array([DT]), two, q, 1
         )  # fmt: skip
     assert np.abs(q - ref_q).max() <= tol_q, (np.abs(q - ref_q).max(), tol_q)
     assert state.shape == ref_state.shape

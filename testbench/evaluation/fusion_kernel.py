@@ -99,7 +99,7 @@ def fusion_imu(  # type: ignore[no-untyped-def]
     gyr,
     acc,
     state,
-    sample_period,
+    periods,
     gain,
     startup_gain_rate,
     overrange_enabled,
@@ -111,10 +111,17 @@ def fusion_imu(  # type: ignore[no-untyped-def]
 ):
     """``FusionAhrsUpdateNoMagnetometer(gyr[k], acc[k])`` then ``q_out[k] = quaternion`` for
     ``k = start .. n-1``; ``gyr`` in deg/s and ``acc`` in g, both float32 (n, 3); ``state``
-    (:data:`STATE_SIZE`,) updated in place; the settings from :func:`fusion_settings`."""
+    (:data:`STATE_SIZE`,) updated in place; the settings from :func:`fusion_settings`.
+
+    ``periods`` (float32) is the sample period: one value (the settings' ``samplePeriod``, uniform
+    sampling) or one per sample, ``FusionAhrsSetSamplePeriod(ahrs, periods[k])`` before each update
+    (imufusion's ``Ahrs.set_sample_period``; it sets only the period: the startup ramp and the
+    rejection timeout keep counting samples of the settings' rate, as in the C)."""
     # the settings are float32 values (a float64 argument, e.g. fusion_settings' result back from
     # Python, holds them exactly): cast so that no operation below runs in double
-    sample_period, gain = np.float32(sample_period), np.float32(gain)
+    gain = np.float32(gain)
+    per_sample = periods.shape[0] != 1
+    sample_period = np.float32(periods[0])
     startup_gain_rate, overrange_threshold = np.float32(startup_gain_rate), np.float32(overrange_threshold)
     acceleration_rejection = np.float32(acceleration_rejection)
     qw, qx, qy, qz = np.float32(state[0]), np.float32(state[1]), np.float32(state[2]), np.float32(state[3])
@@ -123,6 +130,8 @@ def fusion_imu(  # type: ignore[no-untyped-def]
     trigger = int(state[6])
     threshold = int(state[7])
     for k in range(start, gyr.shape[0]):
+        if per_sample:
+            sample_period = np.float32(periods[k])
         gx, gy, gz = gyr[k, 0], gyr[k, 1], gyr[k, 2]
         ax, ay, az = acc[k, 0], acc[k, 1], acc[k, 2]
         # Overrange: SoftRestart keeps the quaternion, restarts the rest

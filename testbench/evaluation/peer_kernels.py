@@ -70,14 +70,25 @@ def _norm4(x0, x1, x2, x3):  # type: ignore[no-untyped-def]
     return math.sqrt(_fma(x3, x3, _fma(x2, x2, _fma(x1, x1, x0 * x0))))
 
 
+@njit(cache=True, inline="always")
+def _step(dts, k):  # type: ignore[no-untyped-def]
+    """The step ending at sample ``k``: ``dts[0]`` when ``dts`` holds one value (uniform sampling,
+    the filter's own ``Dt``: the same operations as a scalar, so the same bits), else ``dts[k]``
+    (per-sample ``dt``, what ahrs' update methods take as their ``dt`` argument)."""
+    return dts[0] if dts.shape[0] == 1 else dts[k]
+
+
 @njit(cache=True)
-def mahony_imu(q_prev, gyr, acc, b, k_p, k_i, dt, two, q_out, b_out, start):  # type: ignore[no-untyped-def]
+def mahony_imu(q_prev, gyr, acc, b, k_p, k_i, dts, two, q_out, b_out, start):  # type: ignore[no-untyped-def]
     """ahrs 0.4.0 ``Mahony.updateIMU`` for ``k = start .. n-1`` from ``q_prev``; ``b`` (3,) in place.
 
     ``q_out[k]`` is the updated quaternion and ``b_out[k]`` the bias integral after sample ``k``.
+    ``dts`` is the step: one value (the filter's ``Dt``, uniform sampling) or one per sample
+    (``updateIMU(q, gyr, acc, dt=dts[k])``), see :func:`_step`.
     """
     p0, p1, p2, p3 = q_prev[0], q_prev[1], q_prev[2], q_prev[3]
     for k in range(start, gyr.shape[0]):
+        dt = _step(dts, k)
         # q = Quaternion(q): divided by its norm
         nq = _norm4(p0, p1, p2, p3)
         w, x, y, z = p0 / nq, p1 / nq, p2 / nq, p3 / nq
@@ -122,10 +133,11 @@ def mahony_imu(q_prev, gyr, acc, b, k_p, k_i, dt, two, q_out, b_out, start):  # 
 
 
 @njit(cache=True)
-def madgwick_imu(q_prev, gyr, acc, gain, dt, two, q_out, start):  # type: ignore[no-untyped-def]
-    """ahrs 0.4.0 ``Madgwick.updateIMU`` for ``k = start .. n-1`` from ``q_prev``."""
+def madgwick_imu(q_prev, gyr, acc, gain, dts, two, q_out, start):  # type: ignore[no-untyped-def]
+    """ahrs 0.4.0 ``Madgwick.updateIMU`` for ``k = start .. n-1`` from ``q_prev`` (``dts``: :func:`_step`)."""
     p0, p1, p2, p3 = q_prev[0], q_prev[1], q_prev[2], q_prev[3]
     for k in range(start, gyr.shape[0]):
+        dt = _step(dts, k)
         nq = _norm4(p0, p1, p2, p3)  # q = Quaternion(q)
         w, x, y, z = p0 / nq, p1 / nq, p2 / nq, p3 / nq
         g0, g1, g2 = gyr[k, 0], gyr[k, 1], gyr[k, 2]
@@ -262,11 +274,12 @@ def inv3(s, lu, piv, out):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
-def ekf_imu(q_prev, gyr, acc, p_cov, g_noise, a_noise, a_ref, dt, two, q_out, start):  # type: ignore[no-untyped-def]
+def ekf_imu(q_prev, gyr, acc, p_cov, g_noise, a_noise, a_ref, dts, two, q_out, start):  # type: ignore[no-untyped-def]
     """ahrs 0.4.0 ``EKF.update`` without magnetometer for ``k = start .. n-1``; ``p_cov`` (4, 4) in place.
 
     ``a_ref`` is the EKF's gravity reference (``(0, 0, 1)`` for ``frame='NED'``); ``g_noise`` and
-    ``a_noise`` its ``var_gyr`` and ``var_acc`` (``R = a_noise I_3``). Every matrix product is in
+    ``a_noise`` its ``var_gyr`` and ``var_acc`` (``R = a_noise I_3``); ``dts`` the step
+    (:func:`_step`: ``update(q, gyr, acc, dt=dts[k])``). Every matrix product is in
     ahrs' association order with OpenBLAS' summation order (:func:`_matmul`; ``A @ x`` of a
     C-ordered 4x4 is ``(p0 + p2) + (p1 + p3)``, of a 4x3 ``fma(a2, x2, fma(a0, x0, a1 x1))``, of a
     transposed 3x3 ``fma(a0, x0, a1 x1) + a2 x2``) and ``inv`` is :func:`inv3`. Arrays are written
@@ -297,7 +310,7 @@ def ekf_imu(q_prev, gyr, acc, p_cov, g_noise, a_noise, a_ref, dt, two, q_out, st
                 q_out[k, i] = q[i]
             continue
         z0, z1, z2 = a0 / a_norm, a1 / a_norm, a2 / a_norm
-        h = 0.5 * dt
+        h = 0.5 * _step(dts, k)
         x0, x1, x2 = h * gyr[k, 0], h * gyr[k, 1], h * gyr[k, 2]
         # ----- prediction: q_t = (I + dt/2 Omega(g)) @ q ; F = I + Omega(dt/2 g) (the same matrix)
         f_mat[0, 0] = 1.0

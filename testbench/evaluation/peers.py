@@ -63,6 +63,24 @@ x-io Fusion (``imufusion`` 1.3.3, filter ``"fusion"``; read from Fusion's C sour
   ``gain`` with rejection disabled and heading held at 0 (it is the peer's behaviour; the default
   20 s warm-up excludes it from the scores). Fusion computes in single precision.
 
+Per-sample time steps (issue 24: real clocks)
+---------------------------------------------------------------------------------------------------
+``dt`` is a scalar (uniform sampling: the filters run at their fixed rate, ``frequency = 1 / dt``,
+exactly as before -- the fast path, the same bits) or one step per sample, ``dt[k]`` the interval
+ending at sample ``k`` (as :mod:`filters` takes it). Per sample, each library is stepped the way it
+offers: ahrs' ``updateIMU(q, gyr, acc, dt=dt[k])`` / ``EKF.update(q, gyr, acc, dt=dt[k])``, and
+imufusion's ``set_sample_period(dt[k])`` before each ``update_no_magnetometer`` (Fusion's
+``FusionAhrsSetSamplePeriod``, meant "to compensate for gyroscope sample clock errors"); the
+compiled kernels take the same steps. The *nominal* interval -- ahrs' ``frequency`` (unused when
+``dt`` is given per call) and Fusion's ``sample_rate`` (its startup ramp and rejection timeout count
+samples of that rate, as in the C) -- is ``dt[0]`` of the first chunk: the recording's median
+interval as :func:`testbench.recording.ingest.timing` sets it, so it does not depend on how the
+recording is chunked. A gap (a step far above the median) is integrated over as the library
+itself would (one first-order step of length ``dt[k]``: the peers have no gap handling of their own,
+unlike the CF/ACF's ``max_dt``); tests/test_peer_clocks.py checks each peer against its library
+stepped sample by sample on a +-20 % jittered record, and that the nominal dt there is measurably
+worse than the per-sample one.
+
 Implementation (``implementation=``, default ``"compiled"``)
 ---------------------------------------------------------------------------------------------------
 By default the ahrs peers run as a **compiled re-implementation** of ahrs 0.4.0's update methods
@@ -91,6 +109,7 @@ keeps it in ``Mahony.b``), zero for Madgwick, the EKF and Fusion (their IMU mode
 from __future__ import annotations
 
 import functools
+import math
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -201,24 +220,41 @@ class _FusionStep:
         self._state = fusion_kernel.initial_state(q0, self._settings[5])
         self.started = True
 
-    def __call__(self, prev: FloatArray, gyro: FloatArray, accel: FloatArray) -> FloatArray:
+    def __call__(
+        self, prev: FloatArray, gyro: FloatArray, accel: FloatArray, dt: float | None = None
+    ) -> FloatArray:
+        """One update; ``dt`` (s), when given, is set first with ``set_sample_period`` (Fusion's
+        ``FusionAhrsSetSamplePeriod``, "called before each update to compensate for gyroscope
+        sample clock errors")."""
         if not self.started:
             self.start(prev)
+        if dt is not None:
+            self.ahrs.set_sample_period(dt)
         self.ahrs.update_no_magnetometer(np.degrees(gyro), accel / STANDARD_GRAVITY)
         return np.asarray(self.ahrs.get_quaternion(), dtype=np.float64)
 
-    def run_into(self, gyro: FloatArray, accel: FloatArray, q_out: FloatArray, first: int) -> None:
+    def run_into(
+        self,
+        gyro: FloatArray,
+        accel: FloatArray,
+        q_out: FloatArray,
+        first: int,
+        dts: FloatArray | None = None,
+    ) -> None:
         """``q_out[k]`` for ``k >= first`` with the compiled kernel: the chunk's units converted at
         once (elementwise, the same values as :meth:`__call__`) and cast to float32 as imufusion
-        casts its arguments; the state carries over to the next chunk."""
+        casts its arguments; the state carries over to the next chunk. ``dts`` (N,): a sample
+        period per sample (cast to float32 as ``set_sample_period``'s ``float`` argument); None:
+        the settings' period."""
         if self._state is None:
             raise RuntimeError("_FusionStep.run_into before start()")
         period, rate, over_on, over_thr, rejection, timeout = self._settings
+        periods = np.array([period] if dts is None else dts, dtype=np.float32)
         fusion_kernel.fusion_imu(
             np.degrees(gyro).astype(np.float32),
             (accel / STANDARD_GRAVITY).astype(np.float32),
             self._state,
-            period,
+            periods,
             self._gain,
             rate,
             over_on,
@@ -254,7 +290,11 @@ _EYE3 = np.eye(3)
 AHRS_FRAMES = FrameMap()
 
 
-def _check_inputs(gyro: ArrayLike, accel: ArrayLike, dt: float) -> tuple[FloatArray, FloatArray, float]:
+def _check_inputs(
+    gyro: ArrayLike, accel: ArrayLike, dt: float | ArrayLike
+) -> tuple[FloatArray, FloatArray, float | FloatArray]:
+    """Checked ``(gyro, accel, dt)``: ``dt`` a float (uniform) or a float64 (N,) array (per sample,
+    every entry finite and > 0, the first bad one named)."""
     g = np.asarray(gyro, dtype=np.float64)
     a = np.asarray(accel, dtype=np.float64)
     if g.ndim != 2 or g.shape[1] != 3 or a.shape != g.shape:
@@ -263,10 +303,19 @@ def _check_inputs(gyro: ArrayLike, accel: ArrayLike, dt: float) -> tuple[FloatAr
         raise ValueError("need at least one sample")
     if not (np.isfinite(g).all() and np.isfinite(a).all()):
         raise ValueError("gyro and accel must be finite")
-    dt = float(dt)
-    if not dt > 0.0:
-        raise ValueError(f"dt must be > 0, got {dt}")
-    return g, a, dt
+    if np.ndim(dt) == 0:
+        h = float(dt)  # type: ignore[arg-type]
+        if not (h > 0.0 and math.isfinite(h)):
+            raise ValueError(f"dt must be finite and > 0, got {h}")
+        return g, a, h
+    d = np.ascontiguousarray(dt, dtype=np.float64)
+    if d.shape != (g.shape[0],):
+        raise ValueError(f"dt must be a scalar or have shape ({g.shape[0]},), got {d.shape}")
+    bad = ~(np.isfinite(d) & (d > 0.0))
+    if bad.any():
+        k = int(np.argmax(bad))
+        raise ValueError(f"dt[{k}] = {float(d[k])!r} is not finite and > 0 (seconds)")
+    return g, a, d
 
 
 def initial_quaternion(accel0: ArrayLike) -> FloatArray:
@@ -387,24 +436,28 @@ class PeerFilter:
         ok = p.dtype == np.float64 and p.shape == (4, 4) and f.mag is None
         return np.ascontiguousarray(p, dtype=np.float64).copy() if ok else None
 
-    def _run_compiled(self, g: FloatArray, a: FloatArray, q: FloatArray, b: FloatArray, first: int) -> None:
+    def _run_compiled(
+        self, g: FloatArray, a: FloatArray, q: FloatArray, b: FloatArray, first: int, dts: FloatArray | None
+    ) -> None:
         """``q[k]`` (and Mahony's ``b[k]``) for ``k >= first`` with the compiled kernels; the
-        parameters are the ahrs object's own attributes (what its update method reads)."""
+        parameters are the ahrs object's own attributes (what its update method reads). ``dts``:
+        the per-sample steps, or None for the filter's own ``Dt`` (uniform sampling)."""
         f = self._filter
         prev = q[0] if first else self._q_last
         two = peer_kernels.POW_TWO
+        steps = np.array([float(f.Dt)]) if dts is None else dts
         if self.peer == "mahony":
             peer_kernels.mahony_imu(
-                prev, g, a, self._state, float(f.k_P), float(f.k_I), float(f.Dt), two, q, b, first
+                prev, g, a, self._state, float(f.k_P), float(f.k_I), steps, two, q, b, first
             )
         elif self.peer == "madgwick":
-            peer_kernels.madgwick_imu(prev, g, a, float(f.gain), float(f.Dt), two, q, first)
+            peer_kernels.madgwick_imu(prev, g, a, float(f.gain), steps, two, q, first)
         else:
             a_ref = np.asarray(f.a_ref, dtype=np.float64)
             noise = (float(f.g_noise), float(f.noises[1]))  # var_gyr, var_acc (R = var_acc I_3)
-            peer_kernels.ekf_imu(prev, g, a, self._state, *noise, a_ref, float(f.Dt), two, q, first)
+            peer_kernels.ekf_imu(prev, g, a, self._state, *noise, a_ref, steps, two, q, first)
 
-    def run(self, gyro: ArrayLike, accel: ArrayLike, dt: float) -> EstimateTrack:
+    def run(self, gyro: ArrayLike, accel: ArrayLike, dt: float | ArrayLike) -> EstimateTrack:
         """Estimate the next chunk: an :class:`EstimateTrack` in our conventions (``kp``, ``alpha``
         zero, ``motion_class`` -1: the peers have no adaptive rules)."""
         q, bias = self.run_arrays(gyro, accel, dt)
@@ -420,13 +473,24 @@ class PeerFilter:
             motion_class=np.full(n, -1, dtype=np.int8),
         )
 
-    def run_arrays(self, gyro: ArrayLike, accel: ArrayLike, dt: float) -> tuple[FloatArray, FloatArray]:
-        """Estimate the next chunk: our ``q_b^n`` (N, 4) and the gyro bias track (N, 3)."""
+    def run_arrays(
+        self, gyro: ArrayLike, accel: ArrayLike, dt: float | ArrayLike
+    ) -> tuple[FloatArray, FloatArray]:
+        """Estimate the next chunk: our ``q_b^n`` (N, 4) and the gyro bias track (N, 3).
+
+        ``dt`` (s): a scalar for uniform sampling (the filters' own fixed rate, ``frequency = 1 /
+        dt``; a later chunk must keep it) or one step per sample (N,), ``dt[k]`` ending at sample
+        ``k`` (the module docstring's "Per-sample time steps").
+        """
         g, a, dt = _check_inputs(gyro, accel, dt)
+        per_sample = not isinstance(dt, float)
+        dts = dt if per_sample else None
         if self._filter is None:
-            self._build(dt)
-        elif dt != self._dt:
-            raise ValueError(f"dt changed from {self._dt} to {dt}: ahrs filters run at one fixed rate")
+            self._build(float(dt[0]) if per_sample else dt)  # type: ignore[index, arg-type]
+        elif not per_sample and dt != self._dt:
+            raise ValueError(
+                f"dt changed from {self._dt} to {dt}: pass one dt per sample for a varying interval"
+            )
         frames = self.frames
         tb = np.asarray(frames.body, dtype=np.float64)
         tn = np.asarray(frames.nav, dtype=np.float64)
@@ -451,13 +515,16 @@ class PeerFilter:
                 b_p[0] = self._filter.b if self._state is None else self._state
             first = 1
         if self.peer == FUSION and self.implementation == COMPILED:
-            self._step.run_into(g_p, a_p, q_p, first)
+            self._step.run_into(g_p, a_p, q_p, first, dts)
         elif self.implementation == COMPILED:
-            self._run_compiled(g_p, a_p, q_p, b_p, first)
+            self._run_compiled(g_p, a_p, q_p, b_p, first, dts)
         else:
             prev = q_p[0] if first else self._q_last
             for k in range(first, n):  # ahrs' own _compute_all loop (same calls, same order)
-                q_p[k] = self._step(prev, g_p[k], a_p[k])
+                if dts is None:
+                    q_p[k] = self._step(prev, g_p[k], a_p[k])
+                else:  # the library's own per-call step: update(q, gyr, acc, dt=dt[k])
+                    q_p[k] = self._step(prev, g_p[k], a_p[k], dt=float(dts[k]))
                 prev = q_p[k]
                 if track_bias:
                     b_p[k] = self._filter.b
@@ -478,7 +545,7 @@ def run_ahrs(
     peer: str,
     gyro: ArrayLike,
     accel: ArrayLike,
-    dt: float,
+    dt: float | ArrayLike,
     *,
     q0: ArrayLike | None = None,
     params: Mapping[str, Any] | None = None,
@@ -492,8 +559,9 @@ def run_ahrs(
     peer : {"mahony", "madgwick", "ekf", "fusion"}
     gyro, accel : (N, 3) array_like
         Body rate (rad/s) and specific force (m/s^2) in our body frame.
-    dt : float
-        Sample interval (s); ahrs gets ``frequency = 1 / dt``.
+    dt : float or (N,) array_like
+        Sample interval (s); ahrs gets ``frequency = 1 / dt``. Or one step per sample (s), ``dt[k]``
+        ending at sample ``k`` (module docstring, "Per-sample time steps").
     q0, params, frames, implementation
         See :class:`PeerFilter`.
 
@@ -513,7 +581,7 @@ def run_peer(
     peer: str,
     gyro: ArrayLike,
     accel: ArrayLike,
-    dt: float,
+    dt: float | ArrayLike,
     *,
     q0: ArrayLike | None = None,
     params: Mapping[str, Any] | None = None,
@@ -533,7 +601,7 @@ def run_peer(
 def run_peers(
     gyro: ArrayLike,
     accel: ArrayLike,
-    dt: float,
+    dt: float | ArrayLike,
     *,
     peers: Sequence[str] = PEERS,
     q0: ArrayLike | None = None,
