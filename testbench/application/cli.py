@@ -221,7 +221,7 @@ def _add_allan_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--units", action="append", help="CSV units, GROUP=UNIT,... (gyro=deg/s, accel=g, time=ms)"
     )
-    p.add_argument("--rate", type=float, help="CSV without a time column: the sample rate (Hz)")
+    p.add_argument("--rate", type=float, help="fixed sample rate (Hz) instead of the time stamps (CSV, bag)")
 
 
 def cmd_kalibr(args: argparse.Namespace) -> int:
@@ -384,7 +384,7 @@ def _add_process_parser(sub: argparse._SubParsersAction) -> None:
         "--columns", action="append", help="CSV: ROLE=NAME|INDEX,... (time, gx..gz, ax..az, qw..qz)"
     )
     p.add_argument("--units", action="append", help="CSV: gyro=rad/s|deg/s, accel=m/s^2|g, time=s|ms|us|ns")
-    p.add_argument("--rate", type=float, help="CSV: fixed sample rate (Hz) instead of a time column")
+    p.add_argument("--rate", type=float, help="fixed sample rate (Hz) instead of the time stamps (CSV, bag)")
     p.add_argument("--experiment", help="take [denoisers]/[estimators]/[scoring] from this experiment")
     p.add_argument("--estimators", help="only these estimators (comma-separated names)")
     p.add_argument("--imu", help="IMU preset or Kalibr imu.yaml of your sensor (the filters' noise settings)")

@@ -43,7 +43,7 @@ from testbench.core.paths import resolve_experiment
 from testbench.core.provenance import package_versions
 from testbench.core.results import RAW, RunResult
 from testbench.core.samples import Recording
-from testbench.evaluation.estimators import PEER_KINDS, EstimationConfig, EstimatorBank
+from testbench.evaluation.estimators import EstimationConfig, EstimatorBank
 from testbench.evaluation.recording_figures import write_recording_figures
 from testbench.evaluation.recording_report import recording_metrics, scored_mask, write_recording_report
 from testbench.recording.ingest import CsvOptions, IngestReport, Reference, load_recording
@@ -199,12 +199,6 @@ def process_file(
         )
     config = estimation_config(experiment, imu, estimators, warmup_s)
     source = f"experiment {config.name}" if experiment is not None else "the default chains"
-    if not ingest.uniform:
-        peers = [k for k, v in config.estimation.estimators.items() if v.filter in PEER_KINDS]
-        if peers:
-            raise ConfigError(
-                f"estimators.{peers[0]}", "the ahrs peers need uniform time stamps; this recording's are not"
-            )
     warmup = config.estimation.warmup_s
     if ref is not None and not np.any(scored_mask(RunResult(recording=rec), warmup, ref)):
         raise ConfigError(

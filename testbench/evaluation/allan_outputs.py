@@ -141,6 +141,7 @@ def result_to_dict(result: AllanResult) -> dict[str, Any]:
         "series": AGAINST_LABEL[result.against],
         "fit_method": "reweighted NNLS of sigma^2 = N^2/tau + (0.664 B)^2 + K^2 tau/3, relative residuals",
         "uncertainty": UNCERTAINTY_NOTE,
+        "timing": dict(result.timing),
     }
     for sensor in SENSORS:
         out[sensor] = {}

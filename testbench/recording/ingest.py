@@ -30,6 +30,7 @@ joint arrays are NaN. The MCAP writer writes only what is real (``/imu/raw``, th
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import stat
 from dataclasses import dataclass, field
@@ -51,6 +52,8 @@ FloatArray = NDArray[np.float64]
 TIME_SOURCES = ("header", "log")
 #: An interval above this multiple of the median interval is a gap.
 GAP_FACTOR = 1.5
+#: How many gap positions :class:`IngestReport` lists (``gap_at_s``) and its note names.
+GAPS_LISTED = 10
 #: Run metadata value ``source`` of a recording that came from elsewhere.
 SOURCE_RECORDING = ch.SOURCE_RECORDING
 
@@ -164,6 +167,10 @@ class IngestReport:
     gaps: int = 0
     gap_max_s: float = 0.0
     gap_total_s: float = 0.0
+    #: Where the gaps are: seconds from the first sample to the sample *before* each gap (the
+    #: first :data:`GAPS_LISTED`), and to the one before the longest.
+    gap_at_s: list[float] = field(default_factory=list)
+    gap_longest_at_s: float = 0.0
     reordered: int = 0
     duplicates_dropped: int = 0
     notes: list[str] = field(default_factory=list)
@@ -304,13 +311,48 @@ def timing(t_ns: NDArray[np.int64], report: IngestReport) -> float | FloatArray:
     report.gap_total_s = float((d[gaps] - med).sum()) / 1e9 if report.gaps else 0.0
     report.uniform = bool(np.all(np.abs(d - med) <= 0.01 * med))
     if report.gaps:
+        at = np.flatnonzero(gaps)
+        report.gap_at_s = [float(t_ns[k] - t_ns[0]) * 1e-9 for k in at[:GAPS_LISTED]]
+        longest = int(np.argmax(d))
+        report.gap_longest_at_s = float(t_ns[longest] - t_ns[0]) * 1e-9
+        first = ", ".join(f"{x:.6g}" for x in report.gap_at_s)
         report.notes.append(
             f"{report.gaps} gaps (intervals above {GAP_FACTOR:g}x the median {med / 1e9:.6g} s), "
-            f"longest {report.gap_max_s:.6g} s, {report.gap_total_s:.6g} s missing in all"
+            f"longest {report.gap_max_s:.6g} s at t = {report.gap_longest_at_s:.6g} s (sample "
+            f"{longest}), {report.gap_total_s:.6g} s missing in all; "
+            f"{'first ' if report.gaps > GAPS_LISTED else ''}at t = {first} s; bridged: each "
+            "estimator integrates the step as it is (docs/real_clocks.md)"
         )
     if report.uniform:
         return med / 1e9
     return np.concatenate([[med / 1e9], d / 1e9])
+
+
+def fixed_rate(path: Path, raw: RawImu, rate_hz: float, time: str, report: IngestReport) -> RawImu:
+    """``--rate`` on a ROS bag, as on a CSV: sample ``k`` (message order) at ``t0 + k / rate``.
+
+    ``t0`` is the first message's ``time`` stamp (so a reference topic still lines up); the
+    stamps' median rate must agree with ``rate_hz`` within 1 % (else which one is right?), the
+    same rules as the CSV reader's (:mod:`testbench.recording.ingest_csv`).
+    """
+    if not 0.1 <= rate_hz <= 100_000.0:  # inf and nan too: the option is wrong, not the data
+        raise IngestError(f"--rate: expected a rate of 0.1 .. 100000 Hz, got {rate_hz!r}")
+    t = _pick_time(path, raw.header_ns, raw.log_ns, time, "the IMU samples")
+    d = np.diff(t)
+    d = d[d > 0]
+    if len(d):
+        stamps = 1e9 / float(np.median(d))
+        if abs(stamps - rate_hz) > 0.01 * rate_hz:
+            raise IngestError(
+                f"{path}: --rate {rate_hz:g} Hz disagrees with the {time} times "
+                f"({stamps:.4g} samples/s); give one of them"
+            )
+    fixed = int(t[0]) + np.round(np.arange(len(t)) * (1e9 / rate_hz)).astype(np.int64)
+    report.details["time"] = f"fixed rate {rate_hz:g} Hz from the first {time} time"
+    report.notes.append(f"{time} times ignored (but the first): --rate given")
+    if time == "header":
+        return dataclasses.replace(raw, header_ns=fixed)
+    return dataclasses.replace(raw, log_ns=fixed)
 
 
 def interpolate_reference(
@@ -572,13 +614,18 @@ def load_recording(
     if fmt == "csv":
         from testbench.recording.ingest_csv import read_csv
 
+        if time != "header":  # one time column: no second clock to choose
+            raise IngestError(f"{p}: --time {time}: a CSV has one time column (--time is for ROS bags)")
+
         raw, poses = read_csv(p, csv or CsvOptions(), report)
         time = "header"
     else:
         from testbench.recording.ingest_ros import read_ros
 
-        if csv is not None and (csv.columns or csv.units or csv.rate_hz):
+        if csv is not None and (csv.columns or csv.units):
             report.notes.append("CSV options ignored: the input is a ROS bag")
         raw, poses = read_ros(p, fmt, topic, report)
+        if csv is not None and csv.rate_hz is not None:
+            raw = fixed_rate(p, raw, csv.rate_hz, time, report)
     rec, ref = build_recording(p, raw, poses, report, time=time, fix_time=fix_time, reference=reference)
     return rec, ref, report
