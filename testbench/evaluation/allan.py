@@ -602,10 +602,10 @@ def even_series(
     intervals by the factor ``1 - (1 + s^2)/(2m)`` (``s`` the intervals' relative spread): the walk
     minus its interpolation is a Brownian bridge of mean variance ``N^2 E[h^2] / (6 E[h])`` at each
     grid point (``h`` the stamp interval around it, length-biased), three of which enter a second
-    difference with weights 1, -2, 1; ADEV measured 0.69, 0.86, 0.91, 0.97 of theory at 1, 2, 3, 10 intervals, so
-    :func:`allan_from_recording` fits a resampled series from :data:`RESAMPLED_FIT_MIN_INTERVALS`
-    up). A gap is bridged by the
-    interpolation (its missing samples get the mean of the integral across it).
+    difference with weights 1, -2, 1; ADEV measured 0.69, 0.86, 0.91, 0.97 of theory at 1, 2, 3,
+    10 intervals, so :func:`allan_from_recording` fits a resampled series from
+    :data:`RESAMPLED_FIT_MIN_INTERVALS` up). A gap is bridged by the interpolation (its missing
+    samples get the mean of the integral across it).
 
     Refused (:class:`AllanError`, one line) past the stated limits: interval spread (standard
     deviation / median) above :data:`MAX_INTERVAL_SPREAD`, a gap longer than
