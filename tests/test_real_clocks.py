@@ -2,9 +2,11 @@
 
 - ``allan`` on a jittered static log (+-20 % interval jitter, 50 Hz, 1000 s of white noise, each
   sample the mean of a white noise of density ``N`` over its own interval: standard deviation
-  ``N / sqrt(dt[k])``) follows Allan deviation theory, ``sigma(tau) = N / sqrt(tau)``, and the
-  fitted ``N`` is ``N`` within the fit's 3 sigma plus the resampling's stated bias; the stamps'
-  jitter is reported. On a uniform log the result is today's (the series as recorded, bit for bit).
+  ``N / sqrt(dt[k])``) follows Allan deviation theory, ``sigma(tau) = N / sqrt(tau)`` times the
+  resampling's stated factor, and the fitted ``N`` is ``N`` within the fit's 3 sigma (measured
+  0.991 .. 1.002 N, sigma 0.45 %; without the resampling's loss in the fit 0.92 .. 0.93 N, which
+  fails); the stamps' jitter is reported. On a uniform log the result is today's (the series as
+  recorded, bit for bit).
 - Past the stated limits (spread, a long gap, too much bridged) ``allan`` refuses: one line, exit 2.
 - ``process`` runs every peer on a jittered CSV with gaps (no refusal), reports the gaps (count,
   longest, where); ``--rate`` works for a bag as for a CSV; ``--time log`` on a CSV is refused.
@@ -94,9 +96,11 @@ def test_allan_on_a_jittered_log_follows_white_noise_theory(logs: dict[str, Path
             ok = j >= 30
             rel = np.abs(c.adev[ok] / theory[ok] - 1.0)
             assert np.all(rel <= 3.0 / np.sqrt(2.0 * (j[ok] - 1.0))), (sensor, axis, rel.max())
-            # the fit (from 10 intervals up): N within 3 sigma plus the bias left there (< 2.6 %)
+            # the fit models that loss (allan.fit_allan's white_deficit_s): N within its 3 sigma,
+            # no bias allowance; B and K (absent) within theirs
             f = c.fit
-            assert abs(f.noise_density - density) <= 3 * f.sigma[0] + 0.026 * density, (sensor, axis)
+            assert abs(f.noise_density - density) <= 3 * f.sigma[0], (sensor, axis, f.noise_density)
+            assert f.bias_instability <= 3 * f.sigma[1] and f.random_walk <= 3 * f.sigma[2]
 
 
 def test_allan_on_a_uniform_log_is_todays_result(logs: dict[str, Path]) -> None:

@@ -160,10 +160,9 @@ MAX_INTERVAL_SPREAD = 0.5
 MAX_GAP_INTERVALS = 10.0
 #: The time bridged over gaps, as a fraction of the record:
 MAX_BRIDGED_FRACTION = 0.01
-#: A resampled series is fitted from this many median intervals up (:func:`even_series`: the
-#: interpolation lowers a white noise's Allan variance by the factor ``1 - 1/(2m)`` at ``m``
-#: intervals, 5 % at 10).
-RESAMPLED_FIT_MIN_INTERVALS = 10
+#: A resampled series is fitted from this many median intervals up (:func:`even_series`: below,
+#: the interpolation's loss of white noise, modelled in the fit, is more than a quarter of it).
+RESAMPLED_FIT_MIN_INTERVALS = 2
 
 
 class AllanError(TestbenchError):
@@ -256,6 +255,7 @@ def fit_allan(
     n_samples: int,
     rate_hz: float,
     tau_range: tuple[float, float] | None = None,
+    white_deficit_s: float = 0.0,
 ) -> AllanFit:
     """Fit (1) to a measured Allan deviation curve (reweighted non-negative least squares).
 
@@ -269,6 +269,10 @@ def fit_allan(
         Sample rate.
     tau_range : (float, float), optional
         Only taus in ``[lo, hi]`` are fitted; default all.
+    white_deficit_s : float, optional
+        ``d`` of a resampled series (:func:`even_series`): its white noise term is
+        ``N^2 (1/tau - d/tau^2)`` instead of ``N^2 / tau`` (the interpolation's known loss); the
+        fitted ``N`` is the sensor's. 0 (default): a series as recorded, (1) as it stands.
 
     Returns
     -------
@@ -283,7 +287,7 @@ def fit_allan(
     if t.size < 3:
         raise AllanError(f"need at least 3 averaging times to fit N, B, K, got {t.size}")
     avar = a * a
-    basis = np.column_stack([1.0 / t, np.ones_like(t), t / 3.0])
+    basis = _basis(t, white_deficit_s)
     w = np.sqrt(n_samples / (t * rate_hz))
     scale = avar.copy()
     p = np.zeros(3)
@@ -295,7 +299,9 @@ def fit_allan(
             break
         scale = model
     i_min = int(np.argmin(a))
-    sig_p = fit_uncertainty(t, basis @ p, n_samples, rate_hz, measured_avar=avar, p=p)
+    sig_p = fit_uncertainty(
+        t, basis @ p, n_samples, rate_hz, measured_avar=avar, p=p, white_deficit_s=white_deficit_s
+    )
     sig = [sqrt_sigma(pk, sk) for pk, sk in zip(p, sig_p, strict=True)]
     return AllanFit(
         noise_density=math.sqrt(p[0]),
@@ -306,6 +312,11 @@ def fit_allan(
         tau_at_min=float(t[i_min]),
         sigma=(sig[0], sig[1] / BIAS_INSTABILITY_FLOOR, sig[2]),
     )
+
+
+def _basis(t: FloatArray, white_deficit_s: float = 0.0) -> FloatArray:
+    """The columns of (1) at ``t``: ``1/tau - d/tau^2`` (``d`` = ``white_deficit_s``), 1, ``tau/3``."""
+    return np.column_stack([1.0 / t - white_deficit_s / (t * t), np.ones_like(t), t / 3.0])
 
 
 def sqrt_sigma(p: float, sigma_p: float) -> float:
@@ -325,6 +336,7 @@ def fit_uncertainty(
     rate_hz: float,
     measured_avar: ArrayLike | None = None,
     p: ArrayLike | None = None,
+    white_deficit_s: float = 0.0,
 ) -> FloatArray:
     """1-sigma of ``p = (N^2, (0.664 B)^2, K^2)``: equation (2) of the module docstring.
 
@@ -335,6 +347,7 @@ def fit_uncertainty(
     model (all taus if none) (3): where the three-term model misses the measured curve by more
     than its statistical error (noise that is not exactly white + flicker + random walk), the term
     is known less well by that factor. Returns ``inf`` for a term no tau determines.
+    ``white_deficit_s``: as :func:`fit_allan`'s.
     """
     t = np.asarray(tau, dtype=np.float64)
     model = np.asarray(model_avar, dtype=np.float64)
@@ -344,7 +357,7 @@ def fit_uncertainty(
     if not np.any(ok):
         return np.full(3, np.inf)
     rel = np.sqrt(2.0 / (clusters[ok] - 1.0))
-    basis = np.column_stack([1.0 / t[ok], np.ones(int(ok.sum())), t[ok] / 3.0])
+    basis = _basis(t[ok], white_deficit_s)
     sigma = np.min((rel * model[ok])[:, None] / basis, axis=0)
     if measured_avar is not None and p is not None:
         z2 = ((np.asarray(measured_avar, dtype=np.float64)[ok] - model[ok]) / (model[ok] * rel)) ** 2
@@ -485,6 +498,7 @@ def allan_from_series(
     source: str = "",
     static: bool = True,
     against: str = "truth",
+    white_deficit_s: float = 0.0,
 ) -> AllanResult:
     """Allan deviation and fit of error series (N, 3) of the gyro and the accelerometer.
 
@@ -500,6 +514,8 @@ def allan_from_series(
         Taus used by the fit; default all.
     source, static, against
         Stored in the result.
+    white_deficit_s : float, optional
+        A resampled series' white-noise loss (:func:`fit_allan`, :func:`even_series`); 0: as recorded.
 
     Raises
     ------
@@ -535,7 +551,7 @@ def allan_from_series(
                 ad, err = np.zeros_like(t), np.zeros_like(t)
                 fit = AllanFit.zero(t)
             else:
-                fit = fit_allan(t, ad, n, rate_hz, fit_range)
+                fit = fit_allan(t, ad, n, rate_hz, fit_range, white_deficit_s)
             curves[(sensor, axis)] = AllanCurve(sensor, axis, t, ad, err, fit)
     notes: list[str] = []
     if not static:
@@ -603,9 +619,11 @@ def even_series(
     minus its interpolation is a Brownian bridge of mean variance ``N^2 E[h^2] / (6 E[h])`` at each
     grid point (``h`` the stamp interval around it, length-biased), three of which enter a second
     difference with weights 1, -2, 1; ADEV measured 0.69, 0.86, 0.91, 0.97 of theory at 1, 2, 3,
-    10 intervals, so :func:`allan_from_recording` fits a resampled series from
-    :data:`RESAMPLED_FIT_MIN_INTERVALS` up). A gap is bridged by the interpolation (its missing
-    samples get the mean of the integral across it).
+    10 intervals). That loss is known: the white term of the Allan variance is ``N^2 (1/tau -
+    d/tau^2)`` with ``d = T (1 + s^2) / 2`` (``timing["white_deficit_s"]``), and
+    :func:`allan_from_recording` fits that (:func:`fit_allan`'s ``white_deficit_s``) from
+    :data:`RESAMPLED_FIT_MIN_INTERVALS` intervals up, so the fitted ``N`` is the sensor's. A gap
+    is bridged by the interpolation (its missing samples get the mean of the integral across it).
 
     Refused (:class:`AllanError`, one line) past the stated limits: interval spread (standard
     deviation / median) above :data:`MAX_INTERVAL_SPREAD`, a gap longer than
@@ -666,7 +684,8 @@ def even_series(
         flat = integral.reshape(v.shape[0], -1)
         at = np.column_stack([np.interp(grid, ts, flat[:, j]) for j in range(flat.shape[1])])
         out.append((np.diff(at, axis=0) / period).reshape((m,) + v.shape[1:]))
-    timing.update(method=RESAMPLED, samples_out=m)
+    spread = timing["jitter_rel_std"]
+    timing.update(method=RESAMPLED, samples_out=m, white_deficit_s=0.5 * period * (1.0 + spread * spread))
     return 1e9 / med, out, timing
 
 
@@ -693,8 +712,9 @@ def allan_from_recording(
 
     Uneven stamps (jitter, short gaps) are resampled to the median rate (:func:`even_series`,
     its limits; the method and the stamps' jitter in :attr:`AllanResult.timing` and a note, the
-    fit from :data:`RESAMPLED_FIT_MIN_INTERVALS` up). Against the truth ``static`` is set when the
-    true body rate stays below :data:`STATIC_RATE_TOL` and the true specific force varies by less than
+    fit from :data:`RESAMPLED_FIT_MIN_INTERVALS` up with the interpolation's loss modelled).
+    Against the truth ``static`` is set when the true body rate stays below
+    :data:`STATIC_RATE_TOL` and the true specific force varies by less than
     :data:`STATIC_FORCE_TOL`; against the mean it is assumed. ``source`` (default: the
     recording's experiment name) labels the result.
     """
@@ -716,7 +736,9 @@ def allan_from_recording(
         static = True
         g, a = rec.gyro - rec.gyro.mean(axis=0), rec.accel - rec.accel.mean(axis=0)
     rate, (g, a), timing = even_series(rec.time_ns, (g, a), label or "recording")
-    if timing["method"] == RESAMPLED:  # above the taus the interpolation lowers (even_series)
+    deficit = 0.0
+    if timing["method"] == RESAMPLED:  # the interpolation's loss is in the fit (even_series)
+        deficit = timing["white_deficit_s"]
         lo = RESAMPLED_FIT_MIN_INTERVALS / rate
         fit_range = (lo, math.inf) if fit_range is None else (max(fit_range[0], lo), fit_range[1])
         timing["fit_tau_min_s"] = fit_range[0]
@@ -725,7 +747,15 @@ def allan_from_recording(
 
         check_static(g, a, rate, label or "recording")
     result = allan_from_series(
-        g, a, rate, taus=taus, fit_range=fit_range, source=label, static=static, against=mode
+        g,
+        a,
+        rate,
+        taus=taus,
+        fit_range=fit_range,
+        source=label,
+        static=static,
+        against=mode,
+        white_deficit_s=deficit,
     )
     notes = result.notes if timing["method"] == AS_RECORDED else (*result.notes, timing_note(timing))
     return dataclasses.replace(result, notes=notes, timing=timing)
