@@ -146,7 +146,7 @@ def test_ideal_imu_is_a_clear_error() -> None:
 # --------------------------------------------------------------------------------------------------
 
 
-def _csv(path: Path, gyro: np.ndarray, accel: np.ndarray, drop: int | None = None) -> Path:
+def _csv(path: Path, gyro: np.ndarray, accel: np.ndarray, drop: int | slice | None = None) -> Path:
     t = np.arange(len(gyro)) / RATE
     rows = np.column_stack([t, gyro, accel])
     if drop is not None:
@@ -204,7 +204,11 @@ def test_cli_allan_refuses_gaps_and_ideal_without_output(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     gyro, accel = _static(imu_model_from_config(PRESET), 100.0, seed=6)
-    src = _csv(tmp_path / "gap.csv", gyro, accel, drop=500)
+    # one dropped sample is bridged and reported (docs/real_clocks.md); 20 in a row are refused
+    src = _csv(tmp_path / "drop.csv", gyro, accel, drop=500)
+    assert main(["allan", str(src), "--out", str(tmp_path / "d")]) == 0
+    assert "1 gaps bridged" in capsys.readouterr().out
+    src = _csv(tmp_path / "gap.csv", gyro, accel, drop=slice(500, 520))
     assert main(["allan", str(src), "--out", str(tmp_path / "g")]) == 2
     assert "gap" in capsys.readouterr().err and not (tmp_path / "g").exists()
     ideal = tmp_path / "ideal.mcap"

@@ -154,7 +154,8 @@ def test_allan_refuses_past_the_stated_limits(tmp_path: Path, change: str, messa
     rng = np.random.default_rng(3)
     d = np.full(n - 1, 20_000_000)
     if change == "spread":
-        d = np.round(20e6 * rng.uniform(0.05, 2.2, n - 1)).astype(np.int64)
+        # intervals of 0.1, 1 and 1.45 T (no gap among them): 56 % spread about the median T
+        d = np.round(20e6 * rng.choice([0.1, 1.0, 1.45], n - 1)).astype(np.int64)
     elif change == "long_gap":
         d[500] = 20 * 20_000_000
     else:

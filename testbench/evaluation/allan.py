@@ -629,8 +629,8 @@ def even_series(
     deviation / median) above :data:`MAX_INTERVAL_SPREAD`, a gap longer than
     :data:`MAX_GAP_INTERVALS` median intervals, or more than :data:`MAX_BRIDGED_FRACTION` of the
     record bridged. ``timing`` (JSON-ready) reports the method, the stamps' jitter (relative
-    standard deviation and largest deviation of the intervals from the median), the gaps and the
-    time bridged.
+    standard deviation and largest deviation from the median of the intervals that are not gaps),
+    the gaps and the time bridged.
     """
     t = np.asarray(time_ns, dtype=np.int64)
     d_ns = np.diff(t)
@@ -638,8 +638,9 @@ def even_series(
         raise AllanError(f"{source}: time stamps must increase strictly")
     d = d_ns.astype(np.float64)
     med = float(np.median(d))
-    rel = d / med - 1.0
-    gaps = np.flatnonzero(d > GAP_FACTOR * med)
+    is_gap = d > GAP_FACTOR * med
+    gaps = np.flatnonzero(is_gap)
+    rel = d[~is_gap] / med - 1.0  # the jitter: the intervals but the gaps (reported apart)
     timing: dict[str, Any] = {
         "median_interval_s": med * 1e-9,
         "jitter_rel_std": float(np.std(rel)),

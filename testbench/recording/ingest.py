@@ -318,8 +318,8 @@ def timing(t_ns: NDArray[np.int64], report: IngestReport) -> float | FloatArray:
         first = ", ".join(f"{x:.6g}" for x in report.gap_at_s)
         report.notes.append(
             f"{report.gaps} gaps (intervals above {GAP_FACTOR:g}x the median {med / 1e9:.6g} s), "
-            f"longest {report.gap_max_s:.6g} s at t = {report.gap_longest_at_s:.6g} s (sample "
-            f"{longest}), {report.gap_total_s:.6g} s missing in all; "
+            f"longest {report.gap_max_s:.6g} s after sample {longest} (t = {report.gap_longest_at_s:.6g} s), "
+            f"{report.gap_total_s:.6g} s missing in all; "
             f"{'first ' if report.gaps > GAPS_LISTED else ''}at t = {first} s; bridged: each "
             "estimator integrates the step as it is (docs/real_clocks.md)"
         )
