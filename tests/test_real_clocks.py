@@ -287,3 +287,30 @@ def _rate(hz: float):  # noqa: ANN202
     from testbench.recording.ingest import CsvOptions
 
     return CsvOptions(rate_hz=hz)
+
+
+@pytest.mark.parametrize(
+    ("times", "kind"), [((0.0, 0.01, 0.01, 0.03), "repeated"), ((0.0, 0.02, 0.01, 0.03), "unsorted")]
+)
+def test_a_zero_or_negative_interval_is_one_line_exit_2(tmp_path: Path, capsys, times, kind: str) -> None:
+    rows = [f"{t:.3f},0.01,0.02,0.03,0,0,9.8" for t in (*times, 0.04, 0.05)]
+    path = tmp_path / "bad.csv"
+    path.write_text("time,gx,gy,gz,ax,ay,az\n" + "\n".join(rows) + "\n")
+    for command in (
+        ["process", str(path), "--out", str(tmp_path / "p")],
+        ["allan", str(path), "--out", str(tmp_path / "a")],
+    ):
+        assert main(command) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and kind in err[0] and "--fix-time" in err[0]
+    assert not (tmp_path / "p").exists() and not (tmp_path / "a").exists()
+
+
+def test_allan_fix_time_sorts_as_process_does(tmp_path: Path, logs: dict[str, Path], capsys) -> None:
+    lines = logs["uniform"].read_text().splitlines()
+    lines[100], lines[101] = lines[101], lines[100]  # two rows out of order
+    path = tmp_path / "swapped.csv"
+    path.write_text("\n".join(lines) + "\n")
+    assert main(["allan", str(path), "--out", str(tmp_path / "a")]) == 2
+    assert "unsorted" in capsys.readouterr().err
+    assert main(["allan", str(path), "--out", str(tmp_path / "a"), "--fix-time"]) == 0

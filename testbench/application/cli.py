@@ -178,6 +178,7 @@ def cmd_allan(args: argparse.Namespace) -> int:
         against=args.against,
         tau_min_s=args.tau_min,
         **reader_options(args.topic, args.time, args.columns, args.units, args.rate),
+        fix_time=args.fix_time,
     )
     head = f"{result['source']}: {result['duration_s']:g} s at {result['rate_hz']:g} Hz"
     print(f"{head}, series: {result['series']}")
@@ -215,6 +216,7 @@ def _add_allan_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--time", choices=("header", "log"), default="header", help="ROS bags: header stamps or log times"
     )
+    p.add_argument("--fix-time", action="store_true", help="sort unsorted samples, drop repeated stamps")
     p.add_argument(
         "--columns", action="append", help="CSV columns, ROLE=NAME|INDEX,... (roles time, gx..gz, ax..az)"
     )

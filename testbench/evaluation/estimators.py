@@ -125,7 +125,7 @@ class AttitudeOutput(Protocol):
 class AttitudeEstimator(Protocol):
     """An attitude filter fed chunk by chunk (state carried): CF, ACF or an ahrs peer."""
 
-    def run(self, gyro: ArrayLike, accel: ArrayLike, dt: float) -> AttitudeOutput: ...
+    def run(self, gyro: ArrayLike, accel: ArrayLike, dt: float | ArrayLike) -> AttitudeOutput: ...
 
 
 @dataclass(frozen=True)
@@ -241,7 +241,7 @@ class OnboardAHRS:
         self.gravity = gravity
         self.ekf = GravityAidedEKF(gyro_noise_density, accel_noise_std, gravity=gravity)
 
-    def run(self, gyro: ArrayLike, accel: ArrayLike, dt: float) -> OnboardOutput:
+    def run(self, gyro: ArrayLike, accel: ArrayLike, dt: float | ArrayLike) -> OnboardOutput:
         """One chunk; ``alpha`` is eq. (10) of each sample (g), ``kp`` 0 and ``motion_class`` -1."""
         res = self.ekf.run(gyro, accel, dt)
         a = np.asarray(accel, dtype=np.float64)
@@ -497,8 +497,9 @@ class EstimatorBank:
         """
         return {k: (self.samples / v if v > 0 else float("nan")) for k, v in self.seconds.items()}
 
-    def process(self, recording: Recording, dt: float) -> RunResult:
-        """Run the next chunk of ``recording`` (sample interval ``dt`` s) through every stage."""
+    def process(self, recording: Recording, dt: float | ArrayLike) -> RunResult:
+        """Run the next chunk of ``recording`` through every stage: ``dt`` the sample interval (s),
+        or one per sample (the step ending at each, docs/real_clocks.md)."""
         timed = self._chunks > 0
         self._chunks += 1
         denoised = {}
