@@ -17,8 +17,11 @@ Time (:func:`regularise_time`): ROS messages carry a header stamp (the sensor's 
 (when the recorder received it); ``time="header"`` (default) uses the stamps, ``time="log"`` the log
 times. Stamps must increase strictly; with ``fix_time`` unsorted samples are sorted (stable) and
 repeated stamps dropped (the first kept), and both are counted in the report. Gaps (an interval
-above 1.5x the median) are kept and reported; the estimators get the true interval of every
-sample, so a gap is bridged by the filters (``filters`` ``max_dt``), not hidden.
+above 1.5x the median) are kept and reported (count, longest, where); the estimators get the true
+interval of every sample, so a gap is bridged by the filters (``filters`` ``max_dt``; the peers
+take it as one step), not hidden. A CSV has one time column (``time="log"`` is refused for it);
+``CsvOptions.rate_hz`` (``--rate``) replaces the stamps by ``t0 + k / rate`` for a CSV and a bag
+alike (:func:`fixed_rate`). docs/real_clocks.md has the whole story.
 
 No truth is invented: a foreign recording has no simulated truth, so its Recording says so
 (:attr:`Recording.truth` ``"reference"`` or ``"none"``, also in the run metadata ``truth``, with
