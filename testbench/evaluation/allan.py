@@ -97,8 +97,9 @@ when it carries at least half of the configured Allan variance at some tau of th
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -149,6 +150,19 @@ AGAINST_LABEL = {
 }
 #: An interval above this multiple of the median is a gap (the Allan deviation needs even samples).
 GAP_FACTOR = 1.5
+#: Stamps whose every interval is within this fraction of the median are uniform (the ingest rule,
+#: :func:`testbench.recording.ingest.timing`): the series is used as it is, sample by sample.
+UNIFORM_TOL = 0.01
+#: Limits of the resampling (:func:`even_series`, docs/real_clocks.md): refused beyond them.
+#: The standard deviation of the intervals, relative to their median:
+MAX_INTERVAL_SPREAD = 0.5
+#: The longest gap bridged, in median intervals:
+MAX_GAP_INTERVALS = 10.0
+#: The time bridged over gaps, as a fraction of the record:
+MAX_BRIDGED_FRACTION = 0.01
+#: A resampled series is fitted from this many median intervals up (:func:`even_series`: below,
+#: the interpolation's loss of white noise, modelled in the fit, is more than a quarter of it).
+RESAMPLED_FIT_MIN_INTERVALS = 2
 
 
 class AllanError(TestbenchError):
@@ -241,6 +255,7 @@ def fit_allan(
     n_samples: int,
     rate_hz: float,
     tau_range: tuple[float, float] | None = None,
+    white_deficit_s: float = 0.0,
 ) -> AllanFit:
     """Fit (1) to a measured Allan deviation curve (reweighted non-negative least squares).
 
@@ -254,6 +269,10 @@ def fit_allan(
         Sample rate.
     tau_range : (float, float), optional
         Only taus in ``[lo, hi]`` are fitted; default all.
+    white_deficit_s : float, optional
+        ``d`` of a resampled series (:func:`even_series`): its white noise term is
+        ``N^2 (1/tau - d/tau^2)`` instead of ``N^2 / tau`` (the interpolation's known loss); the
+        fitted ``N`` is the sensor's. 0 (default): a series as recorded, (1) as it stands.
 
     Returns
     -------
@@ -268,7 +287,7 @@ def fit_allan(
     if t.size < 3:
         raise AllanError(f"need at least 3 averaging times to fit N, B, K, got {t.size}")
     avar = a * a
-    basis = np.column_stack([1.0 / t, np.ones_like(t), t / 3.0])
+    basis = _basis(t, white_deficit_s)
     w = np.sqrt(n_samples / (t * rate_hz))
     scale = avar.copy()
     p = np.zeros(3)
@@ -280,7 +299,9 @@ def fit_allan(
             break
         scale = model
     i_min = int(np.argmin(a))
-    sig_p = fit_uncertainty(t, basis @ p, n_samples, rate_hz, measured_avar=avar, p=p)
+    sig_p = fit_uncertainty(
+        t, basis @ p, n_samples, rate_hz, measured_avar=avar, p=p, white_deficit_s=white_deficit_s
+    )
     sig = [sqrt_sigma(pk, sk) for pk, sk in zip(p, sig_p, strict=True)]
     return AllanFit(
         noise_density=math.sqrt(p[0]),
@@ -291,6 +312,11 @@ def fit_allan(
         tau_at_min=float(t[i_min]),
         sigma=(sig[0], sig[1] / BIAS_INSTABILITY_FLOOR, sig[2]),
     )
+
+
+def _basis(t: FloatArray, white_deficit_s: float = 0.0) -> FloatArray:
+    """The columns of (1) at ``t``: ``1/tau - d/tau^2`` (``d`` = ``white_deficit_s``), 1, ``tau/3``."""
+    return np.column_stack([1.0 / t - white_deficit_s / (t * t), np.ones_like(t), t / 3.0])
 
 
 def sqrt_sigma(p: float, sigma_p: float) -> float:
@@ -310,6 +336,7 @@ def fit_uncertainty(
     rate_hz: float,
     measured_avar: ArrayLike | None = None,
     p: ArrayLike | None = None,
+    white_deficit_s: float = 0.0,
 ) -> FloatArray:
     """1-sigma of ``p = (N^2, (0.664 B)^2, K^2)``: equation (2) of the module docstring.
 
@@ -320,6 +347,7 @@ def fit_uncertainty(
     model (all taus if none) (3): where the three-term model misses the measured curve by more
     than its statistical error (noise that is not exactly white + flicker + random walk), the term
     is known less well by that factor. Returns ``inf`` for a term no tau determines.
+    ``white_deficit_s``: as :func:`fit_allan`'s.
     """
     t = np.asarray(tau, dtype=np.float64)
     model = np.asarray(model_avar, dtype=np.float64)
@@ -329,7 +357,7 @@ def fit_uncertainty(
     if not np.any(ok):
         return np.full(3, np.inf)
     rel = np.sqrt(2.0 / (clusters[ok] - 1.0))
-    basis = np.column_stack([1.0 / t[ok], np.ones(int(ok.sum())), t[ok] / 3.0])
+    basis = _basis(t[ok], white_deficit_s)
     sigma = np.min((rel * model[ok])[:, None] / basis, axis=0)
     if measured_avar is not None and p is not None:
         z2 = ((np.asarray(measured_avar, dtype=np.float64)[ok] - model[ok]) / (model[ok] * rel)) ** 2
@@ -421,6 +449,9 @@ class AllanResult:
         What the reader should know (not static, a sensor without noise, ...).
     against : str
         ``"truth"`` or ``"mean"``: what the series is (:data:`AGAINST_LABEL`).
+    timing : dict
+        How the time stamps were made an even series (:func:`even_series`; empty for a series
+        given as it is).
     """
 
     rate_hz: float
@@ -430,6 +461,7 @@ class AllanResult:
     static: bool = True
     notes: tuple[str, ...] = field(default=())
     against: str = "truth"
+    timing: dict[str, Any] = field(default_factory=dict)
 
     @property
     def duration_s(self) -> float:
@@ -466,6 +498,7 @@ def allan_from_series(
     source: str = "",
     static: bool = True,
     against: str = "truth",
+    white_deficit_s: float = 0.0,
 ) -> AllanResult:
     """Allan deviation and fit of error series (N, 3) of the gyro and the accelerometer.
 
@@ -481,6 +514,8 @@ def allan_from_series(
         Taus used by the fit; default all.
     source, static, against
         Stored in the result.
+    white_deficit_s : float, optional
+        A resampled series' white-noise loss (:func:`fit_allan`, :func:`even_series`); 0: as recorded.
 
     Raises
     ------
@@ -516,7 +551,7 @@ def allan_from_series(
                 ad, err = np.zeros_like(t), np.zeros_like(t)
                 fit = AllanFit.zero(t)
             else:
-                fit = fit_allan(t, ad, n, rate_hz, fit_range)
+                fit = fit_allan(t, ad, n, rate_hz, fit_range, white_deficit_s)
             curves[(sensor, axis)] = AllanCurve(sensor, axis, t, ad, err, fit)
     notes: list[str] = []
     if not static:
@@ -539,8 +574,9 @@ def has_truth(rec: Recording) -> bool:
 def check_even_sampling(time_ns: ArrayLike, source: str = "recording") -> float:
     """Sample rate (Hz) of evenly spaced stamps; :class:`AllanError` at the first gap.
 
-    The Allan deviation needs a uniform series: an interval above :data:`GAP_FACTOR` times the median
-    (a dropped sample, a pause) is refused, naming where it is; jitter below that is ignored.
+    The strict test (no longer used by :func:`allan_from_recording`, which resamples uneven stamps
+    with :func:`even_series`): an interval above :data:`GAP_FACTOR` times the median (a dropped
+    sample, a pause) is refused, naming where it is; jitter below that is ignored.
     """
     t = np.asarray(time_ns, dtype=np.int64)
     d = np.diff(t).astype(np.float64)
@@ -558,6 +594,113 @@ def check_even_sampling(time_ns: ArrayLike, source: str = "recording") -> float:
     return 1e9 / med
 
 
+#: :attr:`AllanResult.timing` ``method`` values.
+AS_RECORDED = "as recorded (uniform stamps)"
+RESAMPLED = "resampled to the median rate: linear interpolation of the integrated signal"
+
+
+def even_series(
+    time_ns: ArrayLike, series: Sequence[ArrayLike], source: str = "recording"
+) -> tuple[float, list[FloatArray], dict[str, Any]]:
+    """Evenly spaced versions of ``series`` (each (N, k)) stamped ``time_ns``: ``(rate_hz, series,
+    timing)``.
+
+    Uniform stamps (every interval within :data:`UNIFORM_TOL` of the median ``T``) are used as they
+    are, at ``1 / T`` -- today's result, bit for bit. Otherwise (jitter, gaps) each series is
+    **resampled to the median rate by linear interpolation of its integral**: sample ``k`` is taken
+    as the mean over its own interval ``(t[k-1], t[k]]`` (what a rate or specific-force sample
+    is, and how the filters integrate it: ``dt[k]`` ends at sample ``k``), so the integral
+    ``S(t[k]) = sum_{j<=k} x[j] (t[j] - t[j-1])`` (an angle, a velocity) is known at the stamps;
+    it is interpolated linearly at ``t[0] + i T`` and differenced, ``x'[i] = (S(t0 + iT) -
+    S(t0 + (i-1)T)) / T``. A white noise of density ``N`` keeps ``sigma(tau) = N / sqrt(tau)``
+    (its integral is a random walk, sampled, not filtered, where a stamp falls on the grid; in
+    between the interpolation takes the walk's mean, which lowers the Allan variance at ``m``
+    intervals by the factor ``1 - (1 + s^2)/(2m)`` (``s`` the intervals' relative spread): the walk
+    minus its interpolation is a Brownian bridge of mean variance ``N^2 E[h^2] / (6 E[h])`` at each
+    grid point (``h`` the stamp interval around it, length-biased), three of which enter a second
+    difference with weights 1, -2, 1; ADEV measured 0.69, 0.86, 0.91, 0.97 of theory at 1, 2, 3,
+    10 intervals). That loss is known: the white term of the Allan variance is ``N^2 (1/tau -
+    d/tau^2)`` with ``d = T (1 + s^2) / 2`` (``timing["white_deficit_s"]``), and
+    :func:`allan_from_recording` fits that (:func:`fit_allan`'s ``white_deficit_s``) from
+    :data:`RESAMPLED_FIT_MIN_INTERVALS` intervals up, so the fitted ``N`` is the sensor's. A gap
+    is bridged by the interpolation (its missing samples get the mean of the integral across it).
+
+    Refused (:class:`AllanError`, one line) past the stated limits: interval spread (standard
+    deviation / median) above :data:`MAX_INTERVAL_SPREAD`, a gap longer than
+    :data:`MAX_GAP_INTERVALS` median intervals, or more than :data:`MAX_BRIDGED_FRACTION` of the
+    record bridged. ``timing`` (JSON-ready) reports the method, the stamps' jitter (relative
+    standard deviation and largest deviation from the median of the intervals that are not gaps),
+    the gaps and the time bridged.
+    """
+    t = np.asarray(time_ns, dtype=np.int64)
+    d_ns = np.diff(t)
+    if d_ns.size == 0 or np.any(d_ns <= 0):
+        raise AllanError(f"{source}: time stamps must increase strictly")
+    d = d_ns.astype(np.float64)
+    med = float(np.median(d))
+    is_gap = d > GAP_FACTOR * med
+    gaps = np.flatnonzero(is_gap)
+    rel = d[~is_gap] / med - 1.0  # the jitter: the intervals but the gaps (reported apart)
+    timing: dict[str, Any] = {
+        "median_interval_s": med * 1e-9,
+        "jitter_rel_std": float(np.std(rel)),
+        "jitter_rel_max": float(np.abs(rel).max()),
+        "gaps": int(gaps.size),
+        "gap_longest_intervals": float(d.max() / med) if gaps.size else 0.0,
+        "bridged_s": float((d[gaps] - med).sum()) * 1e-9,
+        "samples_in": int(t.size),
+    }
+    if np.all(np.abs(d - med) <= UNIFORM_TOL * med):
+        timing.update(method=AS_RECORDED, samples_out=int(t.size))
+        return 1e9 / med, [np.asarray(x, dtype=np.float64) for x in series], timing
+    if timing["jitter_rel_std"] > MAX_INTERVAL_SPREAD:
+        raise AllanError(
+            f"{source}: the sample intervals spread by {100 * timing['jitter_rel_std']:.3g} % (std / "
+            f"median {med * 1e-9:.6g} s), above the {100 * MAX_INTERVAL_SPREAD:g} % this analysis "
+            "resamples; not a sampling clock (check the time column and its unit)"
+        )
+    long = gaps[d[gaps] > MAX_GAP_INTERVALS * med]
+    if long.size:
+        k = int(long[0])
+        raise AllanError(
+            f"{source}: a gap of {d[k] * 1e-9:.6g} s ({d[k] / med:.3g} intervals of {med * 1e-9:.6g} s) at "
+            f"t = {(t[k] - t[0]) * 1e-9:.6g} s, longer than the {MAX_GAP_INTERVALS:g} intervals bridged "
+            f"({long.size} such); analyse a part without it"
+        )
+    duration = float(t[-1] - t[0])
+    if timing["bridged_s"] * 1e9 > MAX_BRIDGED_FRACTION * duration:
+        raise AllanError(
+            f"{source}: {gaps.size} gaps leave {timing['bridged_s']:.6g} s of {duration * 1e-9:.6g} s "
+            f"unsampled, more than the {100 * MAX_BRIDGED_FRACTION:g} % bridged; analyse a part without them"
+        )
+    ts = (t - t[0]).astype(np.float64) * 1e-9  # exact integer ns differences, then seconds
+    period = med * 1e-9
+    m = int(np.floor((t[-1] - t[0]) / med + 1e-9))
+    grid = np.arange(m + 1) * period
+    out: list[FloatArray] = []
+    for x in series:
+        v = np.asarray(x, dtype=np.float64)
+        integral = np.zeros((v.shape[0],) + v.shape[1:])
+        integral[1:] = np.cumsum(v[1:] * (d * 1e-9).reshape((-1,) + (1,) * (v.ndim - 1)), axis=0)
+        flat = integral.reshape(v.shape[0], -1)
+        at = np.column_stack([np.interp(grid, ts, flat[:, j]) for j in range(flat.shape[1])])
+        out.append((np.diff(at, axis=0) / period).reshape((m,) + v.shape[1:]))
+    spread = timing["jitter_rel_std"]
+    timing.update(method=RESAMPLED, samples_out=m, white_deficit_s=0.5 * period * (1.0 + spread * spread))
+    return 1e9 / med, out, timing
+
+
+def timing_note(timing: Mapping[str, Any]) -> str:
+    """One line on how the stamps were made even (:func:`even_series`), for the result's notes."""
+    return (
+        f"time stamps {timing['method']}: interval jitter {100 * timing['jitter_rel_std']:.3g} % rms "
+        f"(max {100 * timing['jitter_rel_max']:.3g} %) of the median {timing['median_interval_s']:.6g} s, "
+        f"{timing['gaps']} gaps bridged ({timing['bridged_s']:.6g} s); "
+        f"{timing['samples_in']} samples in, {timing['samples_out']} out"
+        + (f"; fitted from tau = {timing['fit_tau_min_s']:.4g} s" if "fit_tau_min_s" in timing else "")
+    )
+
+
 def allan_from_recording(
     rec: Recording,
     *,
@@ -568,9 +711,11 @@ def allan_from_recording(
 ) -> AllanResult:
     """Allan analysis of a recording's raw IMU against its truth or its mean (module docstring).
 
-    The sample rate is ``1 / rec.dt`` (evenly spaced samples required,
-    :func:`check_even_sampling`). Against the truth ``static`` is set when the true body rate
-    stays below :data:`STATIC_RATE_TOL` and the true specific force varies by less than
+    Uneven stamps (jitter, short gaps) are resampled to the median rate (:func:`even_series`,
+    its limits; the method and the stamps' jitter in :attr:`AllanResult.timing` and a note, the
+    fit from :data:`RESAMPLED_FIT_MIN_INTERVALS` up with the interpolation's loss modelled).
+    Against the truth ``static`` is set when the true body rate stays below
+    :data:`STATIC_RATE_TOL` and the true specific force varies by less than
     :data:`STATIC_FORCE_TOL`; against the mean it is assumed. ``source`` (default: the
     recording's experiment name) labels the result.
     """
@@ -583,21 +728,38 @@ def allan_from_recording(
     if against == "truth" and not truth:
         raise AllanError(f"{label or 'recording'}: --against truth needs a simulated truth, this has none")
     mode = ("truth" if truth else "mean") if against == "auto" else against
-    rate = check_even_sampling(rec.time_ns, label or "recording")
     if mode == "truth":
         static = bool(np.max(np.abs(rec.body_rate)) < STATIC_RATE_TOL) and bool(
             np.max(np.ptp(rec.specific_force, axis=0)) < STATIC_FORCE_TOL
         )
         g, a = rec.gyro - rec.body_rate, rec.accel - rec.specific_force
     else:
-        from testbench.evaluation.allan_static import check_static
-
-        check_static(rec.gyro, rec.accel, rate, label or "recording")
         static = True
         g, a = rec.gyro - rec.gyro.mean(axis=0), rec.accel - rec.accel.mean(axis=0)
-    return allan_from_series(
-        g, a, rate, taus=taus, fit_range=fit_range, source=label, static=static, against=mode
+    rate, (g, a), timing = even_series(rec.time_ns, (g, a), label or "recording")
+    deficit = 0.0
+    if timing["method"] == RESAMPLED:  # the interpolation's loss is in the fit (even_series)
+        deficit = timing["white_deficit_s"]
+        lo = RESAMPLED_FIT_MIN_INTERVALS / rate
+        fit_range = (lo, math.inf) if fit_range is None else (max(fit_range[0], lo), fit_range[1])
+        timing["fit_tau_min_s"] = fit_range[0]
+    if mode == "mean":
+        from testbench.evaluation.allan_static import check_static
+
+        check_static(g, a, rate, label or "recording")
+    result = allan_from_series(
+        g,
+        a,
+        rate,
+        taus=taus,
+        fit_range=fit_range,
+        source=label,
+        static=static,
+        against=mode,
+        white_deficit_s=deficit,
     )
+    notes = result.notes if timing["method"] == AS_RECORDED else (*result.notes, timing_note(timing))
+    return dataclasses.replace(result, notes=notes, timing=timing)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -686,6 +848,8 @@ __all__ = [
     "allan_from_recording",
     "allan_from_series",
     "check_even_sampling",
+    "even_series",
+    "timing_note",
     "compare_to_model",
     "default_taus",
     "fit_allan",
