@@ -12,24 +12,71 @@ used. MicroStrain does not publish the 3DM-E10A's algorithm; we assume the usual
 
 The filter
 ----------
-Nominal state ``q`` (``q_b^n``, scalar first, :mod:`filters.conventions`) and gyro bias ``b``;
-error state ``x = [dtheta, db]`` (6), ``dtheta`` a small rotation in the body frame
-(``q_true = q (x) exp(dtheta)``).
+Nominal state ``q`` (``q_b^n``, scalar first, :mod:`filters.conventions`) and gyro bias ``b``.
+The error state (6) is ``x = [t_x, t_y, psi, db]``: the attitude error is a *nav-frame* rotation
+split into a heading twist on the left and a horizontal tilt,
+``q_true = R_z(psi) (x) exp(t) (x) q`` with ``t = (t_x, t_y, 0)`` small and ``psi`` of any size,
+and ``b_true = b + db`` (body frame). ``P`` is the covariance of ``x``; the heading prior is
+``pi^2`` (heading 0 is a guess).
 
 - Predict (exact exponential map of :func:`filters.kinematics.exp_step`):
-  ``q <- q (x) exp((w - b) dt)``; ``Phi = [[exp(-[w-b]x dt), -I dt], [0, I]]``;
-  ``Q = diag(sigma_g^2 dt I, sigma_b^2 dt I)`` (gyro white noise and bias random walk, both as
-  continuous-time densities).
-- Update with the accelerometer, read as gravity: ``h = g C^T e_z`` (the specific force of a body
-  at rest, ``+g`` on body z when level), ``H = [[h]x, 0]`` because
-  ``C_true^T g_n = (I - [dtheta]x) C^T g_n = h + [h]x dtheta``. Measurement noise
-  ``R = sigma_a^2 I``, inflated by ``(1 + (alpha / accel_gate_g)^2)`` with ``alpha = | |a| - g | / g``
-  so that linear acceleration is de-weighted (acceleration rejection); samples with
-  ``alpha > accel_reject_g`` are not used. Joseph-form covariance update; the error is folded back
-  into ``q`` and ``b`` and reset to zero.
+  ``q <- q (x) exp((w - b) dt)``; then ``q_true`` moves by ``exp(-C (db + n) dt)`` on the left
+  (``C = C_b^n`` of the propagated estimate), so ``Phi = [[I, -C dt], [0, I]]`` and
+  ``Q = diag(sigma_g^2 dt I, sigma_b^2 dt I)`` (gyro white noise and bias random walk, continuous
+  densities; ``C Q_g C^T = Q_g``). No rotation block: the nav-frame error does not turn with the
+  body, and a heading error of any size composes exactly (``R_z(psi) R_z(dpsi)``).
+- Update with the accelerometer, read as gravity: ``h = g C^T e_z`` (``+g`` on body z when level).
+  ``C_true^T e_z = C^T exp(-t) R_z(-psi) e_z = C^T (e_z - t x e_z)``, so
+  ``H = [g C^T e_y, -g C^T e_x, 0, 0, 0, 0]`` (columns ``t_x, t_y, psi, db``): the heading column is
+  zero *structurally*, whatever the estimate. ``R = sigma_a^2 I``, inflated by
+  ``(1 + (alpha / accel_gate_g)^2)`` with ``alpha = | |a| - g | / g`` (acceleration rejection); samples
+  with ``alpha > accel_reject_g`` are not used.
+- The update is observability constrained (``observability_constrained=True``, the default): the
+  Kalman gain ``K = P H^T S^-1`` is replaced by ``K' = Pi K``, where ``Pi`` zeroes the heading row
+  and removes, from the three bias rows, their component along the body vertical
+  ``v = h / |h|``. The covariance is updated in Joseph form with the gain actually used,
+  ``(I - K'H) P (I - K'H)^T + K' R K'^T`` (exact for any gain), so ``P_psi,psi`` and ``v^T P_bb v``
+  are not reduced by an update: heading and the bias about the vertical are propagated by the gyro
+  only and their variance grows with ``sigma_g`` / ``sigma_b`` as it should.
+- Reset: ``q <- exp(a) (x) q`` with the nav-frame tilt correction ``a = (dx_0, dx_1, 0)`` (applied as
+  the body rotation ``C^T a`` through :func:`exp_step`), ``b <- b + db``; ``P`` is kept: with
+  ``R_z(psi)`` on the left, ``R_z(psi) exp(t) exp(-a) = R_z(psi) exp(t - a)`` to first order in the
+  small ``t, a`` for *any* ``psi``, so the reset Jacobian is the identity.
 
-Heading is unobservable from gravity: its variance grows with the gyro noise, and its estimate is
-integrated gyro, as in the complementary filters.
+Why this design (issue 23)
+--------------------------
+Gravity says nothing about rotation about gravity: heading is unobservable, and on a still body so
+is the bias component along the vertical (it only drives heading). The earlier design (body-frame
+error ``q_true = q (x) exp(dtheta)``, plain gain, no reset Jacobian) kept the ``pi^2`` heading
+variance along the body vertical *of the previous estimate*; every tilt correction and every gyro
+step turned part of it into the tilt directions, and the filter then "observed" heading and
+``b_z`` from accelerometer noise. On a level noise-only record (430 s at 20 Hz, seeds 0-2 of
+``tests/test_ekf_consistency.py``) ``b_z`` ran to -0.41, +0.49, +0.65 deg/s with
+``P_bz^1/2 = 0.064`` deg/s (6 to 10 sigma off; truth 0) and heading left the integral of the z rate
+by up to 112 .. 341 deg. Two changes remove it:
+
+1. The nav-frame split error: ``H``'s heading column is zero and the reset is exact in ``psi``, so
+   no linearisation point can create heading information.
+2. The projection ``Pi``: information on ``b . v`` reaches the linear model only through the jitter
+   of the estimated vertical (``Phi``'s ``-C dt`` evaluated at a tilt that noise moves by 1e-4 rad),
+   terms of the same order as the ones the linearisation drops; with them alone (the nav-frame
+   filter, unconstrained) ``b_z`` moves by 0.07 .. 0.14 deg/s and heading by up to 37 .. 62 deg on
+   the same records. ``Pi`` keeps the nullspace ``{heading, b along v}`` of every update, the
+   observability-constrained choice (Huang, Mourikis and Roumeliotis, "Observability-based rules for
+   designing consistent EKF SLAM estimators", IJRR 2010, applied to the gravity-aided attitude).
+
+After them: ``b_z`` stays at its prior (sigma 0.59 deg/s, estimate < 0.001 deg/s) and heading
+follows the gyro integral within 0.2 deg over 430 s. Of the gains that leave heading and ``b . v``
+unchanged, ``Pi K`` is the one of least ``trace(P+)`` (the constraint acts on the heading row and,
+within the bias block, on one direction, so the row-wise optimum is the orthogonal projection).
+
+The cost: when the body tilts, the part of the bias along the *current* vertical that earlier
+samples did observe is not corrected at that sample. On the swing (+-20 deg about y, 20 seeds, the
+data of ``tests/test_ekf_consistency.py``) the final bias errors are larger than the unconstrained
+filter's (``b_x`` 0.028 vs 0.010 deg/s RMS, ``b_z`` 0.17 vs 0.025 deg/s), the tilt error is the
+same (0.011 deg RMS), and ``P`` says so: NEES over the tilt and the observable bias components
+stays inside its chi-square 95 % interval on static and swing (that test file, which also runs the
+earlier design and the unconstrained update and shows that each fails its check).
 """
 
 from __future__ import annotations
@@ -41,8 +88,8 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
-from filters._checks import as_quaternion, batch_inputs, positive, sample_inputs
-from filters._kernels import exp_step
+from filters._checks import as_quaternion, batch_inputs, flag, positive, sample_inputs
+from filters._kernels import _dcm_into, exp_step
 from filters.conventions import STANDARD_GRAVITY, quat_to_euler
 
 FloatArray = NDArray[np.float64]
@@ -55,26 +102,26 @@ S_INIT = 7  # 1.0 once the attitude is initialised
 STATE_SIZE = 8
 
 # Parameter vector layout.
-P_SIGMA_G, P_SIGMA_B, P_SIGMA_A, P_GRAVITY, P_GATE, P_REJECT = range(6)
+P_SIGMA_G, P_SIGMA_B, P_SIGMA_A, P_GRAVITY, P_GATE, P_REJECT, P_CONSTRAINED = range(7)
 
 
 @njit(cache=True, inline="always")
-def _propagate_cov(r, dt, p, out, tmp):  # pragma: no cover - compiled
-    """``out = Phi P Phi^T`` for ``Phi = [[r, -I dt], [0, I]]`` (``r``: the 3x3 rotation block).
+def _propagate_cov(b, p, out, tmp):  # pragma: no cover - compiled
+    """``out = Phi P Phi^T`` for ``Phi = [[I, b], [0, I]]`` (``b``: the 3x3 coupling block ``-C dt``).
 
     The dense 6x6 product summed ``k = 0 .. 5`` in order; here the terms whose ``Phi`` entry is
     zero are left out and ``1 x`` is ``x``. Each sum starts at +0.0 and, rounding to nearest, never
     becomes -0.0, so adding a zero product leaves it unchanged: the same bits as the dense loop for
-    a finite ``P`` (tests/test_filters_ekf.py compares the two on random inputs), at a quarter of
+    a finite ``P`` (tests/test_filters_ekf.py compares the two on random inputs), at a fraction of
     the multiplications.
     """
-    for i in range(3):  # rows 0-2 of Phi P: r P_top - dt P_bottom
+    for i in range(3):  # rows 0-2 of Phi P: P_top + b P_bottom
         for j in range(6):
             acc = 0.0
-            acc += r[i, 0] * p[0, j]
-            acc += r[i, 1] * p[1, j]
-            acc += r[i, 2] * p[2, j]
-            acc += -dt * p[3 + i, j]
+            acc += p[i, j]
+            acc += b[i, 0] * p[3, j]
+            acc += b[i, 1] * p[4, j]
+            acc += b[i, 2] * p[5, j]
             tmp[i, j] = acc
     for i in range(3):  # rows 3-5: P_bottom
         for j in range(6):
@@ -82,10 +129,10 @@ def _propagate_cov(r, dt, p, out, tmp):  # pragma: no cover - compiled
     for i in range(6):
         for j in range(3):  # columns 0-2 of (Phi P) Phi^T
             acc = 0.0
-            acc += tmp[i, 0] * r[j, 0]
-            acc += tmp[i, 1] * r[j, 1]
-            acc += tmp[i, 2] * r[j, 2]
-            acc += tmp[i, 3 + j] * -dt
+            acc += tmp[i, j]
+            acc += tmp[i, 3] * b[j, 0]
+            acc += tmp[i, 4] * b[j, 1]
+            acc += tmp[i, 5] * b[j, 2]
             out[i, j] = acc
         for j in range(3):  # columns 3-5
             out[i, 3 + j] = 0.0 + tmp[i, 3 + j]
@@ -139,18 +186,20 @@ def _ekf_loop(gyro, accel, dts, state, cov, params, out_q, out_b, out_used, out_
     """Predict/update over the rows (see the module docstring); updates ``state`` and ``cov`` in place.
 
     Every product is written out as loops over preallocated scratch (no per-sample allocation and
-    no BLAS call on 3x3/6x6 blocks); ``H = [[h]x, 0]`` and ``Phi = [[R, -I dt], [0, I]]`` enter
-    through their non-zero blocks (:func:`_propagate_cov`, :func:`_joseph_cov`).
+    no BLAS call on 3x3/6x6 blocks); ``H = [[g c2, -g c1, 0], 0]`` and ``Phi = [[I, -C dt], [0, I]]``
+    enter through their non-zero blocks (:func:`_propagate_cov`, :func:`_joseph_cov`).
     tests/test_filters_ekf.py checks it against the matrix form.
     """
     sg, sb, sa, grav, gate, reject = params[0], params[1], params[2], params[3], params[4], params[5]
-    rot = np.zeros((3, 3))  # the top-left block of Phi
+    constrained = params[P_CONSTRAINED] != 0.0
+    dcm = np.zeros((3, 3))  # C_b^n of the current estimate
+    coup = np.zeros((3, 3))  # -C dt: the coupling block of Phi
     tmp = np.zeros((6, 6))
     new = np.zeros((6, 6))
+    hm = np.zeros((3, 3))  # the attitude block of H (its third column stays 0)
     hp = np.zeros((3, 6))  # H P
     gain = np.zeros((6, 3))
     ikh = np.zeros((6, 6))
-    hs = np.zeros((3, 3))  # [h]x
     sm = np.zeros((3, 3))
     si = np.zeros((3, 3))
     dx = np.zeros(6)
@@ -174,27 +223,12 @@ def _ekf_loop(gyro, accel, dts, state, cov, params, out_q, out_b, out_used, out_
                 state[0], state[1], state[2], state[3] = exp_step(
                     state[0], state[1], state[2], state[3], wx, wy, wz, dt
                 )
-                # Phi = [[exp(-[w dt]x), -I dt], [0, I]] (Rodrigues)
-                kx, ky, kz = wx * dt, wy * dt, wz * dt
-                theta = math.sqrt(wx * wx + wy * wy + wz * wz) * dt
-                if theta > 1e-12:
-                    c1 = math.sin(theta) / theta
-                    c2 = (1.0 - math.cos(theta)) / theta**2
-                else:
-                    c1 = 0.0
-                    c2 = 0.0
-                # exp(-[k]x) = I - c1 [k]x + c2 [k]x^2, [k]x^2 = k k^T - |k|^2 I
-                kk = kx * kx + ky * ky + kz * kz
-                rot[0, 0] = 1.0 + c2 * (kx * kx - kk)
-                rot[0, 1] = c1 * kz + c2 * kx * ky
-                rot[0, 2] = -c1 * ky + c2 * kx * kz
-                rot[1, 0] = -c1 * kz + c2 * ky * kx
-                rot[1, 1] = 1.0 + c2 * (ky * ky - kk)
-                rot[1, 2] = c1 * kx + c2 * ky * kz
-                rot[2, 0] = c1 * ky + c2 * kz * kx
-                rot[2, 1] = -c1 * kx + c2 * kz * ky
-                rot[2, 2] = 1.0 + c2 * (kz * kz - kk)
-                _propagate_cov(rot, dt, cov, new, tmp)
+                # Phi = [[I, -C dt], [0, I]], C of the propagated estimate
+                _dcm_into(state[0], state[1], state[2], state[3], 1.0, dcm)
+                for j in range(3):
+                    for m in range(3):
+                        coup[j, m] = -dcm[j, m] * dt
+                _propagate_cov(coup, cov, new, tmp)
                 for j in range(6):
                     for m in range(6):
                         cov[j, m] = new[j, m]
@@ -204,22 +238,21 @@ def _ekf_loop(gyro, accel, dts, state, cov, params, out_q, out_b, out_used, out_
             if a_ok:
                 alpha = abs(math.sqrt(ax * ax + ay * ay + az * az) - grav) / grav
                 if alpha <= reject:
-                    q0, q1, q2, q3 = state[0], state[1], state[2], state[3]
-                    # h = g C^T e_z: third row of C_b^n (standard quaternion DCM, design.md erratum 1)
-                    h0 = grav * 2.0 * (q1 * q3 - q0 * q2)
-                    h1 = grav * 2.0 * (q2 * q3 + q0 * q1)
-                    h2 = grav * (q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3)
-                    hs[0, 0], hs[0, 1], hs[0, 2] = 0.0, -h2, h1
-                    hs[1, 0], hs[1, 1], hs[1, 2] = h2, 0.0, -h0
-                    hs[2, 0], hs[2, 1], hs[2, 2] = -h1, h0, 0.0
+                    _dcm_into(state[0], state[1], state[2], state[3], 1.0, dcm)
+                    # h = g C^T e_z (third row of C_b^n); H t = g (t_x C^T e_y - t_y C^T e_x)
+                    h0, h1, h2 = grav * dcm[2, 0], grav * dcm[2, 1], grav * dcm[2, 2]
+                    for j in range(3):
+                        hm[j, 0] = grav * dcm[1, j]
+                        hm[j, 1] = -grav * dcm[0, j]
+                        hm[j, 2] = 0.0
                     r = sa * sa * (1.0 + (alpha / gate) ** 2)
-                    # H P (H = [[h]x, 0]) and S = H P H^T + R
+                    # H P and S = H P H^T + R (H's heading and bias columns are zero)
                     for j in range(3):
                         for m in range(6):
-                            hp[j, m] = hs[j, 0] * cov[0, m] + hs[j, 1] * cov[1, m] + hs[j, 2] * cov[2, m]
+                            hp[j, m] = hm[j, 0] * cov[0, m] + hm[j, 1] * cov[1, m]
                     for j in range(3):
                         for m in range(3):
-                            sm[j, m] = hp[j, 0] * hs[m, 0] + hp[j, 1] * hs[m, 1] + hp[j, 2] * hs[m, 2]
+                            sm[j, m] = hp[j, 0] * hm[m, 0] + hp[j, 1] * hm[m, 1]
                         sm[j, j] += r
                     # S^-1 (symmetric positive definite 3x3: adjugate / determinant)
                     si[0, 0] = sm[1, 1] * sm[2, 2] - sm[1, 2] * sm[2, 1]
@@ -238,15 +271,26 @@ def _ekf_loop(gyro, accel, dts, state, cov, params, out_q, out_b, out_used, out_
                             gain[j, m] = (
                                 hp[0, j] * si[0, m] + hp[1, j] * si[1, m] + hp[2, j] * si[2, m]
                             ) / det
+                    if constrained:
+                        # the gain's heading row and the bias rows' component along the body
+                        # vertical v = h / |h| removed: K' = Pi K (module docstring, "The update")
+                        hn = math.sqrt(h0 * h0 + h1 * h1 + h2 * h2)
+                        v0, v1, v2 = h0 / hn, h1 / hn, h2 / hn
+                        for m in range(3):
+                            gain[2, m] = 0.0
+                            along = v0 * gain[3, m] + v1 * gain[4, m] + v2 * gain[5, m]
+                            gain[3, m] -= along * v0
+                            gain[4, m] -= along * v1
+                            gain[5, m] -= along * v2
                     e0, e1, e2 = ax - h0, ay - h1, az - h2
                     for j in range(6):
                         dx[j] = gain[j, 0] * e0 + gain[j, 1] * e1 + gain[j, 2] * e2
-                    # Joseph form: (I - K H) P (I - K H)^T + r K K^T, then symmetrised
+                    # Joseph form with the gain used: (I - K H) P (I - K H)^T + r K K^T, symmetrised
                     for j in range(6):
                         for m in range(6):
                             kh = 0.0
                             if m < 3:
-                                kh = gain[j, 0] * hs[0, m] + gain[j, 1] * hs[1, m] + gain[j, 2] * hs[2, m]
+                                kh = gain[j, 0] * hm[0, m] + gain[j, 1] * hm[1, m] + gain[j, 2] * hm[2, m]
                             ikh[j, m] = (1.0 if j == m else 0.0) - kh
                     _joseph_cov(ikh, cov, new, tmp)
                     for j in range(6):
@@ -257,8 +301,12 @@ def _ekf_loop(gyro, accel, dts, state, cov, params, out_q, out_b, out_used, out_
                     for j in range(6):
                         for m in range(6):
                             cov[j, m] = 0.5 * (new[j, m] + new[m, j])
+                    # q <- exp(a) (x) q for the nav-frame rotation a = dx[0:3]: in body, C^T a
+                    bx = dcm[0, 0] * dx[0] + dcm[1, 0] * dx[1] + dcm[2, 0] * dx[2]
+                    by = dcm[0, 1] * dx[0] + dcm[1, 1] * dx[1] + dcm[2, 1] * dx[2]
+                    bz = dcm[0, 2] * dx[0] + dcm[1, 2] * dx[1] + dcm[2, 2] * dx[2]
                     state[0], state[1], state[2], state[3] = exp_step(
-                        state[0], state[1], state[2], state[3], dx[0], dx[1], dx[2], 1.0
+                        state[0], state[1], state[2], state[3], bx, by, bz, 1.0
                     )
                     state[4] += dx[3]
                     state[5] += dx[4]
@@ -286,7 +334,7 @@ class EKFResult:
     euler : (N, 3) roll, pitch, heading (rad), paper eq. (6) sequence.
     bias : (N, 3) gyro-bias estimate (rad/s).
     accel_used : (N,) bool, the accelerometer update was applied at that sample.
-    tilt_std : (N, 2) 1-sigma of the attitude error about body x and y (rad), from ``P``.
+    tilt_std : (N, 2) 1-sigma of the tilt error ``t`` about nav x and y (rad), from ``P``.
     """
 
     quaternion: FloatArray
@@ -320,6 +368,11 @@ class GravityAidedEKF:
     initial_quaternion : array_like (4,), optional
         Start attitude (a finite unit quaternion); default: tilt from the first finite accelerometer
         sample, heading 0.
+    observability_constrained : bool
+        Default True: the update cannot act on the heading nor on the bias along the body vertical
+        (module docstring, "The update"). False keeps the plain Kalman gain (the unconstrained
+        update, which "observes" both from accelerometer noise): an ablation for the consistency
+        tests, not a reading of the paper.
     """
 
     def __init__(
@@ -334,6 +387,7 @@ class GravityAidedEKF:
         accel_gate_g: float = 0.05,
         accel_reject_g: float = 0.3,
         initial_quaternion: ArrayLike | None = None,
+        observability_constrained: bool = True,
     ) -> None:
         for name, value in (
             ("gyro_noise_density", gyro_noise_density),
@@ -349,6 +403,7 @@ class GravityAidedEKF:
         self.initial_quaternion = (
             None if initial_quaternion is None else as_quaternion(initial_quaternion, "initial_quaternion")
         )
+        self.observability_constrained = flag(observability_constrained, "observability_constrained")
         self.reset()
 
     def reset(self) -> None:
@@ -367,6 +422,7 @@ class GravityAidedEKF:
                 self.gravity,
                 self.accel_gate_g,
                 self.accel_reject_g,
+                1.0 if self.observability_constrained else 0.0,
             ]
         )
 
@@ -382,7 +438,8 @@ class GravityAidedEKF:
 
     @property
     def covariance(self) -> FloatArray:
-        """Current error-state covariance (6, 6): ``[dtheta (body), dbias]``."""
+        """Current error-state covariance (6, 6) of ``[t_x, t_y, psi, db_x, db_y, db_z]``: nav-frame
+        tilt and heading (rad), body-frame bias (rad/s); see the module docstring."""
         return self._cov.copy()
 
     def update(self, gyro: ArrayLike, accel: ArrayLike, dt: float) -> FloatArray:

@@ -52,8 +52,14 @@ def test_swing_tracks_truth_and_estimates_the_gyro_bias() -> None:
     err = np.rad2deg(euler_error(res.euler, euler))[1200:, :2]
     rms = np.sqrt((err**2).mean(axis=0))
     assert (rms < 0.03).all(), rms  # a sign or frame error gives degrees
-    # x and y bias are observable through gravity while tilting; heading's (z) only partly
-    np.testing.assert_allclose(res.bias[-1, :2], bias[:2], atol=1e-4)
+    # b_y is perpendicular to the vertical throughout (the swing is about y): observed at every
+    # sample. b_x and b_z are seen only through the +-20 deg the vertical sweeps in the x-z plane,
+    # and the constrained update never corrects the bias along the current vertical (filters/ekf.py,
+    # "The update"), so they are checked against the filter's own sigma, which must have shrunk
+    np.testing.assert_allclose(res.bias[-1, 1], bias[1], atol=1e-4)
+    sigma = np.sqrt(np.diag(slow_bias.covariance)[3:])
+    assert (np.abs(res.bias[-1] - bias) < 3.0 * sigma).all(), (res.bias[-1] - bias, sigma)
+    assert sigma[0] < 0.2 * slow_bias.initial_bias_std and sigma[2] < 0.5 * slow_bias.initial_bias_std
 
 
 def test_accelerometer_bias_tilts_the_estimate_as_it_tilts_an_onboard_ahrs() -> None:
@@ -87,17 +93,18 @@ def test_bad_dt_names_the_sample() -> None:
 
 
 def _matrix_form_loop(gyro, accel, dt, state, cov, params):
-    """The filter in plain matrix form (numpy products, ``np.linalg.solve``): the reference the
-    compiled loop's written-out products are checked against."""
+    """The filter in plain matrix form (numpy products, ``np.linalg.solve``, scipy's DCM, the
+    projection as a matrix): the reference the compiled loop's written-out products are checked
+    against."""
     import math
 
     from filters._kernels import exp_step
 
-    sg, sb, sa, grav, gate, reject = params
+    sg, sb, sa, grav, gate, reject, constrained = params
     out_q, out_b, out_used, out_tilt = [], [], [], []
 
-    def skew(v):
-        return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+    def dcm(q):
+        return Rotation.from_quat(q, scalar_first=True).as_matrix()
 
     for i in range(gyro.shape[0]):
         used = False
@@ -106,41 +113,35 @@ def _matrix_form_loop(gyro, accel, dt, state, cov, params):
             norm = float(np.linalg.norm(a))
             if norm >= 0.1 * grav:
                 pitch, roll = math.asin(min(1.0, max(-1.0, a[1] / norm))), math.atan2(-a[0], a[2])
-                cx, sx, cy, sy = (
-                    math.cos(pitch / 2),
-                    math.sin(pitch / 2),
-                    math.cos(roll / 2),
-                    math.sin(roll / 2),
-                )
+                cx, sx = math.cos(pitch / 2), math.sin(pitch / 2)
+                cy, sy = math.cos(roll / 2), math.sin(roll / 2)
                 state[:4] = [cx * cy, sx * cy, cx * sy, sx * sy]
                 state[7] = 1.0
         else:
             w = gyro[i] - state[4:7]
             state[:4] = exp_step(*state[:4], *w, dt)
             phi = np.eye(6)
-            theta = float(np.linalg.norm(w)) * dt
-            k = skew(w * dt)
-            if theta > 1e-12:
-                phi[:3, :3] = (
-                    np.eye(3) - math.sin(theta) / theta * k + (1 - math.cos(theta)) / theta**2 * (k @ k)
-                )
-            phi[:3, 3:] = -dt * np.eye(3)
+            phi[:3, 3:] = -dt * dcm(state[:4])
             cov = phi @ cov @ phi.T + np.diag([sg * sg * dt] * 3 + [sb * sb * dt] * 3)
             alpha = abs(float(np.linalg.norm(a)) - grav) / grav
             if alpha <= reject:
-                q0, q1, q2, q3 = state[:4]
-                h = grav * np.array(
-                    [2 * (q1 * q3 - q0 * q2), 2 * (q2 * q3 + q0 * q1), q0**2 - q1**2 - q2**2 + q3**2]
-                )
+                c = dcm(state[:4])
+                h = grav * c[2]
                 hm = np.zeros((3, 6))
-                hm[:, :3] = skew(h)
+                hm[:, 0], hm[:, 1] = grav * c[1], -grav * c[0]
                 r = sa * sa * (1.0 + (alpha / gate) ** 2)
                 gain = np.linalg.solve(hm @ cov @ hm.T + r * np.eye(3), hm @ cov).T
+                if constrained:
+                    v = h / np.linalg.norm(h)
+                    proj = np.eye(6)
+                    proj[2, 2] = 0.0
+                    proj[3:, 3:] -= np.outer(v, v)
+                    gain = proj @ gain
                 dx = gain @ (a - h)
                 ikh = np.eye(6) - gain @ hm
                 cov = ikh @ cov @ ikh.T + r * (gain @ gain.T)
                 cov = 0.5 * (cov + cov.T)
-                state[:4] = exp_step(*state[:4], *dx[:3], 1.0)
+                state[:4] = exp_step(*state[:4], *(c.T @ dx[:3]), 1.0)
                 state[4:7] += dx[3:]
                 used = True
         out_q.append(state[:4].copy() if state[7] else np.array([1.0, 0, 0, 0]))
@@ -150,17 +151,20 @@ def _matrix_form_loop(gyro, accel, dt, state, cov, params):
     return np.array(out_q), np.array(out_b), np.array(out_used), np.array(out_tilt)
 
 
+@pytest.mark.parametrize("constrained", [True, False])
 @pytest.mark.parametrize("gyro_bias", [(0.0, 0.0, 0.0), (0.02, -0.03, 0.01)])
-def test_compiled_loop_equals_the_matrix_form(gyro_bias) -> None:
+def test_compiled_loop_equals_the_matrix_form(gyro_bias, constrained: bool) -> None:
     """The written-out products of the compiled loop equal the plain matrix form to rounding, on a
-    noisy swing with accelerometer rejection (a 0.5 g push) and large gyro biases."""
+    noisy swing with accelerometer rejection (a 0.5 g push) and large gyro biases, with and
+    without the observability-constrained gain."""
     rng = np.random.default_rng(11)
     _, gyro, accel = _swing(1500, rng, gyro_bias=gyro_bias)
     accel[700:720] *= 1.5  # rejected (alpha 0.5 g > 0.3 g)
     accel[800:820] *= 1.1  # de-weighted, used
-    ekf = _ekf()
+    kw = {"observability_constrained": constrained}
+    ekf = GravityAidedEKF(SIGMA_G / np.sqrt(1.0 / DT), SIGMA_A, **kw)
     res = ekf.run(gyro, accel, DT)
-    ref = GravityAidedEKF(SIGMA_G / np.sqrt(1.0 / DT), SIGMA_A)
+    ref = GravityAidedEKF(SIGMA_G / np.sqrt(1.0 / DT), SIGMA_A, **kw)
     q, b, used, tilt = _matrix_form_loop(gyro, accel, DT, ref._state.copy(), ref._cov.copy(), ref._params)
     assert (res.accel_used == used).all() and not used[705] and used[805]
     # rounding only: heading is unobservable, so its last-bit differences random-walk (a few 1e-12
@@ -185,13 +189,11 @@ def test_block_covariance_products_equal_the_dense_sandwich_bit_for_bit(seed: in
         p[rng.random((6, 6)) < 0.15] = 0.0
         p[rng.random((6, 6)) < 0.05] = -0.0
         dt = float(rng.uniform(1e-4, 0.1))
-        phi = np.zeros((6, 6))
-        phi[:3, :3] = a[:3, :3]
-        phi[:3, 3:] = -dt * np.eye(3)
-        phi[3:, 3:] = np.eye(3)
+        phi = np.eye(6)
+        phi[:3, 3:] = -dt * a[:3, :3]  # [[I, -C dt], [0, I]], C a random 3x3
         dense, got, tmp = np.empty((6, 6)), np.empty((6, 6)), np.empty((6, 6))
         _sandwich(phi, p, dense, tmp)
-        _propagate_cov(np.ascontiguousarray(a[:3, :3]), dt, p, got, tmp)
+        _propagate_cov(np.ascontiguousarray(phi[:3, 3:]), p, got, tmp)
         assert np.array_equal(got.view(np.uint64), dense.view(np.uint64))
         ikh = np.eye(6)
         ikh[:, :3] -= a[:, :3] * 0.3
