@@ -32,12 +32,16 @@ and ``b_true = b + db`` (body frame). ``P`` is the covariance of ``x``; the head
   ``(1 + (alpha / accel_gate_g)^2)`` with ``alpha = | |a| - g | / g`` (acceleration rejection); samples
   with ``alpha > accel_reject_g`` are not used.
 - The update is observability constrained (``observability_constrained=True``, the default): the
-  Kalman gain ``K = P H^T S^-1`` is replaced by ``K' = Pi K``, where ``Pi`` zeroes the heading row
-  and removes, from the three bias rows, their component along the body vertical
-  ``v = h / |h|``. The covariance is updated in Joseph form with the gain actually used,
-  ``(I - K'H) P (I - K'H)^T + K' R K'^T`` (exact for any gain), so ``P_psi,psi`` and ``v^T P_bb v``
-  are not reduced by an update: heading and the bias about the vertical are propagated by the gyro
-  only and their variance grows with ``sigma_g`` / ``sigma_b`` as it should.
+  Kalman gain ``K = P H^T S^-1`` is replaced by ``K' = Pi K``. ``Pi`` always zeroes the heading
+  row; while the body vertical ``v = h / |h|`` is *still* it also removes, from the three bias rows,
+  their component along ``v``. "Still": ``|v - vbar| <= STILL_SIGMAS * sigma_tilt``, with ``vbar``
+  the running mean of ``v`` (first order, time constant ``VERTICAL_MEAN_S`` = 10 s) and
+  ``sigma_tilt = (P_txtx + P_tyty)^1/2`` (``STILL_SIGMAS`` = 10: the estimate's own jitter,
+  ~1 sigma, never reaches it; any real tilting of more than ~0.1 deg does). The covariance is
+  updated in Joseph form with the gain actually used, ``(I - K'H) P (I - K'H)^T + K' R K'^T``
+  (exact for any gain), so ``P_psi,psi`` is never reduced by an update, nor ``v^T P_bb v`` while
+  the vertical is still: heading, and on a still body the bias about the vertical, are propagated
+  by the gyro only and their variance grows with ``sigma_g`` / ``sigma_b`` as it should.
 - Reset: ``q <- exp(a) (x) q`` with the nav-frame tilt correction ``a = (dx_0, dx_1, 0)`` (applied as
   the body rotation ``C^T a`` through :func:`exp_step`), ``b <- b + db``; ``P`` is kept: with
   ``R_z(psi)`` on the left, ``R_z(psi) exp(t) exp(-a) = R_z(psi) exp(t - a)`` to first order in the
@@ -57,26 +61,35 @@ by up to 112 .. 341 deg. Two changes remove it:
 
 1. The nav-frame split error: ``H``'s heading column is zero and the reset is exact in ``psi``, so
    no linearisation point can create heading information.
-2. The projection ``Pi``: information on ``b . v`` reaches the linear model only through the jitter
-   of the estimated vertical (``Phi``'s ``-C dt`` evaluated at a tilt that noise moves by 1e-4 rad),
-   terms of the same order as the ones the linearisation drops; with them alone (the nav-frame
-   filter, unconstrained) ``b_z`` moves by 0.07 .. 0.14 deg/s and heading by up to 37 .. 62 deg on
-   the same records. ``Pi`` keeps the nullspace ``{heading, b along v}`` of every update, the
-   observability-constrained choice (Huang, Mourikis and Roumeliotis, "Observability-based rules for
-   designing consistent EKF SLAM estimators", IJRR 2010, applied to the gravity-aided attitude).
+2. The projection ``Pi``. Heading is unobservable from gravity whatever the motion: its gain row
+   is zero. The bias along the vertical is unobservable while the vertical stands still in the
+   body; the linear model then still "sees" it, through the jitter of the estimated vertical
+   (``Phi``'s ``-C dt`` evaluated at a tilt that noise moves by 1e-4 rad), terms of the same order
+   as the ones the linearisation drops. With the nav-frame split alone (``observability_constrained
+   =False``) ``b_z`` moves by 0.07 .. 0.14 deg/s and heading by up to 37 .. 62 deg on the same
+   records. ``Pi`` keeps the nullspace of the update equal to the true system's --
+   ``{heading, b along v}`` on a still body, ``{heading}`` when the vertical moves (then ``b . v``
+   *is* observed, through the precession of the tilted body) -- the observability-constrained idea
+   of Huang, Mourikis and Roumeliotis ("Observability-based rules for designing consistent EKF SLAM
+   estimators", IJRR 2010) applied to the gravity-aided attitude. Of the gains with that nullspace,
+   ``Pi K`` is the one of least ``trace(P+)`` (the constraint acts on the heading row and, within
+   the bias block, on one direction, so the row-wise optimum is the orthogonal projection).
 
-After them: ``b_z`` stays at its prior (sigma 0.59 deg/s, estimate < 0.001 deg/s) and heading
-follows the gyro integral within 0.2 deg over 430 s. Of the gains that leave heading and ``b . v``
-unchanged, ``Pi K`` is the one of least ``trace(P+)`` (the constraint acts on the heading row and,
-within the bias block, on one direction, so the row-wise optimum is the orthogonal projection).
+After them, on those records: ``b_z`` stays at its prior (sigma 0.59 deg/s, estimate < 0.001
+deg/s) and heading follows the gyro integral within 0.2 deg over 430 s. NEES over the tilt and the
+observable bias components (20 seeds, the simulator's static and swing motion) stays inside its
+chi-square 95 % interval (``tests/test_ekf_consistency.py``, which also runs the earlier design and
+the unconstrained update and shows that each fails its check).
 
-The cost: when the body tilts, the part of the bias along the *current* vertical that earlier
-samples did observe is not corrected at that sample. On the swing (+-20 deg about y, 20 seeds, the
-data of ``tests/test_ekf_consistency.py``) the final bias errors are larger than the unconstrained
-filter's (``b_x`` 0.028 vs 0.010 deg/s RMS, ``b_z`` 0.17 vs 0.025 deg/s), the tilt error is the
-same (0.011 deg RMS), and ``P`` says so: NEES over the tilt and the observable bias components
-stays inside its chi-square 95 % interval on static and swing (that test file, which also runs the
-earlier design and the unconstrained update and shows that each fails its check).
+Why the still test, not the projection at every sample: projecting ``b . v`` out when the vertical
+moves throws away real information, and the estimate of the bias along the vertical then absorbs
+model errors. On the shipped ``swing`` run (``paper-3dm-e10a``: misaligned gyro triad, coloured
+noise; the ``onboard`` estimator's noise settings) the always-projected update ended with
+``b_z = -1.26`` deg/s at ``P^1/2 = 0.14`` deg/s and a heading drift of 1.06 deg/s; with the still
+test ``b_z = +0.014`` deg/s (0.029) and 0.063 deg/s (the earlier design: +0.026 deg/s, -0.076
+deg/s), the tilt error the same (0.18 deg RMS). On ``static`` both are the same filter (the
+vertical is still throughout): heading drift 0.0115 deg/s, the raw gyro integral's 0.0114 (the
+earlier design: -0.97 deg/s, ``b_z`` +0.92 deg/s).
 """
 
 from __future__ import annotations
@@ -99,10 +112,16 @@ FloatArray = NDArray[np.float64]
 S_Q = slice(0, 4)  # q_b^n, scalar first
 S_B = slice(4, 7)  # gyro bias (rad/s)
 S_INIT = 7  # 1.0 once the attitude is initialised
-STATE_SIZE = 8
+S_VBAR = slice(8, 11)  # running mean of the body vertical (the still-vertical test)
+STATE_SIZE = 11
+
+#: Time constant (s) of the running mean of the body vertical, and the test's threshold in tilt
+#: sigmas: the vertical counts as still while ``|v - vbar| <= STILL_SIGMAS * sigma_tilt``.
+VERTICAL_MEAN_S = 10.0
+STILL_SIGMAS = 10.0
 
 # Parameter vector layout.
-P_SIGMA_G, P_SIGMA_B, P_SIGMA_A, P_GRAVITY, P_GATE, P_REJECT, P_CONSTRAINED = range(7)
+P_SIGMA_G, P_SIGMA_B, P_SIGMA_A, P_GRAVITY, P_GATE, P_REJECT, P_CONSTRAINED, P_MEAN_S, P_STILL_K = range(9)
 
 
 @njit(cache=True, inline="always")
@@ -182,7 +201,9 @@ def _sandwich(a, p, out, tmp):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def _ekf_loop(gyro, accel, dts, state, cov, params, out_q, out_b, out_used, out_tilt):  # pragma: no cover
+def _ekf_loop(  # pragma: no cover - compiled
+    gyro, accel, dts, state, cov, params, out_q, out_b, out_used, out_tilt, out_still
+):
     """Predict/update over the rows (see the module docstring); updates ``state`` and ``cov`` in place.
 
     Every product is written out as loops over preallocated scratch (no per-sample allocation and
@@ -192,6 +213,7 @@ def _ekf_loop(gyro, accel, dts, state, cov, params, out_q, out_b, out_used, out_
     """
     sg, sb, sa, grav, gate, reject = params[0], params[1], params[2], params[3], params[4], params[5]
     constrained = params[P_CONSTRAINED] != 0.0
+    mean_s, still_k = params[P_MEAN_S], params[P_STILL_K]
     dcm = np.zeros((3, 3))  # C_b^n of the current estimate
     coup = np.zeros((3, 3))  # -C dt: the coupling block of Phi
     tmp = np.zeros((6, 6))
@@ -271,17 +293,29 @@ def _ekf_loop(gyro, accel, dts, state, cov, params, out_q, out_b, out_used, out_
                             gain[j, m] = (
                                 hp[0, j] * si[0, m] + hp[1, j] * si[1, m] + hp[2, j] * si[2, m]
                             ) / det
+                    # the still-vertical test: v = h / |h| against its running mean (prior P)
+                    hn = math.sqrt(h0 * h0 + h1 * h1 + h2 * h2)
+                    v0, v1, v2 = h0 / hn, h1 / hn, h2 / hn
+                    if state[8] == 0.0 and state[9] == 0.0 and state[10] == 0.0:
+                        state[8], state[9], state[10] = v0, v1, v2
+                    d0, d1, d2 = v0 - state[8], v1 - state[9], v2 - state[10]
+                    moved = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+                    still = moved <= still_k * math.sqrt(cov[0, 0] + cov[1, 1])
+                    lp = min(1.0, dts[i] / mean_s)
+                    state[8] += lp * d0
+                    state[9] += lp * d1
+                    state[10] += lp * d2
                     if constrained:
-                        # the gain's heading row and the bias rows' component along the body
-                        # vertical v = h / |h| removed: K' = Pi K (module docstring, "The update")
-                        hn = math.sqrt(h0 * h0 + h1 * h1 + h2 * h2)
-                        v0, v1, v2 = h0 / hn, h1 / hn, h2 / hn
+                        # K' = Pi K (module docstring, "The update"): the heading row removed, and
+                        # while the vertical is still the bias rows' component along v too
                         for m in range(3):
                             gain[2, m] = 0.0
-                            along = v0 * gain[3, m] + v1 * gain[4, m] + v2 * gain[5, m]
-                            gain[3, m] -= along * v0
-                            gain[4, m] -= along * v1
-                            gain[5, m] -= along * v2
+                            if still:
+                                along = v0 * gain[3, m] + v1 * gain[4, m] + v2 * gain[5, m]
+                                gain[3, m] -= along * v0
+                                gain[4, m] -= along * v1
+                                gain[5, m] -= along * v2
+                    out_still[i] = still
                     e0, e1, e2 = ax - h0, ay - h1, az - h2
                     for j in range(6):
                         dx[j] = gain[j, 0] * e0 + gain[j, 1] * e1 + gain[j, 2] * e2
@@ -335,6 +369,8 @@ class EKFResult:
     bias : (N, 3) gyro-bias estimate (rad/s).
     accel_used : (N,) bool, the accelerometer update was applied at that sample.
     tilt_std : (N, 2) 1-sigma of the tilt error ``t`` about nav x and y (rad), from ``P``.
+    vertical_still : (N,) bool, the update's still-vertical test held (the bias along the vertical
+        was left alone); False where no update was made.
     """
 
     quaternion: FloatArray
@@ -342,6 +378,7 @@ class EKFResult:
     bias: FloatArray
     accel_used: NDArray[np.bool_]
     tilt_std: FloatArray
+    vertical_still: NDArray[np.bool_]
 
 
 class GravityAidedEKF:
@@ -423,6 +460,8 @@ class GravityAidedEKF:
                 self.accel_gate_g,
                 self.accel_reject_g,
                 1.0 if self.observability_constrained else 0.0,
+                VERTICAL_MEAN_S,
+                STILL_SIGMAS,
             ]
         )
 
@@ -468,8 +507,9 @@ class GravityAidedEKF:
         bias = np.empty((n, 3))
         used = np.zeros(n, dtype=np.bool_)
         tilt = np.empty((n, 2))
-        _ekf_loop(g, a, dts, self._state, self._cov, self._params, quat, bias, used, tilt)
-        return EKFResult(quat, quat_to_euler(quat), bias, used, tilt)
+        still = np.zeros(n, dtype=np.bool_)
+        _ekf_loop(g, a, dts, self._state, self._cov, self._params, quat, bias, used, tilt, still)
+        return EKFResult(quat, quat_to_euler(quat), bias, used, tilt, still)
 
     def __repr__(self) -> str:
         return (

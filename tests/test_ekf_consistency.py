@@ -5,7 +5,8 @@ A filter is consistent when its errors are the size its covariance says. Three c
 1. **Level, noise only** (quick): gravity cannot observe heading, and on a still body it cannot
    observe the gyro bias along the vertical either. So heading must follow the plain integral of
    the measured z rate, ``b_z`` must stay within 3 sigma of its truth, and its sigma must not shrink
-   below the prior grown by the bias random walk (no information it does not have).
+   below the prior grown by the bias random walk (no information it does not have). On the paper
+   preset's swing, by contrast, the vertical moves and ``b_z`` must be learned.
 2. **The old failure is caught**: the earlier design (body-frame error, plain gain; kept here as a
    numpy copy) fails the ``b_z`` 3-sigma check on the same records, and the nav-frame filter
    without the projection (``observability_constrained=False``) fails the heading check.
@@ -80,6 +81,7 @@ def test_level_heading_follows_the_gyro_integral_and_b_z_stays_at_its_prior(seed
     ekf = GravityAidedEKF(SIGMA_G, SIGMA_A)
     res = ekf.run(gyro, accel, DT)
     sigma_b = np.sqrt(np.diag(ekf.covariance)[3:])
+    assert res.vertical_still[1:].all()  # the level body: the still-vertical test holds throughout
     assert _heading_vs_gyro_integral_deg(res.euler, gyro) < HEADING_BOUND_DEG
     err = res.bias[-1] - np.asarray(bias)
     assert abs(err[2]) < 3.0 * sigma_b[2], (err[2], sigma_b[2])
@@ -155,6 +157,28 @@ def test_the_unconstrained_update_fails_the_heading_check(seed: int) -> None:
     gyro, accel = _level_record(seed, (0.0, 0.0, 0.0))
     res = GravityAidedEKF(SIGMA_G, SIGMA_A, observability_constrained=False).run(gyro, accel, DT)
     assert _heading_vs_gyro_integral_deg(res.euler, gyro) > 20.0 * HEADING_BOUND_DEG
+
+
+def test_on_the_paper_swing_the_still_test_keeps_b_z_and_heading_sane() -> None:
+    """Why the bias projection waits for a still vertical: on the shipped ``swing`` run
+    (``paper-3dm-e10a``, whose misaligned gyro triad and coloured noise the filter does not model)
+    a projection at every sample leaves ``b_z`` weakly observed, and it absorbs the model error
+    (-1.26 deg/s at ``P^1/2`` 0.14 deg/s, heading drift 1.06 deg/s). With the still test the
+    vertical is found moving (the +-20 deg swing) and ``b_z`` is learned: +0.014 deg/s at 0.029
+    (the IMU's turn-on bias is ~0.006 deg/s 1-sigma). Bounds: 0.05 deg/s, and 0.5 deg/s for the
+    ablation."""
+    import testbench
+    from filters.ekf import P_STILL_K
+
+    rec = testbench.simulate("swing")
+    onboard = rec.config.estimation.estimators["onboard"].build(rec.gravity).ekf
+    always = GravityAidedEKF(onboard.gyro_noise_density, onboard.accel_noise_std, gravity=rec.gravity)
+    always._params[P_STILL_K] = math.inf  # the ablation: every sample counts as still
+    res = onboard.run(rec.gyro, rec.accel, rec.dt)
+    still = res.vertical_still[res.accel_used]
+    assert still[200:].mean() < 0.01  # after the 10 s mean has settled: moving (nearly) always
+    assert abs(np.rad2deg(res.bias[-1, 2])) < 0.05
+    assert abs(np.rad2deg(always.run(rec.gyro, rec.accel, rec.dt).bias[-1, 2])) > 0.5
 
 
 # --------------------------------------------------------------------------------------- NEES

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -52,14 +54,12 @@ def test_swing_tracks_truth_and_estimates_the_gyro_bias() -> None:
     err = np.rad2deg(euler_error(res.euler, euler))[1200:, :2]
     rms = np.sqrt((err**2).mean(axis=0))
     assert (rms < 0.03).all(), rms  # a sign or frame error gives degrees
-    # b_y is perpendicular to the vertical throughout (the swing is about y): observed at every
-    # sample. b_x and b_z are seen only through the +-20 deg the vertical sweeps in the x-z plane,
-    # and the constrained update never corrects the bias along the current vertical (filters/ekf.py,
-    # "The update"), so they are checked against the filter's own sigma, which must have shrunk
-    np.testing.assert_allclose(res.bias[-1, 1], bias[1], atol=1e-4)
-    sigma = np.sqrt(np.diag(slow_bias.covariance)[3:])
-    assert (np.abs(res.bias[-1] - bias) < 3.0 * sigma).all(), (res.bias[-1] - bias, sigma)
-    assert sigma[0] < 0.2 * slow_bias.initial_bias_std and sigma[2] < 0.5 * slow_bias.initial_bias_std
+    # x and y bias are observable through gravity while tilting; z through the precession of the
+    # tilted body (the vertical moves, so the update may act on the bias along it: filters/ekf.py,
+    # "The update"), less well: checked against the filter's own sigma, which must have shrunk
+    np.testing.assert_allclose(res.bias[-1, :2], bias[:2], atol=1e-4)
+    sigma_z = math.sqrt(slow_bias.covariance[5, 5])
+    assert abs(res.bias[-1, 2] - bias[2]) < 3.0 * sigma_z and sigma_z < 0.02 * slow_bias.initial_bias_std
 
 
 def test_accelerometer_bias_tilts_the_estimate_as_it_tilts_an_onboard_ahrs() -> None:
@@ -100,8 +100,8 @@ def _matrix_form_loop(gyro, accel, dt, state, cov, params):
 
     from filters._kernels import exp_step
 
-    sg, sb, sa, grav, gate, reject, constrained = params
-    out_q, out_b, out_used, out_tilt = [], [], [], []
+    sg, sb, sa, grav, gate, reject, constrained, mean_s, still_k = params
+    out_q, out_b, out_used, out_tilt, out_still = [], [], [], [], []
 
     def dcm(q):
         return Rotation.from_quat(q, scalar_first=True).as_matrix()
@@ -131,12 +131,18 @@ def _matrix_form_loop(gyro, accel, dt, state, cov, params):
                 hm[:, 0], hm[:, 1] = grav * c[1], -grav * c[0]
                 r = sa * sa * (1.0 + (alpha / gate) ** 2)
                 gain = np.linalg.solve(hm @ cov @ hm.T + r * np.eye(3), hm @ cov).T
+                v = h / np.linalg.norm(h)
+                if not state[8:11].any():
+                    state[8:11] = v
+                still = bool(np.linalg.norm(v - state[8:11]) <= still_k * math.sqrt(cov[0, 0] + cov[1, 1]))
+                state[8:11] += min(1.0, dt / mean_s) * (v - state[8:11])
                 if constrained:
-                    v = h / np.linalg.norm(h)
                     proj = np.eye(6)
                     proj[2, 2] = 0.0
-                    proj[3:, 3:] -= np.outer(v, v)
+                    if still:
+                        proj[3:, 3:] -= np.outer(v, v)
                     gain = proj @ gain
+                out_still.append((i, still))
                 dx = gain @ (a - h)
                 ikh = np.eye(6) - gain @ hm
                 cov = ikh @ cov @ ikh.T + r * (gain @ gain.T)
@@ -148,7 +154,10 @@ def _matrix_form_loop(gyro, accel, dt, state, cov, params):
         out_b.append(state[4:7].copy())
         out_used.append(used)
         out_tilt.append(np.sqrt([cov[0, 0], cov[1, 1]]))
-    return np.array(out_q), np.array(out_b), np.array(out_used), np.array(out_tilt)
+    still_at = np.zeros(len(out_q), dtype=bool)
+    for i, still in out_still:
+        still_at[i] = still
+    return np.array(out_q), np.array(out_b), np.array(out_used), np.array(out_tilt), still_at
 
 
 @pytest.mark.parametrize("constrained", [True, False])
@@ -165,8 +174,12 @@ def test_compiled_loop_equals_the_matrix_form(gyro_bias, constrained: bool) -> N
     ekf = GravityAidedEKF(SIGMA_G / np.sqrt(1.0 / DT), SIGMA_A, **kw)
     res = ekf.run(gyro, accel, DT)
     ref = GravityAidedEKF(SIGMA_G / np.sqrt(1.0 / DT), SIGMA_A, **kw)
-    q, b, used, tilt = _matrix_form_loop(gyro, accel, DT, ref._state.copy(), ref._cov.copy(), ref._params)
+    state, cov = ref._state.copy(), ref._cov.copy()
+    q, b, used, tilt, still = _matrix_form_loop(gyro, accel, DT, state, cov, ref._params)
     assert (res.accel_used == used).all() and not used[705] and used[805]
+    # the still-vertical test: "still" at the start (the 0.05 rad tilt prior makes its threshold
+    # wide), then moving with the +-20 deg swing; the same samples on both sides
+    assert (res.vertical_still == still).all() and still[1] and not still[200:].any()
     # rounding only: heading is unobservable, so its last-bit differences random-walk (a few 1e-12
     # after 1,500 samples); any wrong term of the products moves the estimate by orders more
     np.testing.assert_allclose(res.quaternion, q, rtol=0, atol=1e-10)
