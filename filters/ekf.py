@@ -36,8 +36,10 @@ and ``b_true = b + db`` (body frame). ``P`` is the covariance of ``x``; the head
   row; while the body vertical ``v = h / |h|`` is *still* it also removes, from the three bias rows,
   their component along ``v``. "Still": ``|v - vbar| <= STILL_SIGMAS * sigma_tilt``, with ``vbar``
   the running mean of ``v`` (first order, time constant ``VERTICAL_MEAN_S`` = 10 s) and
-  ``sigma_tilt = (P_txtx + P_tyty)^1/2`` (``STILL_SIGMAS`` = 10: the estimate's own jitter,
-  ~1 sigma, never reaches it; any real tilting of more than ~0.1 deg does). The covariance is
+  ``sigma_tilt = (P_txtx + P_tyty)^1/2`` (``STILL_SIGMAS`` = 10: the estimate's own jitter, about
+  one sigma, stays far below it; at the paper preset's noise a tilt step above ~0.2 deg or a
+  steady tilt rate above ~0.02 deg/s exceeds it, a step for as long as ``vbar`` takes to follow,
+  some ``VERTICAL_MEAN_S``). The covariance is
   updated in Joseph form with the gain actually used, ``(I - K'H) P (I - K'H)^T + K' R K'^T``
   (exact for any gain), so ``P_psi,psi`` is never reduced by an update, nor ``v^T P_bb v`` while
   the vertical is still: heading, and on a still body the bias about the vertical, are propagated
@@ -52,10 +54,11 @@ Why this design (issue 23)
 Gravity says nothing about rotation about gravity: heading is unobservable, and on a still body so
 is the bias component along the vertical (it only drives heading). The earlier design (body-frame
 error ``q_true = q (x) exp(dtheta)``, plain gain, no reset Jacobian) kept the ``pi^2`` heading
-variance along the body vertical *of the previous estimate*; every tilt correction and every gyro
-step turned part of it into the tilt directions, and the filter then "observed" heading and
-``b_z`` from accelerometer noise. On a level noise-only record (430 s at 20 Hz, seeds 0-2 of
-``tests/test_ekf_consistency.py``) ``b_z`` ran to -0.41, +0.49, +0.65 deg/s with
+variance along the body vertical *of the previous estimate*; each tilt correction moved the
+estimate's vertical off that direction and turned part of the variance into the tilt directions,
+and the filter then "observed" heading and ``b_z`` from accelerometer noise. On a level
+noise-only record (430 s at 20 Hz, seeds 0-2 of ``tests/test_ekf_consistency.py``) ``b_z`` ran to
+-0.41, +0.49, +0.65 deg/s with
 ``P_bz^1/2 = 0.064`` deg/s (6 to 10 sigma off; truth 0) and heading left the integral of the z rate
 by up to 112 .. 341 deg. Two changes remove it:
 
