@@ -110,13 +110,18 @@ FLAG_DENOISER_DIVERGED = 512  # a gyro denoiser (RLS / RW-RLS) recursion diverge
 
 # Rule-2 readings of the adaptive filter (CFG_RULE2; order of complementary.RULE2_READINGS).
 RULE2_TAPER, RULE2_TAPER_H, RULE2_PRINTED = 0, 1, 2
+# Integration rules of the prediction (CFG_INTEGRATION; order of complementary.INTEGRATION_READINGS).
+INTEGRATION_END_RATE, INTEGRATION_TRAPEZOID, INTEGRATION_MIDPOINT = 0, 1, 2
 
 # Layout of the configuration vector of pi_step (built once by the filter class).
 CFG_KP, CFG_KI, CFG_GRAVITY, CFG_BETA, CFG_H, CFG_ADAPTIVE, CFG_FREEZE = 0, 1, 2, 3, 4, 5, 6
 CFG_MIN_ACCEL, CFG_ACCEL_RANGE, CFG_GYRO_RANGE, CFG_MAX_DT, CFG_HOLD_BAD_DT, CFG_HAS_Q0 = 7, 8, 9, 10, 11, 12
 CFG_Q0 = 13  # 4 entries
 CFG_RULE2 = 17  # RULE2_* reading of rule 2
-PI_CFG_SIZE = 18
+CFG_INTEGRATION = 18  # INTEGRATION_* rule of the prediction
+CFG_BIAS_LIMIT = 19  # 3 entries: |b_i| <= limit_i after each integral update (inf = unbounded)
+CFG_NO_CORRECTION = 22  # 1.0: gyro integration only (no accelerometer use after initialisation)
+PI_CFG_SIZE = 23
 
 # Layout of the PI filter state vector (float64, PI_STATE_SIZE).
 ST_Q = 0  # posterior q_b^n, 4 entries
@@ -124,7 +129,9 @@ ST_BIAS = 4  # gyro bias estimate b (rad/s), 3 entries
 ST_ERR = 7  # correction error e of the last sample, 3 entries
 ST_Q_PRIOR = 10  # gyro-only prediction q- of the last sample, 4 entries
 ST_INIT = 14  # 1.0 once the attitude is initialised
-PI_STATE_SIZE = 15
+ST_PREV_GYRO = 15  # the previous sample's rate (clipped, bias not removed), 3 entries
+ST_HAS_PREV = 18  # 1.0 when ST_PREV_GYRO holds a usable rate for the next step's interval
+PI_STATE_SIZE = 19
 
 
 @njit(cache=True, inline="always")
@@ -226,13 +233,23 @@ def _pi_step(state, gx, gy, gz, ax, ay, az, dt, cfg):
 
     Nominal sample:
 
-    1. prior (eq. (4)-(5), exact exponential): ``q- = q ⊗ exp([0, (w_gyro - b) dt / 2])``;
+    1. prior (eq. (4)-(5), exact exponential) by the ``CFG_INTEGRATION`` rule, with ``w_k`` this
+       sample's rate, ``w_{k-1}`` the previous sample's (``ST_PREV_GYRO``) and ``b`` the bias before
+       this sample's update: ``end_rate`` (the paper's) ``q- = q ⊗ exp([0, (w_k - b) dt / 2])``;
+       ``midpoint`` ``q ⊗ exp([0, ((w_{k-1} + w_k)/2 - b) dt / 2])``; ``trapezoid``
+       ``q ⊗ exp([0, (w_{k-1} - b) dt / 4]) ⊗ exp([0, (w_k - b) dt / 4])``. Without a usable
+       previous rate (first step, a gap, after an unusable gyro or a held sample) the step uses
+       ``end_rate``;
     2. eq. (10): ``alpha = | |a|/g - 1 |`` (g); ``kp`` fixed or from rules 1-3 (adaptive);
     3. error ``e = a/|a| x v(q-)``, ``v = C_n^b (0, 0, 1)`` = third row of ``C_b^n`` (eq. (2)-(3));
        the accelerometer at ``t_k`` is compared with the attitude predicted *for* ``t_k`` -- the
        common explicit form that uses ``q_{k-1}`` lags by one step (error ~ |w| dt);
-    4. PI correction (eq. (8)-(9)): ``b <- b - ki e dt``; ``q = q- ⊗ exp([0, (kp e + ki e dt) dt / 2])``,
-       i.e. to first order the Mahony rate ``w_gyro - b_new + kp e`` applied over the step.
+    4. PI correction (eq. (8)-(9)): ``b <- clip(b - ki e dt, -limit, limit)`` per axis
+       (``CFG_BIAS_LIMIT``, infinite by default: no bound);
+       ``q = q- ⊗ exp([0, (kp e + ki e dt) dt / 2])``, i.e. to first order the Mahony rate
+       ``w_gyro - b_new + kp e`` applied over the step. With ``CFG_NO_CORRECTION`` set (gyro
+       integration only) steps 2-4 are skipped: ``kp = 0``, no error, no bias update, no gap
+       re-alignment.
 
     Hostile samples (the ``FLAG_*`` bits; documented in :mod:`filters`): uninitialised -> initialise
     from ``q0`` or a usable accelerometer sample, else output the identity; bad ``dt`` (hold mode)
@@ -283,9 +300,13 @@ def _pi_step(state, gx, gy, gz, ax, ay, az, dt, cfg):
         _store4(state, ST_Q_PRIOR, q0, q1, q2, q3)
         _store3(state, ST_ERR, 0.0, 0.0, 0.0)
         state[ST_INIT] = 1.0
+        if gyro_ok:  # the rate at the start of the next step's interval
+            _store3(state, ST_PREV_GYRO, gx, gy, gz)
+            state[ST_HAS_PREV] = 1.0
         return math.nan, alpha, MOTION_NONE, flags | FLAG_REINITIALISED
     # ---- bad time step (only reached with on_bad_dt="hold"): hold everything
     if not (dt > 0.0 and dt < math.inf):
+        state[ST_HAS_PREV] = 0.0  # the next step's interval does not start at a known sample
         _store3(state, ST_ERR, 0.0, 0.0, 0.0)
         _store4(state, ST_Q_PRIOR, state[ST_Q], state[ST_Q + 1], state[ST_Q + 2], state[ST_Q + 3])
         return 0.0, alpha, MOTION_NONE, flags | FLAG_DT_INVALID | FLAG_ACCEL_REJECTED
@@ -297,12 +318,34 @@ def _pi_step(state, gx, gy, gz, ax, ay, az, dt, cfg):
     q1 = state[ST_Q + 1]
     q2 = state[ST_Q + 2]
     q3 = state[ST_Q + 3]
+    has_prev = state[ST_HAS_PREV] != 0.0 and dt <= cfg[CFG_MAX_DT]
+    state[ST_HAS_PREV] = 0.0
     if gyro_ok:
         wx = (gx - bx) * dt
         wy = (gy - by) * dt
         wz = (gz - bz) * dt
         if wx * wx + wy * wy + wz * wz < math.inf:
-            q0, q1, q2, q3 = exp_step(q0, q1, q2, q3, gx - bx, gy - by, gz - bz, dt)
+            rule = cfg[CFG_INTEGRATION]
+            if rule == INTEGRATION_END_RATE or not has_prev:
+                q0, q1, q2, q3 = exp_step(q0, q1, q2, q3, gx - bx, gy - by, gz - bz, dt)
+            elif rule == INTEGRATION_MIDPOINT:
+                q0, q1, q2, q3 = exp_step(
+                    q0, q1, q2, q3,
+                    0.5 * state[ST_PREV_GYRO] + 0.5 * gx - bx,
+                    0.5 * state[ST_PREV_GYRO + 1] + 0.5 * gy - by,
+                    0.5 * state[ST_PREV_GYRO + 2] + 0.5 * gz - bz,
+                    dt,
+                )  # fmt: skip
+            else:  # trapezoid: each end's rate over half the interval, in time order
+                half = 0.5 * dt
+                q0, q1, q2, q3 = exp_step(
+                    q0, q1, q2, q3,
+                    state[ST_PREV_GYRO] - bx, state[ST_PREV_GYRO + 1] - by, state[ST_PREV_GYRO + 2] - bz,
+                    half,
+                )  # fmt: skip
+                q0, q1, q2, q3 = exp_step(q0, q1, q2, q3, gx - bx, gy - by, gz - bz, half)
+            _store3(state, ST_PREV_GYRO, gx, gy, gz)
+            state[ST_HAS_PREV] = 1.0
         else:  # the rotation increment overflows: no usable prediction
             flags |= FLAG_GYRO_INVALID
             gyro_clean = False
@@ -320,7 +363,13 @@ def _pi_step(state, gx, gy, gz, ax, ay, az, dt, cfg):
     ex = 0.0
     ey = 0.0
     ez = 0.0
-    if dt > cfg[CFG_MAX_DT]:
+    if cfg[CFG_NO_CORRECTION] != 0.0:
+        # ---- gyro integration only: the accelerometer is never used after the initialisation
+        kp = 0.0
+        flags |= FLAG_ACCEL_REJECTED
+        if dt > cfg[CFG_MAX_DT]:
+            flags |= FLAG_GAP
+    elif dt > cfg[CFG_MAX_DT]:
         # ---- gap: no PI correction; re-align the tilt when the accelerometer looks static
         flags |= FLAG_GAP
         kp = 0.0
@@ -348,9 +397,11 @@ def _pi_step(state, gx, gy, gz, ax, ay, az, dt, cfg):
             nby = by - kidt * ey
             nbz = bz - kidt * ez
             if abs(nbx) + abs(nby) + abs(nbz) < math.inf:
-                bx = nbx
-                by = nby
-                bz = nbz
+                # anti-windup (bias_limit): the integral projected onto |b_i| <= limit_i; with the
+                # default infinite limits min/max return nbx exactly (the unbounded paper filter)
+                bx = min(cfg[CFG_BIAS_LIMIT], max(-cfg[CFG_BIAS_LIMIT], nbx))
+                by = min(cfg[CFG_BIAS_LIMIT + 1], max(-cfg[CFG_BIAS_LIMIT + 1], nby))
+                bz = min(cfg[CFG_BIAS_LIMIT + 2], max(-cfg[CFG_BIAS_LIMIT + 2], nbz))
             else:
                 kidt = 0.0
         else:

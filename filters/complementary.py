@@ -5,7 +5,8 @@ step (:func:`filters._kernels.pi_step`) and one batch loop; they differ only in 
 
 Per sample ``k`` (``dt_k`` = step ending at sample ``k``), predictor-corrector form:
 
-1. prior: ``q- = q_{k-1} ⊗ exp([0, (w_gyro - b) dt / 2])`` (eq. (4)-(5), exact exponential map);
+1. prior: ``q- = q_{k-1} ⊗ exp([0, (w_gyro - b) dt / 2])`` (eq. (4)-(5), exact exponential map;
+   the ``integration`` reading below chooses the rate over the step);
 2. ``alpha = | |a|/g - 1 |`` (eq. (10), units of g); ``kp`` fixed (CF) or from rules 1-3 of
    section 3.2 (ACF, :func:`adaptive_gain`);
 3. error ``e = a/|a| x v(q-)``: measured x predicted gravity direction, ``v = C_n^b (0, 0, 1)``;
@@ -29,6 +30,39 @@ Choice of ki (erratum 4.3: the paper fixes ki but never gives it): ``ki = (kp_ma
 (``zeta = 1``) at the nominal gain, ``w_n = 0.831 rad/s``, crossover ``w_c = 1.71 rad/s`` (close to
 the paper's ``w_am = 2.35 rad/s``), gyro-bias time constant ``1/w_n = 1.2 s``. Lower ki gives a slower,
 less noisy bias estimate; ki stays configurable.
+
+Integration rule (``integration``, a reading: the paper's eq. (4)-(5) do not say which rate is held
+over a 50 ms step). ``w_k`` is the rate of sample ``k``, ``w_{k-1}`` of the sample before; the step
+from ``t_{k-1}`` to ``t_k`` is
+
+- ``"end_rate"`` (default, what the paper's per-sample update does): ``exp([0, (w_k - b) dt / 2])``,
+  the rate at the end of the interval held over all of it -- first order: for a rate ramping at
+  ``w'`` about a fixed axis each step over-rotates by ``w' dt^2 / 2``, so after a rate change
+  ``dw`` the integrated angle is off by ``dw dt / 2`` (it runs half a sample ahead) until the
+  correction removes it;
+- ``"midpoint"``: one exponential of the mean rate, ``exp([0, ((w_{k-1} + w_k)/2 - b) dt / 2])``
+  -- the rate at the middle of the interval under linear interpolation of the samples; exact for any
+  rate that ramps linearly about a fixed axis, and it has no commutation (coning) term;
+- ``"trapezoid"``: the trapezoid rule's weights, each end's rate held for half the interval in time
+  order, ``exp([0, (w_{k-1} - b) dt / 4]) ⊗ exp([0, (w_k - b) dt / 4])``. For ``w_{k-1}`` parallel
+  to ``w_k`` the two exponentials commute and their angles add, so it equals ``"midpoint"`` (exact
+  for a fixed-axis ramp); otherwise the product carries the commutator ``(dt^2 / 8) w_{k-1} x w_k``
+  of rotation vector (BCH) where the true increment of a linearly varying rate has ``dt^2 / 12``
+  and ``"midpoint"`` none: on coning motion ``"trapezoid"``'s per-step error is half
+  ``"midpoint"``'s (``tests/test_filters_integration.py`` checks both against scipy).
+
+Both second-order rules need the previous sample's rate; a step without one (the first after the
+initialisation, a gap ``dt > max_dt``, after an unusable gyro sample or a held bad ``dt``) uses
+``"end_rate"``. The bias ``b`` is the estimate before this sample's PI update, for both ends.
+
+Bias bound (``bias_limit``, anti-windup; default None: unbounded, as the paper). The PI integral is
+*clamped* per axis: after each update ``b_i <- clip(b_i, -limit_i, limit_i)``, a projection of the
+estimate onto the box of plausible biases. Clamping rather than conditional integration (skipping
+an update that would leave the box): the state never leaves the box, the estimate sits exactly on
+the bound while the error keeps pushing outwards and starts back the first sample the error
+changes sign, and no integral is stored beyond the bound to unwind later -- the standard parameter
+projection of adaptive control. The bound is a statement about the sensor (a multiple of its
+turn-on bias spread), not a tuning of the loop.
 
 Sample timing: the first sample after construction or :meth:`reset` only initialises the state
 (roll and pitch from its accelerometer reading, heading 0, or the given ``initial_quaternion`` =
@@ -54,6 +88,7 @@ from filters._checks import (
     as_quaternion,
     as_vector3,
     batch_inputs,
+    choice,
     flag,
     per_axis,
     positive,
@@ -96,6 +131,9 @@ __all__ = [
     "adaptive_gain",
     "AttitudeResult",
     "Flag",
+    "INTEGRATION_READINGS",
+    "INTEGRATION_DEFAULT",
+    "GyroIntegrator",
     "PIComplementaryFilter",
     "ComplementaryFilter",
     "AdaptiveComplementaryFilter",
@@ -108,6 +146,27 @@ MOTION_STATIC = _kernels.MOTION_STATIC
 MOTION_LOW = _kernels.MOTION_LOW
 MOTION_HIGH = _kernels.MOTION_HIGH
 MOTION_NONE = _kernels.MOTION_NONE
+
+#: Readings of the prediction's integration rule (module docstring), in ``_kernels.INTEGRATION_*`` order.
+INTEGRATION_READINGS = ("end_rate", "trapezoid", "midpoint")
+INTEGRATION_DEFAULT = "end_rate"
+
+
+def integration_index(integration: str) -> int:
+    """Kernel code of an ``integration`` reading (``ValueError``/``TypeError`` for an unknown one)."""
+    return INTEGRATION_READINGS.index(choice(integration, "integration", INTEGRATION_READINGS))
+
+
+def bias_limits(bias_limit: float | ArrayLike | None) -> FloatArray:
+    """``bias_limit`` (rad/s, a scalar or one per axis, each > 0; None = unbounded) as the kernel's
+    three limits (``inf`` where unbounded)."""
+    if bias_limit is None:
+        return np.full(3, math.inf)
+    lim = per_axis(bias_limit, "bias_limit")
+    if not np.all(lim > 0.0):  # NaN fails too; inf is allowed (that axis unbounded)
+        raise ValueError(f"bias_limit must be > 0 (rad/s) per axis, got {lim.tolist()}")
+    return lim
+
 
 # Slices of the state vector (``_kernels.ST_*`` layout).
 _Q = slice(_kernels.ST_Q, _kernels.ST_Q + 4)
@@ -214,6 +273,9 @@ class PIComplementaryFilter:
         h: float = H_DEFAULT,
         freeze_integral_when_rejected: bool = True,
         rule2: str = RULE2_DEFAULT,
+        integration: str = INTEGRATION_DEFAULT,
+        bias_limit: float | ArrayLike | None = None,
+        correct: bool = True,
     ) -> None:
         self._kp = positive(kp, "kp", allow_zero=True)
         self._ki = positive(ki, "ki", allow_zero=True)
@@ -227,6 +289,12 @@ class PIComplementaryFilter:
             None if initial_quaternion is None else as_quaternion(initial_quaternion, "initial_quaternion")
         )
         self._b_init = np.zeros(3) if initial_bias is None else as_vector3(initial_bias, "initial_bias")
+        self._integration = integration_index(integration)
+        self._bias_limit = bias_limits(bias_limit)
+        if np.any(np.abs(self._b_init) > self._bias_limit):
+            raise ValueError(
+                f"initial_bias {self._b_init.tolist()} exceeds bias_limit {self._bias_limit.tolist()} (rad/s)"
+            )
         cfg = np.zeros(_kernels.PI_CFG_SIZE)
         cfg[_kernels.CFG_KP] = self._kp
         cfg[_kernels.CFG_KI] = self._ki
@@ -236,6 +304,9 @@ class PIComplementaryFilter:
         cfg[_kernels.CFG_ADAPTIVE] = float(self._adaptive)
         cfg[_kernels.CFG_FREEZE] = float(self._freeze)
         cfg[_kernels.CFG_RULE2] = float(self._rule2)
+        cfg[_kernels.CFG_INTEGRATION] = float(self._integration)
+        cfg[_kernels.CFG_BIAS_LIMIT : _kernels.CFG_BIAS_LIMIT + 3] = self._bias_limit
+        cfg[_kernels.CFG_NO_CORRECTION] = 0.0 if flag(correct, "correct") else 1.0
         (
             cfg[_kernels.CFG_MIN_ACCEL],
             cfg[_kernels.CFG_ACCEL_RANGE],
@@ -298,8 +369,9 @@ class PIComplementaryFilter:
 
     @property
     def prior_quaternion(self) -> FloatArray:
-        """Gyro-only prediction of the last step, ``q_{k-1} ⊗ exp([0, (w_k - b_{k-1}) dt_k / 2])``,
-        before the accelerometer correction (equals :attr:`quaternion` after initialisation)."""
+        """Gyro-only prediction of the last step (``q_{k-1} ⊗ exp([0, (w_k - b_{k-1}) dt_k / 2])`` with
+        the default ``integration``), before the accelerometer correction (equals :attr:`quaternion`
+        after initialisation)."""
         return self._state[_Q_PRIOR].copy()
 
     @property
@@ -311,6 +383,16 @@ class PIComplementaryFilter:
     def parameters(self) -> dict[str, float]:
         """Gains and constants of the filter."""
         return {"kp": self._kp, "ki": self._ki, "gravity": self._gravity}
+
+    @property
+    def integration(self) -> str:
+        """The integration rule of the prediction: ``end_rate``, ``trapezoid`` or ``midpoint``."""
+        return INTEGRATION_READINGS[self._integration]
+
+    @property
+    def bias_limit(self) -> FloatArray | None:
+        """Per-axis bound on the bias estimate (rad/s, anti-windup clamp), None when unbounded."""
+        return None if np.all(np.isinf(self._bias_limit)) else self._bias_limit.copy()
 
     @property
     def input_policy(self) -> InputPolicy:
@@ -412,6 +494,11 @@ class ComplementaryFilter(PIComplementaryFilter):
         (:func:`filters.conventions.tilt_from_accel`), heading 0.
     initial_bias : array_like (3,), optional
         Initial gyro bias estimate (rad/s), default zero.
+    integration : {"end_rate", "trapezoid", "midpoint"}, default "end_rate"
+        Rate held over each step (a reading; module docstring).
+    bias_limit : float or array_like (3,), optional
+        Anti-windup clamp ``|b_i| <= bias_limit_i`` (rad/s) of the bias integral; default None
+        (unbounded, as the paper). ``initial_bias`` must lie within it.
     input_policy : InputPolicy, optional
         Hostile-input handling (free-fall threshold, sensor ranges, gap threshold, bad ``dt``);
         default ``InputPolicy()``. See :class:`filters.InputPolicy`.
@@ -449,13 +536,15 @@ class ComplementaryFilter(PIComplementaryFilter):
         gravity: float = STANDARD_GRAVITY,
         initial_quaternion: ArrayLike | None = None,
         initial_bias: ArrayLike | None = None,
+        integration: str = INTEGRATION_DEFAULT,
+        bias_limit: float | ArrayLike | None = None,
         input_policy: InputPolicy | None = None,
         **policy_fields: Any,
     ) -> None:
         super().__init__(
             kp, ki, gravity=gravity, initial_quaternion=initial_quaternion, initial_bias=initial_bias,
             input_policy=resolve_policy(input_policy, policy_fields, type(self).__name__),
-            freeze_integral_when_rejected=False,
+            freeze_integral_when_rejected=False, integration=integration, bias_limit=bias_limit,
         )  # fmt: skip
 
     @classmethod
@@ -475,6 +564,11 @@ class ComplementaryFilter(PIComplementaryFilter):
     def loop(self) -> PILoop:
         """Natural frequency, damping and crossover of eq. (8)-(9) for ``kp``, ``ki``."""
         return pi_loop(self._kp, self._ki)
+
+    @property
+    def readings(self) -> dict[str, str]:
+        """The readings this filter uses (the integration rule)."""
+        return {"integration": self.integration}
 
     def __repr__(self) -> str:
         return f"ComplementaryFilter(kp={self._kp!r}, ki={self._ki!r}, gravity={self._gravity!r})"
@@ -514,6 +608,7 @@ class AdaptiveComplementaryFilter(PIComplementaryFilter):
         Accelerometer bias (m/s^2) added to beta as :func:`accel_beta` says; 0 = no bias term.
     rule2 : {"taper", "taper_h", "printed"}, default "taper"
         Reading of rule 2, see :func:`adaptive_gain`.
+    integration, bias_limit : see :class:`ComplementaryFilter` (the module docstring).
     input_policy, **policy_fields
         Hostile-input handling: see :class:`ComplementaryFilter` and :class:`filters.InputPolicy`.
 
@@ -541,6 +636,8 @@ class AdaptiveComplementaryFilter(PIComplementaryFilter):
         beta_k: float = 3.0,
         accel_bias: float | ArrayLike = 0.0,
         rule2: str = RULE2_DEFAULT,
+        integration: str = INTEGRATION_DEFAULT,
+        bias_limit: float | ArrayLike | None = None,
         input_policy: InputPolicy | None = None,
         **policy_fields: Any,
     ) -> None:
@@ -556,6 +653,7 @@ class AdaptiveComplementaryFilter(PIComplementaryFilter):
             kp_max, ki, gravity=g, initial_quaternion=initial_quaternion, initial_bias=initial_bias,
             input_policy=resolve_policy(input_policy, policy_fields, type(self).__name__),
             beta=beta, h=h, freeze_integral_when_rejected=freeze_integral_when_rejected, rule2=rule2,
+            integration=integration, bias_limit=bias_limit,
         )  # fmt: skip
 
     @property
@@ -575,7 +673,10 @@ class AdaptiveComplementaryFilter(PIComplementaryFilter):
     @property
     def readings(self) -> dict[str, str]:
         """The readings of the paper's ambiguous equations this filter uses."""
-        return {"beta_reading": self._beta_reading, "rule2": RULE2_READINGS[self._rule2]}
+        return {
+            "beta_reading": self._beta_reading, "rule2": RULE2_READINGS[self._rule2],
+            "integration": self.integration,
+        }  # fmt: skip
 
     @property
     def parameters(self) -> dict[str, float]:
@@ -593,3 +694,52 @@ class AdaptiveComplementaryFilter(PIComplementaryFilter):
             f"AdaptiveComplementaryFilter(accel_noise_std={self._sigma.tolist()!r}, kp_max={self._kp!r}, "
             f"ki={self._ki!r}, h={self._h!r}, gravity={self._gravity!r})"
         )
+
+
+class GyroIntegrator(PIComplementaryFilter):
+    """Gyro integration only: the complementary filters' prediction with no accelerometer correction.
+
+    The floor of the attitude estimators: what the gyro alone gives, integrated by the same compiled
+    step as :class:`ComplementaryFilter`'s prior (the same ``integration`` rule, hostile-input handling
+    and initialisation), with ``kp = ki = 0`` and the correction switched off -- so the accelerometer
+    is used once, to initialise roll and pitch as the filters do (or ``initial_quaternion``), and never
+    again (a gap ``dt > max_dt`` is propagated, not re-aligned). The bias is ``initial_bias`` (default
+    zero, the filters' own start) throughout. The difference between a filter and this floor on the
+    same gyro is what the accelerometer correction does; its error with an ideal gyro is the
+    integration rule's own error.
+
+    Parameters
+    ----------
+    integration : {"end_rate", "trapezoid", "midpoint"}, default "end_rate"
+        See the module docstring.
+    gravity, initial_quaternion, initial_bias, input_policy, **policy_fields
+        As :class:`ComplementaryFilter`.
+    """
+
+    def __init__(
+        self,
+        *,
+        integration: str = INTEGRATION_DEFAULT,
+        gravity: float = STANDARD_GRAVITY,
+        initial_quaternion: ArrayLike | None = None,
+        initial_bias: ArrayLike | None = None,
+        input_policy: InputPolicy | None = None,
+        **policy_fields: Any,
+    ) -> None:
+        super().__init__(
+            0.0, 0.0, gravity=gravity, initial_quaternion=initial_quaternion, initial_bias=initial_bias,
+            input_policy=resolve_policy(input_policy, policy_fields, type(self).__name__),
+            freeze_integral_when_rejected=False, integration=integration, correct=False,
+        )  # fmt: skip
+
+    @property
+    def readings(self) -> dict[str, str]:
+        """The readings this estimator uses (the integration rule)."""
+        return {"integration": self.integration}
+
+    @property
+    def parameters(self) -> dict[str, float]:
+        return {"gravity": self._gravity}
+
+    def __repr__(self) -> str:
+        return f"GyroIntegrator(integration={self.integration!r}, gravity={self._gravity!r})"
