@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from contextlib import nullcontext
 from dataclasses import dataclass
 from pathlib import Path
@@ -43,6 +44,12 @@ from testbench.core.paths import resolve_experiment
 from testbench.core.provenance import package_versions
 from testbench.core.results import RAW, RunResult
 from testbench.core.samples import Recording
+from testbench.evaluation.bias_check import (
+    RECORDING_DEFAULT_BOUND_DEG_S,
+    default_bound_text,
+    plausible_bias_bound,
+    preset_bound_text,
+)
 from testbench.evaluation.estimators import PEER_KINDS, EstimationConfig, EstimatorBank
 from testbench.evaluation.recording_figures import write_recording_figures
 from testbench.evaluation.recording_report import recording_metrics, scored_mask, write_recording_report
@@ -228,9 +235,16 @@ def process_file(
             mask = scored_mask(run, warmup, ref)
             names = write_recording_figures(out_dir / "figures", run, ref, mask, path.name)
     with timings.stage("metrics"):
-        metrics = recording_metrics(
-            run, ref, ingest, warmup_s=warmup, gravity=config.gravity, source=source, figures=names
+        # the plausible bias range: the --imu model's, else the stated default (bias_check module)
+        bound = (
+            (plausible_bias_bound(config.imu), preset_bound_text(config.imu.name))
+            if imu is not None
+            else (np.full(3, math.radians(RECORDING_DEFAULT_BOUND_DEG_S)), default_bound_text())
         )
+        metrics = recording_metrics(
+            run, ref, ingest, warmup_s=warmup, gravity=config.gravity, source=source, figures=names,
+            bias_bound=bound,
+        )  # fmt: skip
     with timings.stage("report"):
         write_recording_report(out_dir, metrics)
     return ProcessOutput(mcap_path, run, ref, ingest, metrics, timings)

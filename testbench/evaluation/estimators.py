@@ -17,11 +17,19 @@ Config tables (documented in ``experiments/README.md``)::
 Without ``[denoisers]`` / ``[estimators]`` the paper's chains run: denoisers ``rls`` and ``rwrls``;
 estimators ``cf`` (raw -> CF), ``acf`` (raw -> ACF), ``rls_acf`` (RLS -> ACF), ``rwrls_acf``
 (RW-RLS -> ACF, the paper's full method), ``paper_cf`` (a slow fixed-gain CF from the identity, the
-paper's CF as its figures suggest it) and ``onboard`` (the emulated on-board AHRS, the paper's kind
-of reference: :class:`filters.ekf.GravityAidedEKF` on the raw data). The readings of the paper's
-ambiguous equations are keys (``output``, ``constant_term``, ``reading``, ``error_weights`` of a
-denoiser; ``beta_reading``, ``beta_k``, ``accel_bias``, ``rule2``, ``initial`` of an estimator), each
-passed to the filter option of that name (documented there with the equation it reads).
+paper's CF as its figures suggest it), ``onboard`` (the emulated on-board AHRS, the paper's kind
+of reference: :class:`filters.ekf.GravityAidedEKF` on the raw data) and ``gyro_only`` (the raw gyro
+integrated with no correction, :class:`filters.GyroIntegrator`: the floor every table shows). The
+readings of the paper's ambiguous equations are keys (``output``, ``constant_term``, ``reading``,
+``error_weights`` of a denoiser; ``beta_reading``, ``beta_k``, ``accel_bias``, ``rule2``, ``initial``,
+``integration``, ``bias_limit`` of an estimator), each passed to the filter option of that name
+(documented there with the equation it reads).
+
+``integration`` (``cf``, ``acf``, ``gyro_only``): ``"end_rate"`` (default, the paper's),
+``"trapezoid"`` or ``"midpoint"`` (:mod:`filters.complementary`). ``bias_limit`` (``cf``, ``acf``):
+the anti-windup clamp of the bias integral, ``"off"`` (default, as the paper), ``"imu"`` (the IMU
+model's plausible bias range, :func:`testbench.evaluation.bias_check.plausible_bias_bound`), a number
+or a list of three (rad/s).
 The CF's default gains are the ACF's rule-1 gains
 (``kp = 0.707 * 2.35``, same ``ki``), so CF and ACF differ only by the adaptation.
 
@@ -52,9 +60,11 @@ from filters import (
     AdaptiveComplementaryFilter,
     ComplementaryFilter,
     DivergenceWarning,
+    GyroIntegrator,
     RandomWeightedRLSDenoiser,
     RLSDenoiser,
 )
+from filters.complementary import INTEGRATION_READINGS
 from filters.conventions import STANDARD_GRAVITY
 from filters.ekf import GravityAidedEKF
 from testbench.core.errors import ConfigError
@@ -69,7 +79,13 @@ PEER_KINDS = ("mahony", "madgwick", "ekf", "fusion")  # fusion: x-io Fusion (imu
 #: ``onboard``: the emulated on-board AHRS (:class:`filters.ekf.GravityAidedEKF`), the paper's kind of
 #: reference (design.md 4.10); its noise parameters come from the IMU model.
 ONBOARD = "onboard"
-FILTER_KINDS = ("cf", "acf", ONBOARD, *PEER_KINDS)
+#: ``gyro_only``: the raw gyro integrated by the filters' own prediction, no correction
+#: (:class:`filters.GyroIntegrator`) -- the floor of every table.
+GYRO_ONLY = "gyro_only"
+FILTER_KINDS = ("cf", "acf", ONBOARD, GYRO_ONLY, *PEER_KINDS)
+#: ``bias_limit`` values besides numbers: no bound (the paper's filter), the IMU model's plausible range.
+BIAS_LIMIT_OFF = "off"
+BIAS_LIMIT_IMU = "imu"
 #: Noise floors of the on-board AHRS for an IMU model without that noise (``ideal``): its EKF needs
 #: positive noise densities (rad/s/sqrt(Hz), m/s^2 per sample).
 ONBOARD_GYRO_NOISE_FLOOR = 1e-6
@@ -89,6 +105,7 @@ DEFAULT_ESTIMATORS: dict[str, dict[str, Any]] = {
     # the paper's CF as its figures suggest it (an assumption: the paper prints no gains)
     "paper_cf": {"filter": "cf", "gyro": RAW, "kp": PAPER_CF_KP, "ki": PAPER_CF_KI, "initial": "identity"},
     ONBOARD: {"filter": ONBOARD, "gyro": RAW},
+    GYRO_ONLY: {"filter": GYRO_ONLY, "gyro": RAW},
 }
 DEFAULT_WARMUP_S = 20.0
 
@@ -185,6 +202,8 @@ class EstimatorSpec:
     accel_bias: tuple[float, float, float] = (0.0, 0.0, 0.0)  # eq. (11) bias term (m/s^2)
     rule2: str = _filter_default(AdaptiveComplementaryFilter, "rule2")  # taper | taper_h | printed
     initial: str = "accel"  # accel | identity
+    integration: str = _filter_default(ComplementaryFilter, "integration")  # end_rate | trapezoid | midpoint
+    bias_limit: tuple[float, float, float] | None = None  # anti-windup clamp (rad/s); None: unbounded
     gyro_noise_density: float = 0.0  # onboard only (rad/s/sqrt(Hz)), from the IMU model
 
     def build(self, gravity: float) -> AttitudeEstimator:
@@ -200,8 +219,15 @@ class EstimatorSpec:
         if self.filter == ONBOARD:
             return OnboardAHRS(self.gyro_noise_density, float(np.mean(self.accel_noise_std)), gravity)
         start = {"initial_quaternion": IDENTITY_Q} if self.initial == "identity" else {}
+        if self.filter == GYRO_ONLY:
+            return GyroIntegrator(integration=self.integration, gravity=gravity, **start)
+        extra: dict[str, Any] = {}  # the defaults are not passed: the filters' own
+        if self.integration != _filter_default(ComplementaryFilter, "integration"):
+            extra["integration"] = self.integration
+        if self.bias_limit is not None:
+            extra["bias_limit"] = self.bias_limit
         if self.filter == "cf":
-            return ComplementaryFilter(self.kp, self.ki, gravity=gravity, **start)
+            return ComplementaryFilter(self.kp, self.ki, gravity=gravity, **start, **extra)
         return AdaptiveComplementaryFilter(
             self.accel_noise_std,
             kp_max=self.kp,
@@ -213,6 +239,7 @@ class EstimatorSpec:
             accel_bias=self.accel_bias,
             rule2=self.rule2,
             **start,
+            **extra,
         )
 
 
@@ -263,7 +290,28 @@ def config_defaults(spec: type[DenoiserSpec] | type[EstimatorSpec]) -> dict[str,
     if spec is EstimatorSpec:
         out["accel_noise_std"] = IMU_NOISE
         out["accel_bias"] = 0.0
+        out["bias_limit"] = BIAS_LIMIT_OFF
     return out
+
+
+def _bias_limit(value: Any, path: str, imu: ImuModel) -> tuple[float, float, float] | None:
+    """``bias_limit``: ``"off"`` (None), ``"imu"`` (the IMU model's plausible range), a number > 0 or
+    a list of three (rad/s)."""
+    from testbench.evaluation.bias_check import plausible_bias_bound
+
+    if value == BIAS_LIMIT_OFF:
+        return None
+    if value == BIAS_LIMIT_IMU:
+        return tuple(float(x) for x in plausible_bias_bound(imu))  # type: ignore[return-value]
+    if isinstance(value, str):
+        raise ConfigError(
+            path, f"expected {BIAS_LIMIT_OFF!r}, {BIAS_LIMIT_IMU!r} or a bound in rad/s, got {value!r}"
+        )
+    if isinstance(value, list):
+        if len(value) != 3:
+            raise ConfigError(path, f"expected a number or a list of 3 numbers, got a list of {len(value)}")
+        return tuple(number(x, f"{path}[{i}]", positive=True) for i, x in enumerate(value))  # type: ignore[return-value]
+    return (number(value, path, positive=True),) * 3
 
 
 def _vector3(value: Any, path: str, imu_value: tuple[float, ...]) -> tuple[float, float, float]:
@@ -415,9 +463,19 @@ def estimation_from_config(
                 if key in table:
                     raise ConfigError(f"{path}.{key}", "only used by filter = 'acf'")
         if kind in (*PEER_KINDS, ONBOARD):
-            for key in ("kp", "ki", "initial", *acf_only):
+            for key in ("kp", "ki", "initial", "integration", "bias_limit", *acf_only):
                 if key in table:
                     raise ConfigError(f"{path}.{key}", f"not a parameter of filter {kind!r}")
+        if kind == GYRO_ONLY:
+            for key in ("kp", "ki", "bias_limit", *acf_only):
+                if key in table:
+                    raise ConfigError(f"{path}.{key}", f"not a parameter of filter {kind!r} (no correction)")
+        integration = string(v["integration"], f"{path}.integration")
+        if integration not in INTEGRATION_READINGS:
+            raise ConfigError(
+                f"{path}.integration",
+                f"expected one of {', '.join(INTEGRATION_READINGS)}, got {integration!r}",
+            )
         if kind == ONBOARD and gyro != RAW:
             raise ConfigError(f"{path}.gyro", "the on-board AHRS reads the raw gyro")
         if "beta_k" in table and v["beta_reading"] != "k_sigma_norm":
@@ -440,6 +498,8 @@ def estimation_from_config(
             accel_bias=_vector3(v["accel_bias"], f"{path}.accel_bias", bias),
             rule2=string(v["rule2"], f"{path}.rule2"),
             initial=initial,
+            integration=integration,
+            bias_limit=_bias_limit(v["bias_limit"], f"{path}.bias_limit", imu),
             gyro_noise_density=gyro_n,
         )
         if kind == ONBOARD and not any(spec.accel_noise_std):

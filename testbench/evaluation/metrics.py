@@ -9,6 +9,7 @@ ground truth body rate, not the sample mean of the measurement.
 
 from __future__ import annotations
 
+import functools
 import json
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass
@@ -18,11 +19,13 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from filters.conventions import EULER_NAMES, euler_error
+from testbench.core.errors import ConfigError
 from testbench.core.results import RAW, RunResult
 from testbench.evaluation.attitude_scores import attitude_scores, heading_drift_rate
+from testbench.evaluation.bias_check import check_biases, plausible_bias_bound, preset_bound_text
 from testbench.evaluation.class_scores import class_scores, truth_classes
 from testbench.evaluation.score_kernels import angle_stats
-from testbench.simulation.imu_config import imu_si_summary
+from testbench.simulation.imu_config import imu_model_from_config, imu_si_summary
 
 FloatArray = NDArray[np.float64]
 
@@ -173,6 +176,23 @@ def _ratio(num: float | None, den: float | None) -> float | None:
     return _json_float(num / den)
 
 
+@functools.lru_cache(maxsize=64)
+def _bias_bound_of(imu_json: str) -> tuple[float, ...]:
+    """:func:`~testbench.evaluation.bias_check.plausible_bias_bound` of one ``[imu]`` table (its
+    canonical JSON; cached: a sweep scores many runs of one IMU)."""
+    return tuple(float(x) for x in plausible_bias_bound(imu_model_from_config(json.loads(imu_json))))
+
+
+def run_bias_bound(meta: Mapping[str, str]) -> NDArray[np.float64] | None:
+    """The plausible gyro-bias range (rad/s, per axis) of a run's IMU model, from its ``config_json``
+    metadata; None when the run does not record one."""
+    try:
+        imu = json.loads(meta["config_json"])["imu"]
+        return np.array(_bias_bound_of(json.dumps(imu, sort_keys=True)))
+    except (KeyError, ValueError, TypeError, AttributeError, ConfigError):
+        return None
+
+
 def score_run(
     run: RunResult, warmup_s: float | None = None, *, roles: Mapping[str, str] | None = None
 ) -> dict[str, Any]:
@@ -210,6 +230,9 @@ def score_run(
           1-3 on the truth's specific force with the reference ACF's beta and h
           (:func:`testbench.evaluation.class_scores.class_scores`: samples per class, roll/pitch
           RMSE, mean, max per estimator and class);
+        - ``bias_check``: each estimator's largest |bias estimate| over the scored window against the
+          IMU model's plausible range and the names that exceed it
+          (:func:`testbench.evaluation.bias_check.check_biases`); None without a recorded IMU model;
         - ``ratios``: ``gyro_rmse``: ``"rls/raw"``, ``"rwrls/raw"``, ``"rwrls/rls"`` -> axis -> ratio;
           ``attitude``: ``"acf/cf"``, ``"acf_raw/cf"`` -> ``abs_mean`` (``|mean_num| / |mean_den|``)
           or ``rmse`` -> angle -> ratio. A ratio that cannot be formed is None.
@@ -286,6 +309,18 @@ def score_run(
                 entry[angle]["mean_vs_onboard"] = _json_float(np.mean(err[:, i]))
         attitude[name] = entry
 
+    bound = run_bias_bound(meta)
+    bias_check = (
+        None
+        if bound is None
+        else check_biases(
+            {n: tr.bias for n, tr in run.estimates.items()},
+            bound,
+            rows,
+            preset_bound_text(meta.get("imu_preset")),
+        )
+    )
+
     def stream_of(r: str) -> str:
         return RAW if r == RAW else role.get(r, r)
 
@@ -329,5 +364,6 @@ def score_run(
         "gyro_rmse": gyro,
         "attitude": attitude,
         "motion_classes": class_scores(run, scored, role["acf"], errors_deg=errors_deg, truth=truth),
+        "bias_check": bias_check,
         "ratios": {"gyro_rmse": gyro_ratios, "attitude": att_ratios},
     }

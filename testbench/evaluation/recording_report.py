@@ -27,6 +27,7 @@ from filters.conventions import EULER_NAMES, euler_to_quat, quat_multiply, quat_
 from testbench.core.outputs import atomic_write
 from testbench.core.results import RunResult
 from testbench.evaluation.attitude_scores import heading_drift_rate
+from testbench.evaluation.bias_check import bias_check_markdown, check_biases
 from testbench.evaluation.metrics import attitude_stats
 from testbench.recording.ingest import IngestReport, Reference
 
@@ -210,6 +211,9 @@ def report_markdown(metrics: dict[str, Any]) -> str:
         "flagged samples",
     ]
     lines += _table(rows, head) + [""]
+    if "bias_check" in metrics:
+        lines += ["## Gyro-bias estimates against a plausible range", ""]
+        lines += bias_check_markdown(metrics["bias_check"]) + [""]
     scores = metrics.get("scores")
     if scores:
         lines += ["## Against the reference", ""]
@@ -258,8 +262,13 @@ def recording_metrics(
     gravity: float,
     source: str,
     figures: list[str],
+    bias_bound: tuple[np.ndarray, str] | None = None,
 ) -> dict[str, Any]:
-    """Everything ``metrics.json`` holds (JSON-ready)."""
+    """Everything ``metrics.json`` holds (JSON-ready).
+
+    ``bias_bound``: the plausible gyro-bias range per axis (rad/s) and how it was formed; each
+    estimator's bias estimate after the warm-up is checked against it (``bias_check``,
+    :func:`testbench.evaluation.bias_check.check_biases`)."""
     mask = scored_mask(run, warmup_s, ref)
     out: dict[str, Any] = {
         "input": ingest.as_dict(),
@@ -271,6 +280,12 @@ def recording_metrics(
     }
     if ref is not None:
         out["scores"] = reference_scores(run, ref, mask)
+    if bias_bound is not None:
+        t = run.recording.time
+        after = t >= t[0] + warmup_s if len(t) else np.zeros(0, dtype=bool)
+        rows = after if np.any(after) else np.ones(len(t), dtype=bool)
+        biases = {n: tr.bias for n, tr in run.estimates.items()}
+        out["bias_check"] = check_biases(biases, bias_bound[0], rows, bias_bound[1])
     return out
 
 

@@ -26,6 +26,7 @@ import numpy as np
 
 from testbench.core.outputs import atomic_write
 from testbench.core.results import RunResult
+from testbench.evaluation.bias_check import bias_check_markdown
 from testbench.evaluation.formatting import SIG_FIGS, markdown_table
 from testbench.evaluation.metrics import score_run
 from testbench.evaluation.paper import Reference, load_reference
@@ -137,6 +138,8 @@ def render_report(
         if den:
             lines += ["", "Denoiser samples/s: " + ", ".join(den) + "."]
         lines += ["", "### Error per motion class", "", *class_table(scores)]
+        lines += ["", "### Gyro-bias estimates against the IMU's plausible range", ""]
+        lines += bias_check_markdown(scores.get("bias_check"))
         lines += ["", "### All estimators: error statistics over the scored window", ""]
         lines += stats_table(scores)
         lines += [""]
