@@ -122,13 +122,13 @@ from filters.complementary import (
     AttitudeResult,
     ComplementaryFilter,
     Flag,
-    GyroIntegrator,
     PIComplementaryFilter,
     PILoop,
     adaptive_gain,
     pi_loop,
 )
 from filters.gains import PAPER_CF_KI, PAPER_CF_KP, accel_beta
+from filters.gyro_integrator import GyroIntegrator
 from filters.kinematics import exp_step, integrate_gyro, omega_matrix, quat_derivative
 from filters.pipeline import Pipeline, PipelineResult
 from filters.policy import InputPolicy

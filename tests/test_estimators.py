@@ -192,7 +192,11 @@ def test_config_defaults_are_the_filters_signature_defaults():
         "accel_bias": 0.0,
         "rule2": sig(AdaptiveComplementaryFilter, "rule2"),
         "initial": "accel",
+        "integration": sig(ComplementaryFilter, "integration"),
+        "bias_limit": "off",  # the filters' None (unbounded)
     }
+    assert sig(ComplementaryFilter, "bias_limit") is None is sig(AdaptiveComplementaryFilter, "bias_limit")
+    assert sig(AdaptiveComplementaryFilter, "integration") == est["integration"]
     # the spec's kp is the CF's kp and the ACF's kp_max: the filters agree on it
     assert sig(AdaptiveComplementaryFilter, "kp_max") == est["kp"] == KP_MAX
     assert sig(AdaptiveComplementaryFilter, "ki") == est["ki"] == KI_DEFAULT

@@ -58,6 +58,8 @@ def violations(cfg, rec: Recording, estimation=None) -> list[str]:
     for name in est.estimators:
         if name == "paper_cf":  # the paper's slow CF from identity: studied, deliberately not bounded
             continue
+        if est.estimators[name].filter == "gyro_only":  # the floor: no correction, nothing to bound
+            continue
         stats = attitude_stats(rec.time, res.estimates[name].euler, rec.euler, WARMUP_S)
         for k, angle in enumerate(("roll", "pitch")):
             if abs(stats[angle].mean - expected[k]) > MEAN_TOL_DEG:
