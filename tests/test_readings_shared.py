@@ -101,12 +101,14 @@ def test_progress_counts_every_preset_seed_and_variant() -> None:
 
 
 def test_each_distinct_filter_runs_once_per_seed(monkeypatch) -> None:
-    """13 variants read 3 RLS, 6 RW-RLS, 3 CF and 7 + 12 ACF settings (design of the sharing)."""
-    counts = {"rls": 0, "cf": 0, "acf": 0}
+    """16 variants read 3 RLS, 6 RW-RLS, 6 CF, 10 + 15 ACF and 4 gyro-only settings (design of the
+    sharing; the integration and bias-bound readings add 3 CF, 3 + 3 ACF and 2 floor settings)."""
+    counts = {"rls": 0, "cf": 0, "acf": 0, "floor": 0}
     real = {
         "rls": filters.RLSDenoiser.run,
         "cf": filters.ComplementaryFilter.run,
         "acf": filters.AdaptiveComplementaryFilter.run,
+        "floor": filters.GyroIntegrator.run,
     }
 
     def counting(kind):
@@ -119,13 +121,15 @@ def test_each_distinct_filter_runs_once_per_seed(monkeypatch) -> None:
     monkeypatch.setattr(filters.RLSDenoiser, "run", counting("rls"))  # RW-RLS subclasses it
     monkeypatch.setattr(filters.ComplementaryFilter, "run", counting("cf"))
     monkeypatch.setattr(filters.AdaptiveComplementaryFilter, "run", counting("acf"))
+    monkeypatch.setattr(filters.GyroIntegrator, "run", counting("floor"))
     data = _data(presets=1, seeds=1)
     run_study_shared(data)
     # per experiment 3 RLS + 6 RW-RLS, plus their 9 constant-rate runs on the static recording
     assert counts["rls"] == 2 * 9 + 9
-    assert counts["cf"] == 2 * 3
-    assert counts["acf"] == 2 * (7 + 12)
-    assert counts == {"rls": 27, "cf": 6, "acf": 38}
+    assert counts["cf"] == 2 * 6
+    assert counts["acf"] == 2 * (10 + 15)
+    assert counts["floor"] == 2 * 4  # default, identity start, trapezoid, midpoint
+    assert counts == {"rls": 27, "cf": 12, "acf": 50, "floor": 8}
 
 
 def test_the_truth_frequency_is_shared_across_seeds(monkeypatch) -> None:

@@ -29,6 +29,7 @@ import numpy as np
 from testbench.application.config import ExperimentConfig, StudySettings
 from testbench.application.progress import ProgressCallback
 from testbench.core.interrupts import StopFlag
+from testbench.evaluation.bias_check import plausible_bias_bound
 from testbench.evaluation.readings_shared import run_study_shared
 from testbench.evaluation.readings_study import SeedData, StudyResult
 from testbench.simulation.imu_presets import get_preset
@@ -80,6 +81,7 @@ def build_study_data(
                     warmup_s=truth["static"][0].estimation.warmup_s,
                     seeds=seeds,
                     accel_bias_sigma=np.asarray(imu.accel.turn_on_bias_sigma, dtype=np.float64),
+                    gyro_bias_bound=plausible_bias_bound(imu),
                 )
             )
             done += 1

@@ -102,6 +102,89 @@ def _sentence(result: StudyResult, preset: str, variant: str, claim: str, exp: s
     )
 
 
+#: The readings whose effect the integration section measures against the defaults.
+INTEGRATION_VARIANTS = ("integration.trapezoid", "integration.midpoint")
+BIAS_VARIANT = "bias.bound"
+
+
+def integration_section(result: StudyResult, presets: Sequence[str]) -> list[str]:
+    """The integration floor and the bias-bound reading: tilt RMSE of the gyro alone, the CF and the
+    raw-gyro ACF per reading, the largest bias estimates, and sentences generated from them."""
+    names = {v.name for v in result.variants}
+    shown = [v for v in result.variants if v.name in ("default", *INTEGRATION_VARIANTS, BIAS_VARIANT)]
+    if len(shown) < 2 or "default" not in names:
+        return []
+
+    def mean(p: str, v: str, key: str) -> float:
+        return result.stats(p, v, key).mean
+
+    def tilt(key: str, exp: str) -> Cell:
+        return lambda p, v: f"{mean(p, v, f'{key}.tilt_rmse_deg|{exp}|truth|-'):.4g}"
+
+    def bias(key: str, exp: str) -> Cell:
+        return lambda p, v: f"{mean(p, v, f'{key}.bias_max_deg_s|{exp}|none|-'):.3g}"
+
+    def biases(exp: str) -> Cell:
+        return lambda p, v: f"{bias('cf', exp)(p, v)} / {bias('acf_raw', exp)(p, v)}"
+
+    columns: list[tuple[str, Cell]] = []
+    for exp in ("static", "swing"):
+        columns += [
+            (f"{exp}: gyro only", tilt("floor", exp)),
+            (f"{exp}: CF", tilt("cf", exp)),
+            (f"{exp}: ACF (raw gyro)", tilt("acf_raw", exp)),
+            (f"{exp}: max abs b CF / ACF (deg/s)", biases(exp)),
+        ]
+    out = [
+        "",
+        "### The integration floor, the integration rule and the bias bound",
+        "",
+        "Tilt RMSE (deg; roll and pitch against the truth, scored window, seed mean) of the gyro "
+        "integrated alone (`gyro only`: no accelerometer correction, the same initialisation, the "
+        "variant's integration rule) beside the CF and the raw-gyro ACF, and the largest |bias "
+        "estimate| over the scored window. The integration readings change only the rate held over "
+        "each step (docs/readings.md); their rows in the claims table above give the claims' verdicts "
+        "under them. `bias.bound` clamps the bias integral to the preset's plausible range.",
+        "",
+        *_study_table(presets, shown, columns),
+        "",
+    ]
+    for p in presets:
+        for name in INTEGRATION_VARIANTS:
+            if name not in names:
+                continue
+            for exp in ("static", "swing"):
+                parts = []
+                for key, label in (("floor", "gyro only"), ("cf", "CF"), ("acf_raw", "raw-gyro ACF")):
+                    a = mean(p, "default", f"{key}.tilt_rmse_deg|{exp}|truth|-")
+                    b = mean(p, name, f"{key}.tilt_rmse_deg|{exp}|truth|-")
+                    rel = (b - a) / a if a > 0 else float("nan")
+                    parts.append(f"{label} {a:.4g} -> {b:.4g} deg ({rel:+.1%})")
+                ra = mean(p, "default", f"acf_raw.tilt_rmse_deg|{exp}|truth|-")
+                rc = mean(p, "default", f"cf.tilt_rmse_deg|{exp}|truth|-")
+                na = mean(p, name, f"acf_raw.tilt_rmse_deg|{exp}|truth|-")
+                nc = mean(p, name, f"cf.tilt_rmse_deg|{exp}|truth|-")
+                ratio = f"ACF/CF tilt ratio {ra / rc:.4f} -> {na / nc:.4f}" if rc > 0 and nc > 0 else ""
+                out.append(
+                    f"- *Integration `{name.split('.', 1)[1]}`* ({exp}, preset `{p}`): {', '.join(parts)}; "
+                    f"{ratio}."
+                )
+        if BIAS_VARIANT in names:
+            for exp in ("static", "swing"):
+                free = mean(p, "default", f"cf.bias_max_deg_s|{exp}|none|-")
+                held = mean(p, BIAS_VARIANT, f"cf.bias_max_deg_s|{exp}|none|-")
+                a = mean(p, "default", f"cf.tilt_rmse_deg|{exp}|truth|-")
+                b = mean(p, BIAS_VARIANT, f"cf.tilt_rmse_deg|{exp}|truth|-")
+                active = (
+                    "the bound acts" if held < free else "the bound never acts (the estimates stay inside it)"
+                )
+                out.append(
+                    f"- *Bias bound* ({exp}, preset `{p}`): the CF's largest |b| {free:.3g} -> {held:.3g} "
+                    f"deg/s ({active}); CF tilt RMSE {a:.4g} -> {b:.4g} deg."
+                )
+    return out
+
+
 def study_markdown(result: StudyResult, paper: PaperRatios, *, seeds: int, command: str) -> str:
     """The ``## Readings study`` section: claim tables per preset and variant, diagnostics, sentences."""
     presets = list(result.values)
@@ -217,6 +300,7 @@ def study_markdown(result: StudyResult, paper: PaperRatios, *, seeds: int, comma
         ("alpha p99 (swing, g)", mean("acf.alpha_p99_g|swing|none|-", ".2g")),
     ]
     out += _study_table(presets, result.variants, columns)
+    out += integration_section(result, presets)
     out += ["", "### What holds, under what", ""]
     for p in presets:
         for v in gyro_variants:

@@ -20,7 +20,14 @@ from typing import Any, TypeVar
 
 import numpy as np
 
-from filters import KP_MAX, AdaptiveComplementaryFilter, ComplementaryFilter, Flag, RLSDenoiser
+from filters import (
+    KP_MAX,
+    AdaptiveComplementaryFilter,
+    ComplementaryFilter,
+    Flag,
+    GyroIntegrator,
+    RLSDenoiser,
+)
 from filters.conventions import euler_error, quat_to_euler
 from testbench.core.samples import Recording
 from testbench.evaluation.denoiser_fidelity import constant_rate_ratio, dominant_frequency, gain_and_lag
@@ -36,10 +43,13 @@ from testbench.evaluation.readings_study import (
     StudyResult,
     Variant,
     acf_options,
+    bias_max_deg_s,
     cf_options,
+    floor_options,
     reference_attitudes,
     rwrls_denoiser,
     scored_mask,
+    tilt_rmse_deg,
 )
 
 T = TypeVar("T")
@@ -197,11 +207,37 @@ class SeedRuns:
 
     # -- attitude filters: keyed by their options, the start and (ACF) the gyro they are fed
 
-    def cf_euler(self, exp: str, v: Variant) -> tuple[Hashable, FloatArray]:
-        opts = cf_options(v)
+    def cf_run(self, exp: str, v: Variant) -> tuple[Hashable, dict[str, FloatArray]]:
+        """The CF's Euler angles and bias estimate under ``v``."""
+        opts = cf_options(v, self.data)
         key = ("cf", exp, options_key(opts))
         rec = self.recording(exp)
-        return key, self._get(key, lambda: ComplementaryFilter(**opts).run(rec.gyro, rec.accel, rec.dt).euler)
+
+        def compute() -> dict[str, FloatArray]:
+            res = ComplementaryFilter(**opts).run(rec.gyro, rec.accel, rec.dt)
+            return {"euler": res.euler, "bias": res.bias}
+
+        return key, self._get(key, compute)
+
+    def cf_euler(self, exp: str, v: Variant) -> tuple[Hashable, FloatArray]:
+        key, run = self.cf_run(exp, v)
+        return key, run["euler"]
+
+    def floor_euler(self, exp: str, v: Variant) -> FloatArray:
+        """The integration floor (gyro only) under ``v``'s integration rule and start."""
+        opts = floor_options(v)
+        rec = self.recording(exp)
+        return self._get(
+            ("floor", exp, options_key(opts)),
+            lambda: GyroIntegrator(**opts).run(rec.gyro, rec.accel, rec.dt).euler,
+        )
+
+    def tilt(self, exp: str, key: Hashable, euler: FloatArray, from_start: bool) -> float:
+        """:func:`~testbench.evaluation.readings_study.tilt_rmse_deg` against the truth, once per output."""
+        return self._get(
+            ("tilt", key, from_start),
+            lambda: tilt_rmse_deg(euler, self.true_euler(exp), self.mask(exp, from_start)),
+        )
 
     def acf(self, exp: str, gyro: str, v: Variant) -> tuple[Hashable, dict[str, Any]]:
         """The ACF fed ``raw`` or ``rwrls`` gyro: its Euler angles and (raw) its gain diagnostics."""
@@ -213,7 +249,7 @@ class SeedRuns:
             res = AdaptiveComplementaryFilter(self.data.accel_noise_std, **opts).run(
                 self.denoised(exp, gyro, v), rec.accel, rec.dt
             )
-            out: dict[str, Any] = {"euler": res.euler}
+            out: dict[str, Any] = {"euler": res.euler, "bias": res.bias}
             if gyro == "raw":
                 mc = np.asarray(res.motion_class)
                 kp_max = float(opts.get("kp_max", KP_MAX))
@@ -277,6 +313,17 @@ class SeedRuns:
                     ratios = [float(a[i] / b[i]) if b[i] > 0 else float("nan") for i in range(len(ANGLES))]
                     for angle, r in zip(ANGLES, ratios, strict=True):
                         out[f"{claim}|{exp}|{ref}|{angle}"] = r
+            mask = self.mask(exp, v.from_start)
+            floor_key = ("floor", exp, options_key(floor_options(v)))
+            out[f"floor.tilt_rmse_deg|{exp}|truth|-"] = self.tilt(
+                exp, floor_key, self.floor_euler(exp, v), v.from_start
+            )
+            out[f"cf.tilt_rmse_deg|{exp}|truth|-"] = self.tilt(exp, cf_key, cf, v.from_start)
+            out[f"acf_raw.tilt_rmse_deg|{exp}|truth|-"] = self.tilt(
+                exp, raw_key, acf_raw["euler"], v.from_start
+            )
+            out[f"cf.bias_max_deg_s|{exp}|none|-"] = bias_max_deg_s(self.cf_run(exp, v)[1]["bias"], mask)
+            out[f"acf_raw.bias_max_deg_s|{exp}|none|-"] = bias_max_deg_s(acf_raw["bias"], mask)
             out[f"acf.high_fraction|{exp}|none|-"] = acf_raw["high"]
             out[f"acf.low_fraction|{exp}|none|-"] = acf_raw["low"]
             out[f"rwrls.diverged_fraction|{exp}|none|-"] = self.diverged(exp, v)

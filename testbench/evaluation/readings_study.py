@@ -15,6 +15,9 @@ Besides the claims, each variant gets the diagnostics that tell a real improveme
   (ours x and z, the paper's y and z), and on the swing axis the ratio under the other reading of
   eq. (22) -- RMS about the series mean, ``x_bar`` read as a mean -- together with the amplitude gain
   and phase lag of the denoised rate;
+- the integration floor: tilt RMSE (deg, roll and pitch, against the truth) of the gyro integrated
+  alone under the variant's integration rule (:class:`filters.GyroIntegrator`), beside the CF's and
+  the raw-gyro ACF's -- how much of a filter's error the integration step itself accounts for;
 - attitude errors scored against the truth and against an emulated on-board AHRS
   (:class:`filters.ekf.GravityAidedEKF` on the same raw data: it shares the accelerometer bias, as
   the 3DM-E10A's own output did, design.md section 4 item 10).
@@ -38,12 +41,14 @@ from filters import (
     ComplementaryFilter,
     DivergenceWarning,
     Flag,
+    GyroIntegrator,
     RandomWeightedRLSDenoiser,
     RLSDenoiser,
 )
 from filters.conventions import euler_error
 from filters.ekf import GravityAidedEKF
 from testbench.core.samples import Recording
+from testbench.evaluation.bias_check import BOUND_FLOOR_DEG_S
 from testbench.evaluation.claim_stats import RatioStats, finite_or_none, ratio_stats
 from testbench.evaluation.denoiser_fidelity import (
     constant_rate_ratio,
@@ -107,6 +112,13 @@ PAPER_CF = {"kp": PAPER_CF_KP, "ki": PAPER_CF_KI}
 #: Placeholder in an option value: the IMU preset's accelerometer turn-on bias sigma (m/s^2), what
 #: a user reading the datasheet knows (the drawn bias of the run is not known to the filter).
 IMU_ACCEL_BIAS = "imu-accel-bias"
+#: Placeholder: the IMU preset's plausible gyro-bias range (rad/s, per axis;
+#: :func:`testbench.evaluation.bias_check.plausible_bias_bound`), the anti-windup reading's bound.
+IMU_GYRO_BIAS_BOUND = "imu-gyro-bias-bound"
+#: The readings of the integration step and of the bias bound, applied to the CF and the ACFs alike.
+TRAPEZOID = {"integration": "trapezoid"}
+MIDPOINT = {"integration": "midpoint"}
+BIAS_BOUND = {"bias_limit": IMU_GYRO_BIAS_BOUND}
 
 VARIANTS: tuple[Variant, ...] = (
     Variant("default", "the testbench's defaults: RLS eq. (13) a-priori output, regressor of the last M "
@@ -138,6 +150,14 @@ VARIANTS: tuple[Variant, ...] = (
             cf=PAPER_CF),
     Variant("cf.paper+t0", "paper CF, every filter started at the identity and scored from t = 0",
             cf=PAPER_CF, from_start=True),
+    Variant("integration.trapezoid", "CF and ACFs integrate each step with the trapezoid rule, "
+            "exp(w_(k-1) dt/4) exp(w_k dt/4), instead of the end-of-interval rate (eq. (4)-(5))",
+            acf=TRAPEZOID, cf=TRAPEZOID),
+    Variant("integration.midpoint", "CF and ACFs integrate each step with the mean of the two samples' "
+            "rates, exp((w_(k-1) + w_k) dt/4)", acf=MIDPOINT, cf=MIDPOINT),
+    Variant("bias.bound", "anti-windup: the CF's and ACFs' bias integral clamped per axis to the preset's "
+            "plausible range (5 sigma of its gyro bias spread, at least 0.2 deg/s)",
+            acf=BIAS_BOUND, cf=BIAS_BOUND),
 )  # fmt: skip
 
 
@@ -158,6 +178,8 @@ class SeedData:
     warmup_s: float
     seeds: Mapping[str, int]
     accel_bias_sigma: FloatArray = field(default_factory=lambda: np.zeros(3))  # m/s^2, datasheet
+    #: the preset's plausible gyro-bias range (rad/s, per axis); default: the bound's floor
+    gyro_bias_bound: FloatArray = field(default_factory=lambda: np.full(3, np.deg2rad(BOUND_FLOOR_DEG_S)))
 
 
 def scored_mask(rec: Recording, warmup_s: float) -> NDArray[np.bool_]:
@@ -179,6 +201,8 @@ class _Runs:
     rwrls_diverged: float  # share of samples with a DENOISER_DIVERGED flag on any axis
     acf_kp_min_ratio: float  # smallest kp / kp_max of the raw-gyro ACF over the run (after its first sample)
     alpha_p99: float  # 99th percentile of eq. (10) alpha (g) over the run
+    cf_bias: FloatArray  # the CF's bias estimate (rad/s) per sample
+    acf_raw_bias: FloatArray  # the raw-gyro ACF's
 
 
 def rwrls_denoiser(v: Variant, seed: int) -> RandomWeightedRLSDenoiser:
@@ -190,16 +214,44 @@ def rwrls_denoiser(v: Variant, seed: int) -> RandomWeightedRLSDenoiser:
         return RandomWeightedRLSDenoiser(seed=rng_for(seed, "rwrls"), **{**v.rls, **v.rwrls})
 
 
-def cf_options(v: Variant) -> dict[str, Any]:
-    """Keywords of variant ``v``'s :class:`~filters.ComplementaryFilter`."""
+def _resolve(x: Any, data: SeedData) -> Any:
+    """An option value with the preset placeholders replaced by ``data``'s values."""
+    if isinstance(x, str) and x == IMU_ACCEL_BIAS:
+        return data.accel_bias_sigma
+    if isinstance(x, str) and x == IMU_GYRO_BIAS_BOUND:
+        return data.gyro_bias_bound
+    return x
+
+
+def cf_options(v: Variant, data: SeedData) -> dict[str, Any]:
+    """Keywords of variant ``v``'s :class:`~filters.ComplementaryFilter` on ``data``'s preset."""
     start = {"initial_quaternion": IDENTITY} if v.from_start else {}
-    return {**start, **v.cf}
+    return {**start, **{k: _resolve(x, data) for k, x in v.cf.items()}}
 
 
 def acf_options(v: Variant, data: SeedData) -> dict[str, Any]:
     """Keywords (after the accelerometer sigma) of variant ``v``'s ACF on ``data``'s preset."""
     start = {"initial_quaternion": IDENTITY} if v.from_start else {}
-    return {**start, **{k: (data.accel_bias_sigma if x == IMU_ACCEL_BIAS else x) for k, x in v.acf.items()}}
+    return {**start, **{k: _resolve(x, data) for k, x in v.acf.items()}}
+
+
+def floor_options(v: Variant) -> dict[str, Any]:
+    """Keywords of variant ``v``'s integration floor (:class:`~filters.GyroIntegrator`): the CF's
+    integration rule and start."""
+    start = {"initial_quaternion": IDENTITY} if v.from_start else {}
+    return {**start, **({"integration": v.cf["integration"]} if "integration" in v.cf else {})}
+
+
+def bias_max_deg_s(bias: FloatArray, mask: NDArray[np.bool_]) -> float:
+    """Largest |b_i| of a bias estimate over the scored samples and the axes (deg/s)."""
+    return float(np.degrees(np.max(np.abs(bias[mask]))))
+
+
+def tilt_rmse_deg(euler: FloatArray, true_euler: FloatArray, mask: NDArray[np.bool_]) -> float:
+    """Tilt RMSE (deg): the root mean square of the roll and pitch errors over the scored samples
+    (the adaptation map's statistic: the RMS of the roll and pitch RMSE)."""
+    err = euler_error(euler[mask, :2], true_euler[mask, :2])
+    return float(np.degrees(np.sqrt(np.mean(err * err))))
 
 
 def _run_variant(v: Variant, rec: Recording, data: SeedData, exp: str) -> _Runs:
@@ -208,7 +260,7 @@ def _run_variant(v: Variant, rec: Recording, data: SeedData, exp: str) -> _Runs:
     rw = rwrls_denoiser(v, data.seeds[exp])
     rwrls = rw.run(rec.gyro)
     diverged = float(np.mean(rw.last_flags & int(Flag.DENOISER_DIVERGED) != 0))
-    cf = ComplementaryFilter(**cf_options(v)).run(rec.gyro, rec.accel, dt)
+    cf = ComplementaryFilter(**cf_options(v, data)).run(rec.gyro, rec.accel, dt)
     acf_kw = acf_options(v, data)
     acf = AdaptiveComplementaryFilter(data.accel_noise_std, **acf_kw).run(rwrls, rec.accel, dt)
     acf_raw = AdaptiveComplementaryFilter(data.accel_noise_std, **acf_kw).run(rec.gyro, rec.accel, dt)
@@ -226,6 +278,8 @@ def _run_variant(v: Variant, rec: Recording, data: SeedData, exp: str) -> _Runs:
         diverged,
         kp_min,
         float(np.percentile(np.asarray(acf_raw.alpha)[1:], 99)),
+        cf.bias,
+        acf_raw.bias,
     )
 
 
@@ -309,6 +363,12 @@ def _evaluate_seed(v: Variant, data: SeedData, refs: Mapping[str, FloatArray] | 
                 ratios = _abs_mean_ratio(num, runs.cf_euler, ref, mask)
                 for angle, r in zip(ANGLES, ratios, strict=True):
                     out[f"{claim}|{exp}|{ref_name}|{angle}"] = r
+        floor = GyroIntegrator(**floor_options(v)).run(rec.gyro, rec.accel, rec.dt).euler
+        out[f"floor.tilt_rmse_deg|{exp}|truth|-"] = tilt_rmse_deg(floor, rec.euler, mask)
+        out[f"cf.tilt_rmse_deg|{exp}|truth|-"] = tilt_rmse_deg(runs.cf_euler, rec.euler, mask)
+        out[f"acf_raw.tilt_rmse_deg|{exp}|truth|-"] = tilt_rmse_deg(runs.acf_raw_euler, rec.euler, mask)
+        out[f"cf.bias_max_deg_s|{exp}|none|-"] = bias_max_deg_s(runs.cf_bias, mask)
+        out[f"acf_raw.bias_max_deg_s|{exp}|none|-"] = bias_max_deg_s(runs.acf_raw_bias, mask)
         out[f"acf.high_fraction|{exp}|none|-"] = runs.acf_high_fraction
         out[f"acf.low_fraction|{exp}|none|-"] = runs.acf_low_fraction
         out[f"rwrls.diverged_fraction|{exp}|none|-"] = runs.rwrls_diverged
