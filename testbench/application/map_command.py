@@ -97,6 +97,17 @@ def _tilt(spec: Any, gravity: float, rec: Any, warmup_s: float) -> float:
     return tilt_rmse(st["roll"].rmse, st["pitch"].rmse)
 
 
+def _floor(cf_spec: Any, gravity: float, rec: Any, warmup_s: float, integration: str | None = None) -> float:
+    """Tilt RMSE (deg) of the integration floor (``gyro_only``: the raw gyro integrated alone with the
+    CF's start and integration rule, or ``integration``) on one recording, scored window."""
+    import dataclasses
+
+    from testbench.evaluation.estimators import GYRO_ONLY
+
+    rule = cf_spec.integration if integration is None else integration
+    return _tilt(dataclasses.replace(cf_spec, filter=GYRO_ONLY, integration=rule), gravity, rec, warmup_s)
+
+
 def compute_map(
     config_path: str | Path,
     *,
@@ -152,6 +163,8 @@ def compute_map(
                 alpha_t = truth_alpha(rec.specific_force, config.gravity)[scored]
 
                 cf = _tilt(specs[cf_name], config.gravity, rec, warmup)
+                floor = _floor(specs[cf_name], config.gravity, rec, warmup)
+                floor_trapezoid = _floor(specs[cf_name], config.gravity, rec, warmup, "trapezoid")
                 for acf in acf_names:
                     spec = specs[acf]
                     if spec.filter == "acf":  # its own thresholds
@@ -168,6 +181,9 @@ def compute_map(
                             "ratio": a / cf,
                             "acf_tilt_rmse_deg": a,
                             "cf_tilt_rmse_deg": cf,
+                            # the integration floor: the raw gyro alone under the CF's integration rule
+                            "floor_tilt_rmse_deg": floor,
+                            "floor_trapezoid_tilt_rmse_deg": floor_trapezoid,
                             # the gains, so the map can show the comparison is like with like
                             "acf_setup": _setup(spec),
                             "cf_setup": _setup(specs[cf_name]),
@@ -238,11 +254,40 @@ def _comparison_note(records: Sequence[dict[str, Any]], cf: str) -> list[str]:
         else " -- NOT equal: the ratio mixes a set-up difference with the adaptation."
     )
     return [
+        *_floor_note(records, cf),
+        "",
         "Why a ratio measures the adaptation and not the set-up: in each cell both filters run on the "
         "same IMU samples of the same seed (one draw of the preset's whole error model -- whatever "
         "biases, scale factors, misalignment and output chain it has; the `ideal` column has none, so "
         "there the lever-arm acceleration is the only error), scored on the same window against the same "
-        f"truth; tilt only (heading is unobservable without a magnetometer). Set-up: {listed}{verdict}"
+        f"truth; tilt only (heading is unobservable without a magnetometer). Set-up: {listed}{verdict}",
+    ]
+
+
+def _floor_note(records: Sequence[dict[str, Any]], cf: str) -> list[str]:
+    """The integration floor per preset and scale: what the gyro alone gives, integrated like `cf`
+    and with the trapezoid rule, beside `cf`'s own tilt RMSE."""
+    import numpy as np
+
+    cells: dict[tuple[str, float], list[tuple[float, float, float]]] = {}
+    for r in records:
+        if "floor_tilt_rmse_deg" in r:
+            row = (r["floor_tilt_rmse_deg"], r["floor_trapezoid_tilt_rmse_deg"], r["cf_tilt_rmse_deg"])
+            cells.setdefault((r["preset"], r["scale"]), []).append(row)
+    if not cells:
+        return []
+    parts = [
+        f"`{p}` x {s:g}: {np.mean([x[0] for x in v]):.3g} / {np.mean([x[1] for x in v]):.3g} "
+        f"({np.mean([x[2] for x in v]):.3g})"
+        for (p, s), v in sorted(cells.items())
+    ]
+    return [
+        f"Integration floor: tilt RMSE (deg, seed mean) of the raw gyro integrated alone -- no "
+        f"accelerometer correction, the same start as `{cf}` (`gyro_only`) -- with `{cf}`'s integration "
+        f"rule / with the trapezoid rule, and `{cf}`'s own in brackets: {'; '.join(parts)}. With the "
+        "`ideal` IMU the floor is the integration rule's own error (a perfect gyro); an ACF/CF "
+        "difference smaller than it can be integration error as much as adaptation (docs/readings.md, "
+        "the `integration` reading)."
     ]
 
 
