@@ -7,6 +7,11 @@ default: the paper's chains of :mod:`testbench.evaluation.estimators`), optional
 estimators (``--estimators cf,acf``), with the IMU model of ``--imu`` (a preset or a Kalibr
 ``imu.yaml``: the ACF's accelerometer noise and the on-board AHRS's noise come from it).
 
+Every estimator's gyro-bias estimate after the warm-up is checked against a plausible range
+(:mod:`testbench.evaluation.bias_check`): the ``--imu`` preset's (or Kalibr model's) when given, else
+the stated default of 5 deg/s per axis; the report and ``metrics.json`` (``bias_check``) name the
+estimators beyond it.
+
 It runs the same way the simulation pipeline runs a chunk: :class:`EstimatorBank` fed chunk by
 chunk (state carried; RW-RLS drawing from ``rng_for(seed, "rwrls")``), into the pipeline's sinks
 (:class:`~testbench.application.pipeline.McapSink`, :class:`~testbench.application.pipeline.MemorySink`),

@@ -116,9 +116,10 @@ def bias_check_markdown(check: Mapping[str, Any] | None) -> list[str]:
     if check["flagged"]:
         names = ", ".join(f"`{n}`" for n in check["flagged"])
         lines += [
-            f"**Flag: the bias estimate of {names} exceeds the plausible range** -- its PI integral has "
+            f"**Flag: the bias estimate of {names} exceeds the plausible range** -- the estimate has "
             "absorbed something that is not gyro bias (motion the accelerometer cannot tell from "
-            "gravity); an anti-windup bound (`bias_limit`, docs/readings.md) keeps it in range.",
+            "gravity, an unobservable axis); for the CF/ACF an anti-windup bound (`bias_limit`, "
+            "docs/readings.md) keeps it in range.",
             "",
         ]
     lines += [
