@@ -290,14 +290,20 @@ def observations(scores: Mapping[str, Any], tables: Sequence[PaperTable]) -> lis
         )
     att = scores.get("attitude", {})
     slow = _stream(scores, "cf_paper")  # deliberately slow (the paper's CF): not part of the common level
+    # the integration floor has no accelerometer level at all: not part of the common level either
+    floors = [n for n, e in att.items() if e.get("filter") == "gyro_only"]
     for a in OBSERVABLE_ANGLES:
-        means = [e[a]["mean"] for n, e in att.items() if n != slow and e[a]["mean"] is not None]
+        means = [
+            e[a]["mean"] for n, e in att.items() if n != slow and n not in floors and e[a]["mean"] is not None
+        ]
         if len(means) >= 2:
             spread, level = max(means) - min(means), min(abs(m) for m in means)
             if level > 0.05 and spread < 0.05 * level:
+                but = [f"`{slow}` (the slow paper CF)"] if slow in att else []
+                but += [f"`{n}` (gyro only, no correction)" for n in floors]
                 out.append(
                     f"The {a} mean error is {fmt(float(np.mean(means)), 3)} deg for every estimator"
-                    + (f" but `{slow}` (the slow paper CF) " if slow in att else " ")
+                    + (f" but {' and '.join(but)} " if but else " ")
                     + f"(spread {fmt(spread, 2)} deg): a constant offset common to all filters, most likely"
                     " the level the accelerometer defines (its bias and mounting misalignment in the IMU "
                     "model). No complementary filter removes it; it is not a difference between them."
