@@ -128,6 +128,7 @@ from filters.complementary import (
     pi_loop,
 )
 from filters.gains import PAPER_CF_KI, PAPER_CF_KP, accel_beta
+from filters.gyro_integrator import GyroIntegrator
 from filters.kinematics import exp_step, integrate_gyro, omega_matrix, quat_derivative
 from filters.pipeline import Pipeline, PipelineResult
 from filters.policy import InputPolicy
@@ -139,6 +140,7 @@ __all__ = [
     "ComplementaryFilter",
     "DivergenceWarning",
     "Flag",
+    "GyroIntegrator",
     "H_DEFAULT",
     "InputPolicy",
     "KI_DEFAULT",

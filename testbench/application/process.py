@@ -7,6 +7,11 @@ default: the paper's chains of :mod:`testbench.evaluation.estimators`), optional
 estimators (``--estimators cf,acf``), with the IMU model of ``--imu`` (a preset or a Kalibr
 ``imu.yaml``: the ACF's accelerometer noise and the on-board AHRS's noise come from it).
 
+Every estimator's gyro-bias estimate after the warm-up is checked against a plausible range
+(:mod:`testbench.evaluation.bias_check`): the ``--imu`` preset's (or Kalibr model's) when given, else
+the stated default of 5 deg/s per axis; the report and ``metrics.json`` (``bias_check``) name the
+estimators beyond it.
+
 It runs the same way the simulation pipeline runs a chunk: :class:`EstimatorBank` fed chunk by
 chunk (state carried; RW-RLS drawing from ``rng_for(seed, "rwrls")``), into the pipeline's sinks
 (:class:`~testbench.application.pipeline.McapSink`, :class:`~testbench.application.pipeline.MemorySink`),
@@ -21,6 +26,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from contextlib import nullcontext
 from dataclasses import dataclass
 from pathlib import Path
@@ -43,6 +49,12 @@ from testbench.core.paths import resolve_experiment
 from testbench.core.provenance import package_versions
 from testbench.core.results import RAW, RunResult
 from testbench.core.samples import Recording
+from testbench.evaluation.bias_check import (
+    RECORDING_DEFAULT_BOUND_DEG_S,
+    default_bound_text,
+    plausible_bias_bound,
+    preset_bound_text,
+)
 from testbench.evaluation.estimators import EstimationConfig, EstimatorBank
 from testbench.evaluation.recording_figures import write_recording_figures
 from testbench.evaluation.recording_report import recording_metrics, scored_mask, write_recording_report
@@ -222,9 +234,16 @@ def process_file(
             mask = scored_mask(run, warmup, ref)
             names = write_recording_figures(out_dir / "figures", run, ref, mask, path.name)
     with timings.stage("metrics"):
-        metrics = recording_metrics(
-            run, ref, ingest, warmup_s=warmup, gravity=config.gravity, source=source, figures=names
+        # the plausible bias range: the --imu model's, else the stated default (bias_check module)
+        bound = (
+            (plausible_bias_bound(config.imu), preset_bound_text(config.imu.name))
+            if imu is not None
+            else (np.full(3, math.radians(RECORDING_DEFAULT_BOUND_DEG_S)), default_bound_text())
         )
+        metrics = recording_metrics(
+            run, ref, ingest, warmup_s=warmup, gravity=config.gravity, source=source, figures=names,
+            bias_bound=bound,
+        )  # fmt: skip
     with timings.stage("report"):
         write_recording_report(out_dir, metrics)
     return ProcessOutput(mcap_path, run, ref, ingest, metrics, timings)
