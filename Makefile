@@ -54,7 +54,8 @@ experiments: $(BIN)/testbench
 ## The README's generated findings (testbench/evaluation/findings.py) from fresh runs of both jobs.
 readme: reproduce experiments
 	$(BIN)/python -m testbench.evaluation.findings --paper $(OUT)/metrics.json \
-		--motion runs/motion_classes/metrics.json --readme README.md --readings docs/readings.md
+		--motion runs/motion_classes/metrics.json --readme README.md --readings docs/readings.md \
+		--tuned docs/tuned/leaderboard.json
 
 ## The tuned leaderboard (issue 27): CF and ACF tuned per IMU preset on the motion-class set, peers
 ## beside at their published settings, into docs/tuned/ (about 5 minutes on 2 cores).

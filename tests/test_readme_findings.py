@@ -45,6 +45,16 @@ def test_the_motion_table_is_that_of_a_fresh_motion_class_run(tmp_path) -> None:
     )
 
 
+def test_the_tuned_leaderboard_is_the_committed_one() -> None:
+    """The README's tuned table is rendered from docs/tuned/leaderboard.json (make tuned writes both;
+    recomputing it is minutes of optimisation whose path depends on the machine's last bits, so the
+    committed result is checked for being the one shown, and tests/test_tune.py checks the tuner)."""
+    doc = json.loads((ROOT / "docs" / "tuned" / "leaderboard.json").read_text(encoding="utf-8"))
+    assert render_block("tuned", doc) == readme_block(README.read_text(encoding="utf-8"), "tuned")
+    md = (ROOT / "docs" / "tuned" / "leaderboard.md").read_text(encoding="utf-8")
+    assert all(line in md for line in render_block("tuned", doc).splitlines()[1:-1])
+
+
 def test_a_changed_number_is_caught(tmp_path) -> None:
     """The comparison is not vacuous: a verdict or ratio moved in metrics.json changes the block."""
     doc = {

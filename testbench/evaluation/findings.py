@@ -6,6 +6,8 @@ Two blocks, each between ``<!-- findings:NAME:begin -->`` and ``<!-- findings:NA
 - ``paper``: what the paper reproduction finds (``make reproduce``'s ``metrics.json``: the readings
   study, the bandwidth sensitivity), every number and verdict read from it;
 - ``readings`` (in ``docs/readings.md``): the readings study's numbers that page quotes;
+- ``tuned``: the tuned leaderboard (``make tuned``'s ``docs/tuned/leaderboard.json``,
+  :mod:`testbench.application.tuned_board`);
 - ``motion``: the high-class tilt RMSE of the motion-class experiments (``make experiments``'s
   ``metrics.json``), with the integration floor and the masked Euler roll beside it.
 
@@ -246,7 +248,14 @@ def readme_block(readme: str, name: str) -> str:
 
 def render_block(name: str, doc: Mapping[str, Any]) -> str:
     """Block ``name`` generated from ``doc`` (its markers included)."""
-    lines = {"paper": paper_findings, "motion": motion_table, "readings": readings_table}[name](doc)
+    from testbench.application.tuned_board import readme_table as tuned_table
+
+    lines = {
+        "paper": paper_findings,
+        "motion": motion_table,
+        "readings": readings_table,
+        "tuned": tuned_table,
+    }[name](doc)
     return _block(name, lines)
 
 
@@ -256,11 +265,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--motion", type=Path, help="metrics.json of make experiments")
     ap.add_argument("--readme", type=Path, required=True)
     ap.add_argument("--readings", type=Path, help="docs/readings.md (its block from --paper)")
+    ap.add_argument("--tuned", type=Path, help="leaderboard.json of make tuned (docs/tuned/)")
     a = ap.parse_args(argv)
     targets = [
         (a.readme, "paper", a.paper),
         (a.readme, "motion", a.motion),
         (a.readings, "readings", a.paper),
+        (a.readme, "tuned", a.tuned),
     ]
     for path in dict.fromkeys(p for p, _, _ in targets if p is not None):
         text = path.read_text(encoding="utf-8")
