@@ -13,8 +13,9 @@ What it does
   (as ``testbench sweep``): replicas ``0 .. N-1`` tune, ``N .. N+M-1`` are held out and never seen
   by the optimiser.
 - **Search space.** Each ``--param`` is a key of the estimator's ``[estimators.NAME]`` table (ours:
-  ``kp``, ``ki``, ``h``, ...; a plugin's ``options.<name>``), searched between ``LOW`` and ``HIGH``,
-  on a log10 scale with ``:log``. Every candidate is applied as a config override, so the tuned
+  ``kp``, ``ki``, ``h``, ...; a peer's ``params.<name>``, e.g. ``params.k_P`` of Mahony or
+  ``params.gain`` of Madgwick and Fusion; a plugin's ``options.<name>``), searched between ``LOW``
+  and ``HIGH``, on a log10 scale with ``:log``. Every candidate is applied as a config override, so the tuned
   estimator is exactly what a run with the snippet gives.
 - **Objective** (lower is better), per (experiment, replica), averaged over them: ``tilt`` (default)
   the tilt RMSE over the scored window, all motion classes pooled; ``classes`` the mean of the
@@ -306,6 +307,14 @@ def _spec_value(spec: Any, key: str) -> float | None:
             v = json.loads(spec.options).get(key[len("options.") :])
         except (AttributeError, ValueError):
             return None
+    elif key.startswith("params."):  # a peer's setting: its table's value, else the library's default
+        from testbench.evaluation.estimators import PEER_PARAMS
+
+        name = key[len("params.") :]
+        defaults = PEER_PARAMS.get(getattr(spec, "filter", ""), {})
+        if name not in defaults:
+            return None
+        v = json.loads(spec.params).get(name, defaults[name])
     else:
         v = getattr(spec, key, None)
     if isinstance(v, bool) or not isinstance(v, int | float):
@@ -500,13 +509,15 @@ def tune(
 
 
 def tuned_toml(estimator: str, best: Mapping[str, float]) -> str:
-    """The ``[estimators.NAME]`` keys of the optimum (``options.k`` as an inline ``options`` table)."""
-    plain = {k: v for k, v in best.items() if not k.startswith("options.")}
-    opts = {k[len("options.") :]: v for k, v in best.items() if k.startswith("options.")}
+    """The ``[estimators.NAME]`` keys of the optimum (``options.k`` / ``params.k`` as inline tables)."""
+    tables = ("options", "params")
+    plain = {k: v for k, v in best.items() if k.split(".", 1)[0] not in tables}
     lines = [f"[estimators.{estimator}]"]
     lines += [f"{k} = {v!r}" for k, v in plain.items()]
-    if opts:
-        lines.append("options = { " + ", ".join(f"{k} = {v!r}" for k, v in opts.items()) + " }")
+    for t in tables:
+        sub = {k[len(t) + 1 :]: v for k, v in best.items() if k.startswith(t + ".")}
+        if sub:
+            lines.append(f"{t} = {{ " + ", ".join(f"{k} = {v!r}" for k, v in sub.items()) + " }")
     return "\n".join(lines) + "\n"
 
 

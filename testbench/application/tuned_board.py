@@ -1,15 +1,12 @@
-"""The tuned leaderboard (``make tuned``): the CF and the paper's ACF each at its best per IMU preset.
+"""The tuned leaderboard (``make tuned``): every filter at its best per IMU preset.
 
-For each IMU preset the CF and the raw-gyro ACF of the motion-class experiments are tuned together
-on all four of them ("one set of gains for these motions": ``testbench tune`` over several
-experiments, :mod:`testbench.application.tune`), ``kp`` (the ACF's ``kp_max``) and ``ki`` on log
-ranges, objective ``tilt``, on tuning replicas; the tuned filters, their untuned defaults and the
-peers at their published settings (ahrs' Mahony, Madgwick and EKF; x-io's Fusion) are then scored on
-the same held-out replicas. The verdict on the paper's ACF at its best is the paired difference
-tuned ACF - tuned CF over the held-out (experiment, replica) pairs, with its 95 % interval.
-
-The peers are not tuned here: their gains are not config keys yet (issue 27 stays open for that);
-they are listed at their published settings, labelled so.
+For each IMU preset every filter of :data:`TUNED` -- the CF, the raw-gyro ACF, ahrs' Mahony,
+Madgwick and EKF, x-io's Fusion -- is tuned on all four motion-class experiments at once ("one set
+of gains for these motions": ``testbench tune`` over several experiments,
+:mod:`testbench.application.tune`), its keys on log ranges, objective ``tilt``, on tuning replicas;
+each tuned filter and its untuned default (ours; the peers' published settings) are scored on the
+same held-out replicas. The verdict on the paper's ACF at its best is the paired difference tuned
+ACF - tuned CF over the held-out (experiment, replica) pairs, with its 95 % interval.
 
 Writes ``DIR/leaderboard.md`` and ``DIR/leaderboard.json``; ``python -m
 testbench.application.tuned_board --out DIR``. The committed copy is ``docs/tuned/``; the README's
@@ -27,9 +24,15 @@ from typing import Any
 
 EXPERIMENTS = ("motion_steps", "motion_aggressive", "vibration", "mission")
 PRESETS = ("paper-3dm-e10a", "paper-3dm-e10a-white", "mpu-6050")
-TUNED = ("cf", "acf")
-PEERS = ("mahony", "madgwick", "ekf", "fusion")
-RANGES = ("kp=0.05:20:log", "ki=0.000001:2:log")
+#: Every filter tuned and its searched keys (ours: kp/ki; the peers: their constructor settings).
+TUNED: dict[str, tuple[str, ...]] = {
+    "cf": ("kp=0.05:20:log", "ki=0.000001:2:log"),
+    "acf": ("kp=0.05:20:log", "ki=0.000001:2:log"),
+    "mahony": ("params.k_P=0.05:20:log", "params.k_I=0.000001:2:log"),
+    "madgwick": ("params.gain=0.0005:1:log",),
+    "ekf": ("params.var_gyr=0.000001:1:log", "params.var_acc=0.0001:100:log"),
+    "fusion": ("params.gain=0.01:5:log",),
+}
 SEEDS, HOLDOUT, BUDGET, SEED = 3, 3, 100, 0
 
 
@@ -52,10 +55,9 @@ def compute(
     """The leaderboard's JSON (module docstring)."""
     from testbench.application.tune import Objective, Problem, parse_param, tune
 
-    params = [parse_param(t) for t in RANGES]
     out: dict[str, Any] = {
         "experiments": list(experiments),
-        "ranges": list(RANGES),
+        "ranges": {name: list(r) for name, r in TUNED.items()},
         "seeds": seeds,
         "holdout": holdout,
         "budget": budget,
@@ -65,11 +67,10 @@ def compute(
     for preset in presets:
         cell: dict[str, Any] = {}
         held: dict[str, list[float]] = {}
-        problem = None
-        for name in TUNED:
+        for name, ranges in TUNED.items():
             problem = Problem(
-                list(experiments), name, params, seeds=seeds, holdout=holdout, objective=Objective("tilt"),
-                duration_s=duration_s, imu=preset, peers=True,
+                list(experiments), name, [parse_param(t) for t in ranges], seeds=seeds, holdout=holdout,
+                objective=Objective("tilt"), duration_s=duration_s, imu=preset, peers=True,
             )  # fmt: skip
             r = tune(problem, seed=SEED, budget=budget)
             held[name] = r.held_tuned
@@ -80,11 +81,9 @@ def compute(
                 "held_tuned": _ci(r.held_tuned),
                 "held_default": _ci(r.held_default),
             }
-        assert problem is not None
-        for peer in PEERS:
-            cell[peer] = {"held_default": _ci(problem.scores({}, held_out=True, estimator=peer))}
         diff = [a - b for a, b in zip(held["acf"], held["cf"], strict=True)]
         cell["acf_minus_cf"] = _ci(diff)
+        cell["best"] = min(TUNED, key=lambda n: cell[n]["held_tuned"]["mean"])
         out["presets"][preset] = cell
     return out
 
@@ -102,7 +101,8 @@ def verdict(entry: Mapping[str, Any]) -> str:
 
 
 def readme_table(doc: Mapping[str, Any]) -> list[str]:
-    """Held-out tilt RMSE (deg) per preset: tuned CF / ACF, untuned, peers, and the verdict."""
+    """Held-out tilt RMSE (deg) per preset of every filter tuned (untuned beside), the best one, and
+    the verdict on the ACF at its best."""
     from testbench.evaluation.formatting import fmt
 
     def m(e: Mapping[str, Any]) -> str:
@@ -110,21 +110,16 @@ def readme_table(doc: Mapping[str, Any]) -> list[str]:
 
     presets = list(doc["presets"])
     rows = [
-        ("`cf` tuned (untuned)", lambda c: f"{m(c['cf']['held_tuned'])} ({m(c['cf']['held_default'])})"),
-        ("`acf` tuned (untuned)", lambda c: f"{m(c['acf']['held_tuned'])} ({m(c['acf']['held_default'])})"),
-        *[(f"`{p}` (published settings)", lambda c, p=p: m(c[p]["held_default"])) for p in PEERS],
+        (f"`{n}` tuned (untuned)", lambda c, n=n: f"{m(c[n]['held_tuned'])} ({m(c[n]['held_default'])})")
+        for n in TUNED
+    ]
+    rows += [
+        ("best at its best", lambda c: f"`{c['best']}`"),
         (
             "tuned `acf` - tuned `cf` [95 % CI]",
             lambda c: (
                 f"{fmt(c['acf_minus_cf']['mean'], 3)} [{fmt(c['acf_minus_cf']['ci95'][0], 3)}, "
                 f"{fmt(c['acf_minus_cf']['ci95'][1], 3)}]: {verdict(c)}"
-            ),
-        ),
-        (
-            "tuned gains kp / ki, `cf`; `acf`",
-            lambda c: (
-                f"{fmt(c['cf']['tuned']['kp'], 3)} / {fmt(c['cf']['tuned']['ki'], 3)}; "
-                f"{fmt(c['acf']['tuned']['kp'], 3)} / {fmt(c['acf']['tuned']['ki'], 3)}"
             ),
         ),
     ]
@@ -138,21 +133,34 @@ def readme_table(doc: Mapping[str, Any]) -> list[str]:
 def markdown(doc: Mapping[str, Any], command: str) -> str:
     """``leaderboard.md``."""
     lines = [
-        "# Tuned leaderboard: the CF and the paper's ACF each at its best",
+        "# Tuned leaderboard: every filter at its best",
         "",
         f"Regenerate: `{command}`",
         "",
         "One set of gains per filter and IMU preset for all of "
         + ", ".join(f"`{e}`" for e in doc["experiments"])
-        + " (`testbench tune` over several experiments), ranges "
-        + ", ".join(f"`{r}`" for r in doc["ranges"])
-        + f", objective `tilt` (tilt RMSE over the scored window), {doc['budget']} evaluations, tuned on "
-        f"replicas 0..{doc['seeds'] - 1} and scored on the held-out replicas {doc['seeds']}.."
-        f"{doc['seeds'] + doc['holdout'] - 1} of every experiment (mean over experiments and replicas; the "
-        "interval of the difference is over the paired (experiment, replica) values). The peers are at their "
-        "published settings (not tuned: their gains are not config keys yet).",
+        + f" (`testbench tune` over several experiments), objective `tilt` (tilt RMSE over the scored "
+        f"window), {doc['budget']} evaluations per filter, tuned on replicas 0..{doc['seeds'] - 1}, scored "
+        f"on the held-out replicas {doc['seeds']}..{doc['seeds'] + doc['holdout'] - 1} of every experiment "
+        "(mean over experiments and replicas; the interval of the difference is over the paired "
+        "(experiment, replica) values). Untuned: our defaults and the peers' published settings.",
         "",
         *readme_table(doc),
+        "",
+        "Searched keys and ranges:",
+        "",
+        *[f"- `{n}`: " + ", ".join(f"`{r}`" for r in rs) for n, rs in doc["ranges"].items()],
+        "",
+        "Tuned values:",
+        "",
+        *[
+            f"- `{p}`: "
+            + "; ".join(
+                f"`{n}` " + ", ".join(f"{k} = {v:.4g}" for k, v in c[n]["tuned"].items())
+                for n in doc["ranges"]
+            )
+            for p, c in doc["presets"].items()
+        ],
         "",
     ]
     bound = [

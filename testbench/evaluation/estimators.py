@@ -86,6 +86,15 @@ FILTER_KINDS = ("cf", "acf", ONBOARD, GYRO_ONLY, *PEER_KINDS)
 #: ``bias_limit`` values besides numbers: no bound (the paper's filter), the IMU model's plausible range.
 BIAS_LIMIT_OFF = "off"
 BIAS_LIMIT_IMU = "imu"
+#: The settings a peer's ``params`` table may set, with the library defaults (ahrs 0.4.0's
+#: constructors; x-io Fusion's :data:`~testbench.evaluation.peers.FUSION_SETTINGS`, the ones that
+#: act without a magnetometer). ``testbench tune`` reads the default of a key a table does not set.
+PEER_PARAMS: dict[str, dict[str, float]] = {
+    "mahony": {"k_P": 1.0, "k_I": 0.3},
+    "madgwick": {"gain": 0.033},
+    "ekf": {"var_gyr": 0.3**2, "var_acc": 0.5**2},
+    "fusion": {"gain": 0.5, "acceleration_rejection": 10.0, "rejection_timeout": 5.0},
+}
 #: Noise floors of the on-board AHRS for an IMU model without that noise (``ideal``): its EKF needs
 #: positive noise densities (rad/s/sqrt(Hz), m/s^2 per sample).
 ONBOARD_GYRO_NOISE_FLOOR = 1e-6
@@ -205,6 +214,7 @@ class EstimatorSpec:
     integration: str = _filter_default(ComplementaryFilter, "integration")  # end_rate | trapezoid | midpoint
     bias_limit: tuple[float, float, float] | None = None  # anti-windup clamp (rad/s); None: unbounded
     gyro_noise_density: float = 0.0  # onboard only (rad/s/sqrt(Hz)), from the IMU model
+    params: str = "{}"  # peers only: JSON text of their constructor settings (PEER_PARAMS)
 
     def build(self, gravity: float) -> AttitudeEstimator:
         """A fresh filter (initialised from the first accelerometer sample).
@@ -215,7 +225,7 @@ class EstimatorSpec:
         if self.filter in PEER_KINDS:
             from testbench.evaluation.peers import PeerFilter
 
-            return PeerFilter(self.filter)
+            return PeerFilter(self.filter, params=json.loads(self.params))
         if self.filter == ONBOARD:
             return OnboardAHRS(self.gyro_noise_density, float(np.mean(self.accel_noise_std)), gravity)
         start = {"initial_quaternion": IDENTITY_Q} if self.initial == "identity" else {}
@@ -288,6 +298,7 @@ def config_defaults(spec: type[DenoiserSpec] | type[EstimatorSpec]) -> dict[str,
     defaults: the spec's fields (but ``name``); an estimator's noise default reads the IMU."""
     out = {f.name: f.default for f in fields(spec) if f.name not in ("name", "gyro_noise_density")}
     if spec is EstimatorSpec:
+        out["params"] = {}
         out["accel_noise_std"] = IMU_NOISE
         out["accel_bias"] = 0.0
         out["bias_limit"] = BIAS_LIMIT_OFF
@@ -312,6 +323,21 @@ def _bias_limit(value: Any, path: str, imu: ImuModel) -> tuple[float, float, flo
             raise ConfigError(path, f"expected a number or a list of 3 numbers, got a list of {len(value)}")
         return tuple(number(x, f"{path}[{i}]", positive=True) for i, x in enumerate(value))  # type: ignore[return-value]
     return (number(value, path, positive=True),) * 3
+
+
+def _peer_params(value: Any, path: str, kind: str) -> dict[str, float]:
+    """A peer's ``params`` table: keys of :data:`PEER_PARAMS` for ``kind``, each a positive number
+    (``rejection_timeout`` and ``acceleration_rejection`` may be 0: off)."""
+    if not isinstance(value, Mapping):
+        raise ConfigError(path, f"expected a table of numbers, got {value!r}")
+    known = PEER_PARAMS[kind]
+    out: dict[str, float] = {}
+    for key, v in value.items():
+        if key not in known:
+            raise ConfigError(f"{path}.{key}", f"not a setting of {kind!r} (known: {', '.join(known)})")
+        zero_ok = key in ("acceleration_rejection", "rejection_timeout")
+        out[key] = number(v, f"{path}.{key}", nonnegative=zero_ok, positive=not zero_ok)
+    return out
 
 
 def _vector3(value: Any, path: str, imu_value: tuple[float, ...]) -> tuple[float, float, float]:
@@ -466,6 +492,9 @@ def estimation_from_config(
             for key in ("kp", "ki", "initial", "integration", "bias_limit", *acf_only):
                 if key in table:
                     raise ConfigError(f"{path}.{key}", f"not a parameter of filter {kind!r}")
+        if "params" in table and kind not in PEER_KINDS:
+            raise ConfigError(f"{path}.params", f"only the peers ({', '.join(PEER_KINDS)}) take params")
+        params = _peer_params(v["params"], f"{path}.params", kind) if kind in PEER_KINDS else {}
         if kind == GYRO_ONLY:
             for key in ("kp", "ki", "bias_limit", *acf_only):
                 if key in table:
@@ -501,6 +530,7 @@ def estimation_from_config(
             integration=integration,
             bias_limit=_bias_limit(v["bias_limit"], f"{path}.bias_limit", imu),
             gyro_noise_density=gyro_n,
+            params=json.dumps(params, sort_keys=True),
         )
         if kind == ONBOARD and not any(spec.accel_noise_std):
             spec = dataclasses.replace(spec, accel_noise_std=(ONBOARD_ACCEL_NOISE_FLOOR,) * 3)

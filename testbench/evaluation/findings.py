@@ -138,7 +138,9 @@ def motion_table(doc: Mapping[str, Any]) -> list[str]:
     rows.append(("`cf`", [cell(exps[x]["attitude"], "cf") for x in names]))
     rows.append(("`acf`", [cell(exps[x]["attitude"], "acf") for x in names]))
     if any(FLOOR in exps[x]["attitude"] for x in names):
-        rows.append((f"`{FLOOR}` (integration floor)", [cell(exps[x]["attitude"], FLOOR) for x in names]))
+        rows.append(
+            (f"`{FLOOR}` (the gyro alone, no correction)", [cell(exps[x]["attitude"], FLOOR) for x in names])
+        )
     rows.append(("`fusion` (x-io)", [cell(exps[x]["attitude"], "fusion") for x in names]))
     best = []
     for x in names:
