@@ -135,3 +135,36 @@ def test_cli_writes_the_snippet_the_report_and_the_history(bad_cf, tmp_path) -> 
 
     assert tomllib.loads(snippet)["estimators"]["cf"]["kp"] == doc["tuned"]["kp"]
     assert main(argv) == 2  # outputs exist: --force needed
+
+
+def test_peer_params_are_config_keys_and_searchable(bad_cf) -> None:
+    """A peer's constructor settings are its ``params`` table (validated); tune reads the library
+    default of a key the table does not set and searches it as ``params.<key>``."""
+    from testbench.application.config import apply_overrides, config_from_table, read_toml, with_peers
+    from testbench.application.tune import _spec_value, tuned_toml
+
+    table = with_peers(read_toml(bad_cf))
+    spec = config_from_table(table, base_dir=bad_cf.parent).estimation.estimators["mahony"]
+    assert _spec_value(spec, "params.k_P") == 1.0 and _spec_value(spec, "params.gain") is None
+    spec = config_from_table(
+        apply_overrides(table, {"estimators.mahony.params.k_P": 2.5}), base_dir=bad_cf.parent
+    ).estimation.estimators["mahony"]
+    assert _spec_value(spec, "params.k_P") == 2.5 and spec.build(9.8).params == {"k_P": 2.5}
+    for bad, key in (
+        ({"estimators.mahony.params.k_X": 1.0}, "estimators.mahony.params.k_X"),
+        ({"estimators.mahony.params.k_P": -1.0}, "estimators.mahony.params.k_P"),
+        ({"estimators.cf.params.k_P": 1.0}, "estimators.cf.params"),
+    ):
+        with pytest.raises(ConfigError) as err:
+            config_from_table(apply_overrides(table, bad), base_dir=bad_cf.parent)
+        assert err.value.key == key
+    assert tuned_toml("mahony", {"params.k_P": 0.5, "params.k_I": 0.01}) == (
+        "[estimators.mahony]\nparams = { k_P = 0.5, k_I = 0.01 }\n"
+    )
+    p = Problem(
+        [bad_cf], "madgwick", [Param("params.gain", 0.001, 1.0, log=True)], seeds=1, holdout=1,
+        objective=Objective("tilt"), duration_s=30.0, peers=True,
+    )  # fmt: skip
+    assert p.default == {"params.gain": 0.033}
+    a, b = p.scores({"params.gain": 0.001}, held_out=False), p.scores({"params.gain": 0.3}, held_out=False)
+    assert a != b  # the setting reaches the filter
