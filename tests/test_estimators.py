@@ -194,6 +194,7 @@ def test_config_defaults_are_the_filters_signature_defaults():
         "initial": "accel",
         "integration": sig(ComplementaryFilter, "integration"),
         "bias_limit": "off",  # the filters' None (unbounded)
+        "params": {},  # the peers' settings: their libraries' defaults (PEER_PARAMS)
     }
     assert sig(ComplementaryFilter, "bias_limit") is None is sig(AdaptiveComplementaryFilter, "bias_limit")
     assert sig(AdaptiveComplementaryFilter, "integration") == est["integration"]

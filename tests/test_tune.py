@@ -168,3 +168,20 @@ def test_peer_params_are_config_keys_and_searchable(bad_cf) -> None:
     assert p.default == {"params.gain": 0.033}
     a, b = p.scores({"params.gain": 0.001}, held_out=False), p.scores({"params.gain": 0.3}, held_out=False)
     assert a != b  # the setting reaches the filter
+
+
+def test_peer_param_defaults_are_the_libraries_own() -> None:
+    import inspect
+
+    import ahrs.filters as af
+
+    from testbench.evaluation.estimators import PEER_PARAMS
+    from testbench.evaluation.peers import FUSION_SETTINGS
+
+    sig = inspect.signature(af.Mahony.__init__).parameters
+    assert PEER_PARAMS["mahony"] == {"k_P": sig["k_P"].default, "k_I": sig["k_I"].default}
+    assert PEER_PARAMS["madgwick"] == {"gain": af.Madgwick().gain}
+    assert PEER_PARAMS["ekf"] == dict(
+        zip(("var_gyr", "var_acc"), map(float, af.EKF().noises[:2]), strict=True)
+    )
+    assert PEER_PARAMS["fusion"] == {k: FUSION_SETTINGS[k] for k in PEER_PARAMS["fusion"]}
