@@ -209,6 +209,19 @@ READINGS_ROWS: tuple[tuple[str, str, tuple[str, ...]], ...] = (
      _pair("acf<cf|static|onboard|{}", "roll", "pitch")),
     ("slow paper CF: ACF / CF vs truth, static roll / pitch", "cf.paper",
      _pair("acf<cf|static|truth|{}", "roll", "pitch")),
+    ("swing tilt RMSE (deg), `end_rate`: gyro only / CF / raw-gyro ACF", "default",
+     _pair("{}.tilt_rmse_deg|swing|truth|-", "floor", "cf") + ("acf_raw.tilt_rmse_deg|swing|truth|-",)),
+    ("the same, `trapezoid`", "integration.trapezoid",
+     _pair("{}.tilt_rmse_deg|swing|truth|-", "floor", "cf") + ("acf_raw.tilt_rmse_deg|swing|truth|-",)),
+    ("the same, `midpoint`", "integration.midpoint",
+     _pair("{}.tilt_rmse_deg|swing|truth|-", "floor", "cf") + ("acf_raw.tilt_rmse_deg|swing|truth|-",)),
+    ("ACF (RW-RLS) / CF vs the on-board AHRS, swing roll / pitch, `trapezoid`", "integration.trapezoid",
+     _pair("acf<cf|swing|onboard|{}", "roll", "pitch")),
+    ("the same, `midpoint`", "integration.midpoint", _pair("acf<cf|swing|onboard|{}", "roll", "pitch")),
+    ("CF's largest bias estimate (deg/s), swing: unbounded / `bias_limit = \"imu\"`", "default",
+     ("cf.bias_max_deg_s|swing|none|-",)),
+    ("the same, bounded", "bias.bound", ("cf.bias_max_deg_s|swing|none|-",)),
+    ("CF swing tilt RMSE (deg), bounded", "bias.bound", ("cf.tilt_rmse_deg|swing|truth|-",)),
 )  # fmt: skip
 
 
