@@ -28,20 +28,25 @@ read through :func:`testbench.core.outputs.read_bounded` (a regular file of at m
 
 from __future__ import annotations
 
+import csv
+import itertools
 import re
+from collections.abc import Iterable, Iterator, Sequence
+from dataclasses import dataclass
 from decimal import Decimal
 from pathlib import Path
 
 import numpy as np
 
 from filters.conventions import STANDARD_GRAVITY
-from testbench.core.validate import NUMBER_PATTERN, is_number_text
+from testbench.core.validate import is_number_text
 from testbench.recording.ingest import CsvOptions, IngestError, IngestReport, RawImu, RawPose
 
 #: What a CSV header name or cell may look like to be quoted in an error message (a column name or a
 #: number); anything else -- e.g. the first line of a file that is not a CSV at all -- is described,
-#: never quoted (issue 14: file contents never appear in error messages).
-_QUOTABLE = re.compile(r"[A-Za-z0-9_.()\[\]/%^*+ -]{1,40}")
+#: never quoted (issue 14: file contents never appear in error messages). Quotes and the delimiters
+#: are quotable: a stray ``"`` or a decimal comma (``0,5``) is what a message has to show.
+_QUOTABLE = re.compile(r"[A-Za-z0-9_.()\[\]/%^*+ ,;:\"-]{1,40}")
 
 
 def shown(text: str, quote: bool = True) -> str:
@@ -137,28 +142,219 @@ def _header_unit(group: str, text: str) -> str | None:
     return None
 
 
-def _split(line: str, delim: str | None) -> list[str]:
-    return [f.strip() for f in (line.split(delim) if delim else line.split())]
+#: Field separators tried when none is given, in this order (:func:`sniff_delimiter`).
+DELIMITERS = (",", ";", "\t")
+#: Lines (the header and the first rows) the delimiter is sniffed on.
+SNIFF_LINES = 5
+#: Rows per block of :func:`csv_blocks`: the unit a streaming reader converts at a time.
+BLOCK_ROWS = 65_536
 
 
-def _sniff(line: str) -> str | None:
-    for d in (",", ";", "\t"):
-        if d in line:
+def _dialect(delim: str) -> dict[str, object]:
+    """The ``csv`` dialect of a delimited file: RFC 4180 quoting (``"a, b"``, ``""`` for a quote),
+    spaces after a delimiter skipped, a malformed quote an error (``strict``)."""
+    return {
+        "delimiter": delim,
+        "quotechar": '"',
+        "doublequote": True,
+        "skipinitialspace": True,
+        "strict": True,
+    }
+
+
+def sniff_delimiter(sample: list[str]) -> str | None:
+    """The field separator of a CSV from its first lines (``sample``: the header and a few rows).
+
+    The first of :data:`DELIMITERS` that splits every sample line (quotes honoured) into the same
+    number of fields, more than one; else the first of them the first line holds (a file cut short:
+    the row count check names the line); else None: fields separated by runs of whitespace (no
+    quoting). ``time;gx`` with ``0,001;0,5`` rows is ``;`` (the comma gives 1 field, then 2).
+    """
+    for d in DELIMITERS:
+        try:
+            counts = {len(r) for r in csv.reader(sample, **_dialect(d))}  # type: ignore[arg-type]
+        except csv.Error:
+            continue
+        if len(counts) == 1 and counts.pop() > 1:
             return d
-    return None
+    return next((d for d in DELIMITERS if sample and d in sample[0]), None)
+
+
+def _kept(chunk: list[str], start: int) -> list[tuple[int, str]]:
+    """(line number, text) of the lines that hold data: blank lines and ``#`` comments dropped."""
+    return [
+        (k, ln)
+        for k, ln in enumerate(chunk, start)
+        if ln[:1] not in _BLANK_OR_HASH or ((s := ln.lstrip()) and s[0] != "#")
+    ]
+
+
+_BLANK_OR_HASH = "# \t\n\r\v\f"  # a line starting otherwise holds data (and "" is in every string)
+
+
+def split_lines(path: Path, lines: list[tuple[int, str]], delim: str | None) -> list[list[str]]:
+    """The fields of each of ``lines`` ((line number, text) pairs, one record per line): parsed with
+    :mod:`csv` (:func:`_dialect`) for a delimiter, split on whitespace for None; fields stripped.
+
+    Raises
+    ------
+    IngestError
+        Naming the line: a malformed quote, or a quoted field left open at the end of its line
+        (a record of a numeric CSV never spans lines).
+    """
+    texts = [ln for _, ln in lines]
+    if delim is None:
+        return [ln.split() for ln in texts]
+    reader = csv.reader(texts, **_dialect(delim))  # type: ignore[arg-type]
+    try:
+        recs = list(reader)
+        if reader.line_num == len(texts):  # one record per line: the fast path
+            return _stripped(recs, texts, delim)
+    except csv.Error:
+        pass
+    # locate the record that failed or ran over its line end: it starts after `done` lines
+    reader = csv.reader(texts, **_dialect(delim))  # type: ignore[arg-type]
+    done = 0
+    try:
+        for _ in reader:
+            if reader.line_num > done + 1:
+                break
+            done = reader.line_num
+    except csv.Error as exc:
+        if reader.line_num <= done + 1:
+            raise IngestError(f"{path}: line {lines[done][0]}: not a valid CSV record ({exc})") from None
+    raise IngestError(f"{path}: line {lines[done][0]}: a quoted field is not closed on its line")
+
+
+def _stripped(recs: list[list[str]], texts: list[str], delim: str) -> list[list[str]]:
+    """``recs`` with their fields stripped of blanks (the old reader's rule), if there are any."""
+    joined = "\n".join(texts)  # one scan: fields are stripped only when there is a blank to strip
+    if " " in joined or (delim != "\t" and "\t" in joined):
+        recs = [[f.strip() for f in r] for r in recs]
+    return recs
+
+
+@dataclass
+class CsvHead:
+    """What the first data line of a CSV says: its column names (or their 0-based indices for a file
+    without a header), the delimiter (None: whitespace) and the header's line number (0: none)."""
+
+    header: list[str]
+    has_header: bool
+    delimiter: str | None
+    line: int
+
+
+@dataclass
+class CsvBlock:
+    """Consecutive rows of a CSV: ``lines`` (line number, text) and ``rows`` their fields, each row as
+    wide as the header (checked)."""
+
+    lines: list[tuple[int, str]]
+    rows: list[list[str]]
+
+
+def csv_blocks(
+    path: Path, lines: Iterable[str], delimiter: str | None = None, block_rows: int = BLOCK_ROWS
+) -> tuple[CsvHead, Iterator[CsvBlock]]:
+    """Read a CSV as a head and a generator of row blocks of at most ``block_rows`` rows.
+
+    ``lines``: the file's lines (a list, or an open text file: read lazily, one block at a time).
+    The head is read at once (delimiter sniffed on the first :data:`SNIFF_LINES` data lines unless
+    ``delimiter`` is given); the blocks come as the generator is advanced, so a caller converts a
+    long file block by block (:func:`parse_column`). A row of another width than the header is
+    refused naming its line (``(truncated file?)`` on the file's last row).
+
+    Raises
+    ------
+    IngestError
+        An empty file, a malformed record, a row of the wrong width.
+    """
+    source = iter(lines)
+    first: list[tuple[int, str]] = []
+    start = 1
+    while len(first) < SNIFF_LINES:
+        chunk = list(itertools.islice(source, SNIFF_LINES))
+        if not chunk:
+            break
+        first += _kept(chunk, start)
+        start += len(chunk)
+    if not first:
+        raise IngestError(f"{path}: empty file (no header, no rows)")
+    delim = delimiter or sniff_delimiter([ln for _, ln in first])
+    cells = split_lines(path, first[:1], delim)[0]
+    has_header = not all(_is_number(f) for f in cells)
+    header = cells if has_header else [str(i) for i in range(len(cells))]
+    head = CsvHead(header, has_header, delim, first[0][0] if has_header else 0)
+    pending = first[1:] if has_header else first
+
+    def blocks() -> Iterator[CsvBlock]:
+        nonlocal start
+        width = len(header)
+        buffered = pending
+        more = True
+        while more or buffered:
+            while more and len(buffered) < block_rows:
+                chunk = list(itertools.islice(source, block_rows))
+                more = len(chunk) == block_rows  # a short read: the end of the file
+                buffered += _kept(chunk, start)
+                start += len(chunk)
+            block, buffered = buffered[:block_rows], buffered[block_rows:]
+            if not block:
+                return
+            rows = split_lines(path, block, delim)
+            if set(map(len, rows)) != {width}:
+                k = next(k for k, r in enumerate(rows) if len(r) != width)
+                last = not more and not buffered and k == len(rows) - 1
+                raise IngestError(
+                    f"{path}: line {block[k][0]} has {len(rows[k])} fields, the header {width}"
+                    + (" (truncated file?)" if last else "")
+                )
+            yield CsvBlock(block, rows)
+
+    return head, blocks()
+
+
+def parse_column(
+    path: Path, cells: Sequence[str], lines: Sequence[tuple[int, str]], name: str, role: str
+) -> np.ndarray:
+    """One column of a CSV (or of a block) as float64: every cell a number in the strict syntax
+    (:func:`testbench.core.validate.is_number_text`) and finite.
+
+    The fast path converts with numpy and checks what Python's float syntax accepts beyond the
+    strict one (``_`` digit separators, non-ASCII digits) on the joined column; a failure is located
+    cell by cell.
+
+    Raises
+    ------
+    IngestError
+        ``line N column 'NAME' (role): 'VALUE' is not a number`` (or ``is nan; drop or fill such
+        rows``): the line, the column and the value (:func:`shown`).
+    """
+    try:
+        joined = "\x1f".join(cells)
+        if not joined.isascii() or "_" in joined:
+            raise ValueError(role)
+        vals = np.asarray(cells, dtype=np.float64)
+    except ValueError:
+        k = next(k for k, c in enumerate(cells) if not _is_number(c))
+        where = f"{path}: line {lines[k][0]} column {shown(name)} ({role})"
+        if not cells[k]:
+            raise IngestError(f"{where} is empty; drop or fill such rows") from None
+        raise IngestError(f"{where}: {shown(cells[k])} is not a number") from None
+    bad = ~np.isfinite(vals)
+    if np.any(bad):
+        k = int(np.argmax(bad))
+        raise IngestError(
+            f"{path}: line {lines[k][0]} column {shown(name)} ({role}) is "
+            f"{shown(cells[k], quote=False)}; drop or fill such rows"
+        )
+    return vals
 
 
 def _is_number(text: str) -> bool:
     """A number in the strict syntax (:func:`testbench.core.validate.is_number_text`: ``1_0`` is not)."""
     return is_number_text(text)
-
-
-def _all_numbers(cells: list[str]) -> bool:
-    """Every cell a number in the strict syntax (one regular-expression scan over the column)."""
-    return _COLUMN.fullmatch("\n".join(cells) + "\n") is not None
-
-
-_COLUMN = re.compile(f"(?:(?:{NUMBER_PATTERN.pattern})\n)*", re.IGNORECASE)
 
 
 def read_csv(path: Path, opts: CsvOptions, report: IngestReport) -> tuple[RawImu, list[RawPose]]:
@@ -172,58 +368,25 @@ def read_csv(path: Path, opts: CsvOptions, report: IngestReport) -> tuple[RawImu
         raise IngestError(f"{path}: not a text (CSV) file") from None
     except TestbenchError as exc:
         raise IngestError(str(exc)) from None
-    lines = [
-        (k + 1, ln)
-        for k, ln in enumerate(text.splitlines())
-        if ln.strip() and not ln.lstrip().startswith("#")
-    ]
-    if not lines:
-        raise IngestError(f"{path}: empty file (no header, no rows)")
-    delim = opts.delimiter or _sniff(lines[0][1])
-    first = _split(lines[0][1], delim)
-    has_header = not all(_is_number(f) for f in first)
-    header = first if has_header else [str(i) for i in range(len(first))]
-    rows = lines[1:] if has_header else lines
+    head, blocks = csv_blocks(path, text.splitlines(), opts.delimiter)
+    header, has_header, delim = head.header, head.has_header, head.delimiter
     report.details["columns"] = header
     report.details["delimiter"] = {None: "whitespace", "\t": "tab"}.get(delim, delim)
     mapping = _map_columns(path, header, has_header, opts)
     report.details["mapping"] = {r: header[i] for r, i in mapping.items()}
+    rows: list[tuple[int, str]] = []  # (line number, text) of each row
+    table: list[list[str]] = []  # its fields
+    for block in blocks:
+        rows += block.lines
+        table += block.rows
     if not rows:
         raise IngestError(f"{path}: no IMU samples (a header and no rows)")
-    table: list[list[str]] = []
-    width = len(header)
-    for lineno, ln in rows:
-        fields = _split(ln, delim)
-        if len(fields) != width:
-            last = lineno == rows[-1][0]
-            raise IngestError(
-                f"{path}: line {lineno} has {len(fields)} fields, the header {width}"
-                + (" (truncated file?)" if last else "")
-            )
-        table.append(fields)
     report.messages = len(table)
+    columns = list(zip(*table, strict=True))  # rows are as wide as the header
 
     def column(role: str) -> np.ndarray:
         i = mapping[role]
-        cells = [r[i] for r in table]
-        try:
-            if not _all_numbers(cells):
-                raise ValueError(role)
-            vals = np.asarray(cells, dtype=np.float64)
-        except ValueError:
-            k = next(k for k, r in enumerate(table) if not _is_number(r[i]))
-            raise IngestError(
-                f"{path}: line {rows[k][0]} column {shown(header[i])} ({role}): "
-                f"{shown(table[k][i])} is not a number"
-            ) from None
-        bad = ~np.isfinite(vals)
-        if np.any(bad):
-            k = int(np.argmax(bad))
-            raise IngestError(
-                f"{path}: line {rows[k][0]} column {shown(header[i])} ({role}) is "
-                f"{shown(table[k][i], quote=False)}; drop or fill such rows"
-            )
-        return vals
+        return parse_column(path, columns[i], rows, header[i], role)
 
     units = {g: _unit(path, g, opts, header, mapping) for g in ("gyro", "accel", "time")}
     report.details["units"] = units
