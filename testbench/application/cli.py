@@ -302,7 +302,7 @@ def cmd_info(args: argparse.Namespace) -> int:
 
 
 def _add_live_options(p: argparse.ArgumentParser) -> None:
-    g = p.add_argument_group("live view (Foxglove WebSocket, foxglove-sdk)")
+    g = p.add_argument_group("live view (Foxglove WebSocket: Foxglove, Lichtblick)")
     g.add_argument("--live", action="store_true", help="serve the channels live as they are produced")
     g.add_argument(
         "--live-pace",
@@ -328,7 +328,7 @@ def _live_server(args: argparse.Namespace) -> Iterator[Any]:
         server = LiveServer(args.live_host, args.live_port, args.live_pace)
     except ImportError:
         raise TestbenchError(
-            "--live needs foxglove-sdk: pip install 'mems-turntable-testbench[live]'"
+            "--live needs the websockets package: pip install 'mems-turntable-testbench[live]'"
         ) from None
     except RuntimeError as exc:
         raise TestbenchError(f"--live: cannot serve on {args.live_host}:{args.live_port} ({exc})") from None

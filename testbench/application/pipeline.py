@@ -294,9 +294,10 @@ class McapSink:
 
 class LiveSink:
     """Serve the run's channels live over the Foxglove WebSocket protocol
-    (:class:`testbench.recording.live.LiveServer`, foxglove-sdk) as the chunks come: the messages the
-    MCAP file gets, paced as the server says. The server outlives the sink (one server for every
-    experiment of a run); :meth:`finish` and :meth:`abort` leave it running.
+    (:class:`testbench.recording.live.LiveServer`: foxglove.sdk.v1 and foxglove.websocket.v1 clients)
+    as the chunks come: the messages the MCAP file gets, paced as the server says. The server
+    outlives the sink (one server for every experiment of a run); :meth:`finish`
+    and :meth:`abort` leave it running.
 
     Parameters
     ----------
