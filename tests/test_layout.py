@@ -255,35 +255,123 @@ def test_layout_paths_are_contract_fields() -> None:
             assert leaves[path] not in ("string", "array"), f"{panel}: {topic}.{path} is not numeric"
 
 
-def test_a_runs_own_layout_plots_every_estimator_it_has(tmp_path: Path) -> None:
-    """``testbench layout``: a run with a user's estimators (and without the peers) gets error plots of
-    exactly its estimators, every series a field of the file, the other panels unchanged."""
-    from testbench.application.cli import main
-    from testbench.recording.layout import PER_ESTIMATOR_PANELS, layout_for, shipped_layout
+#: Every kind of estimator a run may hold: ours, the peers (Fusion too), paper_cf and a user's plugin.
+ALL_KINDS = {
+    **PEERS,
+    "fusion": {"filter": "fusion", "gyro": "raw"},
+    "mine": {"filter": "my_pkg:make", "gyro": "raw"},
+}
+
+
+def _run_with_every_kind(truth: str) -> RunResult:
+    from testbench.core.samples import TRUTH_SIMULATED
 
     run = default_run()
-    for peer in PEERS:
-        del run.estimates[peer]
     track = run.estimates["cf"]
-    run.estimates["mine"] = dataclasses.replace(track, name="mine", filter="my_pkg:make")
-    path = tmp_path / "mine.mcap"
+    for name, spec in ALL_KINDS.items():
+        run.estimates[name] = dataclasses.replace(track, name=name, filter=spec["filter"])
+    if truth != TRUTH_SIMULATED:
+        metadata = {**run.recording.metadata, "source": chn.SOURCE_RECORDING}  # a processed recording
+        rec = dataclasses.replace(run.recording, truth=truth, metadata=metadata)
+        run = dataclasses.replace(run, recording=rec)
+    return run
+
+
+def _snake(key: str) -> str:
+    return re.sub(r"([A-Z])", r"_\1", key).lower()
+
+
+def _kw(d: dict[str, Any]) -> dict[str, Any]:
+    return {_snake(k): tuple(v) if isinstance(v, list) else v for k, v in d.items()}
+
+
+def sdk_layout(fl: Any, layout: dict[str, Any]) -> Any:
+    """``layout`` (the current form) rebuilt with foxglove-sdk's ``foxglove.layouts`` classes: a key
+    those classes do not have raises TypeError, so ``to_json()`` equal to ``layout`` means the layout
+    has exactly the structure of the current format."""
+
+    def plot(c: dict[str, Any]) -> Any:
+        kw = _kw({k: v for k, v in c.items() if k != "paths"})
+        return fl.PlotConfig(**kw, paths=[fl.PlotSeries(**_kw(p)) for p in c["paths"]])
+
+    def three_d(c: dict[str, Any]) -> Any:
+        kw = _kw(
+            {
+                k: v
+                for k, v in c.items()
+                if k not in ("cameraState", "scene", "transforms", "topics", "layers")
+            }
+        )
+        scene = c["scene"]
+        return fl.ThreeDeeConfig(
+            **kw,
+            camera_state=fl.ThreeDeeCameraState(**_kw(c["cameraState"])),
+            scene=fl.BaseRendererSceneSettings(
+                **_kw({k: v for k, v in scene.items() if k != "transforms"}),
+                transforms=fl.BaseRendererTransforms(**_kw(scene["transforms"])),
+            ),
+            transforms={
+                k: fl.BaseRendererLayerSettingsTransform(**_kw(v)) for k, v in c["transforms"].items()
+            },
+            topics={k: fl.BaseRendererSceneUpdateTopicSettings(**_kw(v)) for k, v in c["topics"].items()},
+            layers={k: fl.BaseRendererGridLayerSettings(**_kw(v)) for k, v in c["layers"].items()},
+        )
+
+    panels = {
+        "Plot": (fl.PlotPanel, plot),
+        "ThreeDee": (fl.ThreeDeePanel, three_d),
+        "RawMessages": (fl.RawMessagesPanel, lambda c: fl.RawMessagesConfig(**_kw(c))),
+    }
+
+    def node(n: dict[str, Any]) -> Any:
+        if n["type"] == "split":
+            assert set(n) == {"type", "direction", "items"}
+            items = [fl.SplitItem(proportion=i["proportion"], content=node(i["content"])) for i in n["items"]]
+            return fl.SplitContainer(direction=n["direction"], items=items)
+        assert set(n) == {"type", "panelType", "config", "title", "version"} and n["version"] == 1
+        cls, config = panels[n["panelType"]]
+        return cls(config=config(n["config"]), title=n["title"])
+
+    assert set(layout) == {"version", "variables", "userScripts", "content"} and layout["version"] == 1
+    return fl.Layout(
+        content=node(layout["content"]), variables=layout["variables"], user_scripts=layout["userScripts"]
+    )
+
+
+@pytest.mark.parametrize("truth", ["simulated", "reference"])
+def test_a_runs_own_layout_plots_every_estimator_it_has(tmp_path: Path, truth: str) -> None:
+    """``testbench layout``: a run with the peers, Fusion, paper_cf and a user's plugin (simulated, or
+    a processed recording with ``/attitude/reference``) gets a layout whose plots name every
+    ``/attitude/*`` topic of the file, every series a numeric field of the file; the current form
+    has the structure of foxglove-sdk's layout classes, the lichtblick form holds the same panels."""
+    from testbench.application.cli import main
+    from testbench.recording.layout import plot_paths
+
+    path = tmp_path / "run.mcap"
     table = load_turntable()
-    writer.write_run_file(path, run, table.frames(), scene_update(table))
-    out = tmp_path / "layout.json"
+    scene = scene_update(table) if truth == "simulated" else None  # a recording has no turntable
+    writer.write_run_file(path, _run_with_every_kind(truth), table.frames(), scene)
+    topics = [c["topic"] for c in summary.file_summary(path)["channels"]]
+    attitude = {t for t in topics if t.startswith("/attitude/")}
+    expected = {"/attitude/" + n for n in [*DEFAULT_ESTIMATORS, *ALL_KINDS]}
+    expected.add("/attitude/truth" if truth == "simulated" else "/attitude/reference")
+    assert attitude == expected
+
+    out, legacy = tmp_path / "layout.json", tmp_path / "lichtblick.json"
     assert main(["layout", str(path), "--out", str(out)]) == 0
-    generated = json.loads(out.read_text())
-    names = list(run.estimates)
-    for panel, field in PER_ESTIMATOR_PANELS.items():
-        assert [p["value"] for p in generated["configById"][panel]["paths"]] == [
-            f"/attitude/{n}.{field}" for n in names
-        ]
-    mine_problems = [p for p in layout_problems(generated, path) if p.split(":")[0] in PER_ESTIMATOR_PANELS]
-    assert not mine_problems
-    shipped = shipped_layout()
-    for panel, cfg in generated["configById"].items():
-        if panel not in PER_ESTIMATOR_PANELS:
-            assert cfg == shipped["configById"][panel]
-    assert generated == layout_for(names)
+    assert main(["layout", str(path), "--out", str(legacy), "--format", "lichtblick"]) == 0
+    current, old = json.loads(out.read_text()), json.loads(legacy.read_text())
+    plotted = {p.split(".", 1)[0] for p in plot_paths(current)}
+    assert plotted >= attitude
+    for name in [*DEFAULT_ESTIMATORS, *ALL_KINDS]:
+        for angle in ("roll", "pitch", "heading"):
+            assert f"/attitude/{name}.{angle}_error_deg" in plot_paths(current)
+            assert f"/attitude/{name}.{angle}_deg" in plot_paths(current)
+    assert sorted(plot_paths(old)) == sorted(plot_paths(current))
+    assert layout_problems(old, path) == []  # every topic, field and frame exists in the file
+
+    fl = pytest.importorskip("foxglove.layouts")
+    assert json.loads(sdk_layout(fl, current).to_json()) == current
     assert main(["layout", str(path), "--out", str(out)]) == 2  # exists: --force replaces it
     assert main(["layout", str(path), "--out", str(path), "--force"]) == 2  # never the input
     assert path.stat().st_size > 0

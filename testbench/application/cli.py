@@ -249,8 +249,9 @@ def cmd_layout(args: argparse.Namespace) -> int:
         raise ConfigError("--out", f"{out} is the input file")
     _require_directory(out)
     check_file_output(out, args.force)
-    names = write_layout(src, out)
-    print(f"{out}: Foxglove layout, error plots of {', '.join(names) if names else 'no estimator'}")
+    names = write_layout(src, out, args.format)
+    shown = ", ".join(names) if names else "no estimator"
+    print(f"{out}: Foxglove layout ({args.format} form), plots of {shown}")
     return 0
 
 
@@ -461,6 +462,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("file", help="MCAP file written by testbench run, rerun or process")
     p.add_argument("--out", required=True, help="output layout JSON")
+    p.add_argument(
+        "--format",
+        choices=("foxglove", "lichtblick"),
+        default="foxglove",
+        help="foxglove: the current Foxglove layout format (default); lichtblick: the configById form",
+    )
     p.add_argument("--force", action="store_true", help="replace an existing output")
     p.set_defaults(func=cmd_layout)
     p = sub.add_parser("info", help="channels, counts, duration and metadata of an MCAP file")
