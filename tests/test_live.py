@@ -296,3 +296,45 @@ def test_wire_format_matches_foxglove_sdk() -> None:
     assert frame[0] == ref_frame[0] == 1
     assert struct.unpack_from("<I", frame, 1) == struct.unpack_from("<I", ref_frame, 1) == (5,)
     assert frame[5:] == ref_frame[5:]
+
+
+def test_requests_it_cannot_honour_get_a_status() -> None:
+    server = LiveServer(port=0, pace="fast")
+    try:
+        cid = server.channel("/gyro/x", chn.GYRO_RATE)
+        with websockets_sync.connect(server.url, subprotocols=[SUBPROTOCOLS[1]], open_timeout=10) as ws:
+            _poll(ws, lambda f: any(isinstance(x, str) and '"advertise"' in x for x in f))
+            requests = [
+                {"op": "subscribe", "subscriptions": [{"id": 1, "channelId": 999}]},
+                {"op": "subscribe", "subscriptions": [{"id": 1, "channelId": cid}]},
+                {"op": "subscribe", "subscriptions": [{"id": 2, "channelId": cid}]},
+                {"op": "getParameters", "parameterNames": []},
+            ]
+            for req in requests:
+                ws.send(json.dumps(req))
+            ws.send(b"\x01\x00\x00\x00\x00")  # client message data: no clientPublish
+            frames = _poll(ws, lambda f: sum(isinstance(x, str) and '"status"' in x for x in f) >= 4)
+        statuses = [json.loads(x) for x in frames if isinstance(x, str)]
+        assert [(s["level"], s["message"]) for s in statuses] == [
+            (2, "Unknown channel ID: 999"),
+            (1, f"Client is already subscribed to channel: {cid}"),
+            (1, "operation 'getParameters' is not supported by this server"),
+            (2, "this server does not accept client messages (no clientPublish)"),
+        ]
+    finally:
+        server.stop()
+
+
+def test_a_full_queue_drops_the_oldest_message_frame_never_a_control_message() -> None:
+    from testbench.recording.live import BACKLOG, _Client
+
+    client = _Client(ws=None)
+    client.put("advertise")
+    for k in range(BACKLOG + 5):
+        client.put(k.to_bytes(4, "little"))
+        if k == 2:
+            client.put("unadvertise")
+    assert client.data == BACKLOG and client.dropped == 5
+    assert list(client.queue)[:2] == ["advertise", "unadvertise"]
+    frames = [int.from_bytes(x, "little") for x in client.queue if isinstance(x, bytes)]
+    assert frames == list(range(5, BACKLOG + 5))

@@ -347,10 +347,12 @@ class LiveServer:
             client.put(json.dumps({"op": "advertise", "channels": list(self._adverts.values())}))
         self._clients.add(client)
         writer = asyncio.create_task(self._write(client))
+        from websockets.exceptions import ConnectionClosed
+
         try:
             async for raw in ws:
                 self._on_request(client, raw)
-        except Exception:  # a client gone mid-message: nothing to tell it
+        except ConnectionClosed:  # a client gone mid-message: nothing to tell it
             pass
         finally:
             self._clients.discard(client)
