@@ -196,3 +196,27 @@ def test_stated_delimiter_wins(tmp_path: Path) -> None:
     _, gyro, _, report = _read(path, CsvOptions(delimiter="|"))
     np.testing.assert_array_equal(gyro, values[:, 1:4])
     assert report.details["delimiter"] == "|"
+
+
+def test_the_one_pass_split_equals_the_csv_module() -> None:
+    """``split_columns``' fast path (a block split in one pass, quotes of whole fields dropped) gives
+    what :mod:`csv` gives for the same lines, for every mix of quoted, unquoted and padded cells; a
+    block it cannot split so goes through :mod:`csv` itself."""
+    from testbench.recording.ingest_csv import _dialect, split_columns
+
+    rng = np.random.default_rng(11)
+    for trial in range(200):
+        width, n = int(rng.integers(1, 6)), int(rng.integers(1, 8))
+        delim = [",", ";", "\t"][trial % 3]
+        texts = []
+        for _ in range(n):
+            cells = []
+            for _ in range(width):
+                v = repr(float(rng.standard_normal()))
+                style = int(rng.integers(0, 4))
+                cells.append([v, f'"{v}"', f" {v} ", f' "{v}"'][style] if delim != "\t" or style < 2 else v)
+            texts.append(delim.join(cells))
+        lines = [(k + 1, t) for k, t in enumerate(texts)]
+        expected = [[f.strip() for f in r] for r in csv.reader(texts, **_dialect(delim))]  # type: ignore[arg-type]
+        got = split_columns(Path("f.csv"), lines, delim, width)
+        assert got == [list(c) for c in zip(*expected, strict=True)], texts

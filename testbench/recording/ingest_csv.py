@@ -1,7 +1,10 @@
 """CSV recordings for :func:`testbench.recording.ingest.load_recording`.
 
 A CSV as recorders write it: one header line (optional ``#`` comment lines before it), one row per
-sample, separated by ``,``, ``;``, tabs or spaces (sniffed). Columns are found by header name --
+sample, separated by ``,``, ``;``, tabs or spaces (sniffed: :func:`sniff_delimiter`), parsed with
+Python's :mod:`csv` (RFC 4180 quoting: a fully quoted file reads as the plain one) in blocks of rows
+(:func:`csv_blocks`, :func:`parse_column`: the API a streaming reader uses; ``docs/csv.md``).
+Columns are found by header name --
 ``time``/``timestamp``/``t``/``%time``, ``gx``/``gyro_x``/``wx``/``angular_velocity.x``/
 ``field.angular_velocity.x`` (``rostopic echo -p``), ``ax``/``acc_x``/``accel_x``/
 ``linear_acceleration.x``, optional ``qw``..``qz``/``orientation.w``.. as a reference -- or given by
@@ -45,8 +48,9 @@ from testbench.recording.ingest import CsvOptions, IngestError, IngestReport, Ra
 #: What a CSV header name or cell may look like to be quoted in an error message (a column name or a
 #: number); anything else -- e.g. the first line of a file that is not a CSV at all -- is described,
 #: never quoted (issue 14: file contents never appear in error messages). Quotes and the delimiters
-#: are quotable: a stray ``"`` or a decimal comma (``0,5``) is what a message has to show.
-_QUOTABLE = re.compile(r"[A-Za-z0-9_.()\[\]/%^*+ ,;:\"-]{1,40}")
+#: are quotable: a stray ``"`` or a decimal comma (``0,5``) is what a message has to show; ``:`` is
+#: not (a ``root:x:0:0`` line stays hidden).
+_QUOTABLE = re.compile(r"[A-Za-z0-9_.()\[\]/%^*+ ,;\"-]{1,40}")
 
 
 def shown(text: str, quote: bool = True) -> str:
@@ -234,6 +238,55 @@ def _stripped(recs: list[list[str]], texts: list[str], delim: str) -> list[list[
     return recs
 
 
+def split_columns(
+    path: Path, lines: list[tuple[int, str]], delim: str | None, width: int, last: bool = False
+) -> list[list[str]]:
+    """The fields of ``lines`` column by column (``width`` columns), each row checked to be as wide
+    as the header.
+
+    A delimited block without a quote character is split in one pass over its text (the same fields
+    :mod:`csv` gives, without a list per row); a block with quotes goes through :func:`split_lines`.
+
+    Raises
+    ------
+    IngestError
+        ``line N has K fields, the header W`` (``(truncated file?)`` on the last row when ``last``:
+        the block ends the file), or what :func:`split_lines` raises.
+    """
+    texts = [ln for _, ln in lines]
+    joined = "\n".join(texts)
+    if delim is not None and "\r" not in joined:
+        counts = [t.count(delim) for t in texts]
+        if counts.count(width - 1) == len(counts):  # no delimiter inside a quoted field
+            flat = joined.replace(delim, "\n").split("\n")
+            if " " in joined or (delim != "\t" and "\t" in joined):
+                flat = [f.strip() for f in flat]
+            columns = [flat[i::width] for i in range(width)]
+            if '"' not in joined:
+                return columns
+            unquoted = [_unquoted(c) for c in columns]
+            if all(c is not None for c in unquoted):
+                return unquoted  # type: ignore[return-value]
+    rows = split_lines(path, lines, delim)
+    if set(map(len, rows)) != {width}:
+        k = next(k for k, r in enumerate(rows) if len(r) != width)
+        hint = " (truncated file?)" if last and k == len(rows) - 1 else ""
+        raise IngestError(f"{path}: line {lines[k][0]} has {len(rows[k])} fields, the header {width}{hint}")
+    return [list(c) for c in zip(*rows, strict=True)]
+
+
+def _unquoted(cells: list[str]) -> list[str] | None:
+    """``cells`` without their quotes when each is unquoted or a whole quoted field with no quote
+    inside (``"0.5"``: what :mod:`csv` reads as ``0.5``); None when any is not (a stray or doubled
+    quote: :mod:`csv` decides, and names the line)."""
+    if '"' not in "".join(cells):
+        return cells
+    if not all(len(c) >= 2 and c[0] == '"' == c[-1] for c in cells):
+        return None
+    inner = [c[1:-1] for c in cells]
+    return None if '"' in "".join(inner) else inner
+
+
 @dataclass
 class CsvHead:
     """What the first data line of a CSV says: its column names (or their 0-based indices for a file
@@ -247,11 +300,17 @@ class CsvHead:
 
 @dataclass
 class CsvBlock:
-    """Consecutive rows of a CSV: ``lines`` (line number, text) and ``rows`` their fields, each row as
-    wide as the header (checked)."""
+    """Consecutive rows of a CSV: ``lines`` (line number, text) of each row and ``columns`` their
+    fields column by column (``columns[j][k]``: column ``j`` of row ``k``; every row as wide as the
+    header, checked)."""
 
     lines: list[tuple[int, str]]
-    rows: list[list[str]]
+    columns: list[list[str]]
+
+    @property
+    def rows(self) -> list[list[str]]:
+        """The fields row by row."""
+        return [list(r) for r in zip(*self.columns, strict=True)]
 
 
 def csv_blocks(
@@ -270,7 +329,7 @@ def csv_blocks(
     IngestError
         An empty file, a malformed record, a row of the wrong width.
     """
-    source = iter(lines)
+    source = iter(lines) if isinstance(lines, list) else (ln.rstrip("\r\n") for ln in lines)
     first: list[tuple[int, str]] = []
     start = 1
     while len(first) < SNIFF_LINES:
@@ -302,15 +361,7 @@ def csv_blocks(
             block, buffered = buffered[:block_rows], buffered[block_rows:]
             if not block:
                 return
-            rows = split_lines(path, block, delim)
-            if set(map(len, rows)) != {width}:
-                k = next(k for k, r in enumerate(rows) if len(r) != width)
-                last = not more and not buffered and k == len(rows) - 1
-                raise IngestError(
-                    f"{path}: line {block[k][0]} has {len(rows[k])} fields, the header {width}"
-                    + (" (truncated file?)" if last else "")
-                )
-            yield CsvBlock(block, rows)
+            yield CsvBlock(block, split_columns(path, block, delim, width, not more and not buffered))
 
     return head, blocks()
 
@@ -375,14 +426,14 @@ def read_csv(path: Path, opts: CsvOptions, report: IngestReport) -> tuple[RawImu
     mapping = _map_columns(path, header, has_header, opts)
     report.details["mapping"] = {r: header[i] for r, i in mapping.items()}
     rows: list[tuple[int, str]] = []  # (line number, text) of each row
-    table: list[list[str]] = []  # its fields
+    columns: list[list[str]] = [[] for _ in header]  # its fields, column by column
     for block in blocks:
         rows += block.lines
-        table += block.rows
+        for col, part in zip(columns, block.columns, strict=True):
+            col += part
     if not rows:
         raise IngestError(f"{path}: no IMU samples (a header and no rows)")
-    report.messages = len(table)
-    columns = list(zip(*table, strict=True))  # rows are as wide as the header
+    report.messages = len(rows)
 
     def column(role: str) -> np.ndarray:
         i = mapping[role]
@@ -396,18 +447,14 @@ def read_csv(path: Path, opts: CsvOptions, report: IngestReport) -> tuple[RawImu
     if opts.rate_hz is not None:
         if not 0.1 <= opts.rate_hz <= 100_000.0:  # inf and nan too: the option is wrong, not the data
             raise IngestError(f"--rate: expected a rate of 0.1 .. 100000 Hz, got {opts.rate_hz!r}")
-        t_ns = np.round(np.arange(len(table)) * (1e9 / opts.rate_hz)).astype(np.int64)
+        t_ns = np.round(np.arange(len(rows)) * (1e9 / opts.rate_hz)).astype(np.int64)
         report.details["time"] = f"fixed rate {opts.rate_hz:g} Hz"
         if "time" in mapping:
             name = header[mapping["time"]]
-            _check_rate_against_column(
-                path, opts.rate_hz, [r[mapping["time"]] for r in table], units["time"], name
-            )
+            _check_rate_against_column(path, opts.rate_hz, columns[mapping["time"]], units["time"], name)
             report.notes.append(f"time column {header[mapping['time']]!r} ignored: --rate given")
     elif "time" in mapping:
-        t_ns = _time_ns(
-            path, [r[mapping["time"]] for r in table], units["time"], header[mapping["time"]], rows
-        )
+        t_ns = _time_ns(path, columns[mapping["time"]], units["time"], header[mapping["time"]], rows)
         report.details["time"] = f"column {header[mapping['time']]!r} in {units['time']}"
         _check_rate(path, t_ns, header[mapping["time"]], units["time"])
     else:
