@@ -32,7 +32,7 @@ from testbench.simulation.model import load_turntable
 
 #: The ahrs peers as a run names them when configured (``[estimators.mahony] filter = "mahony"``);
 #: the layout plots them too (a run without them leaves those series empty).
-PEERS = {p: {"filter": p, "gyro": "raw"} for p in ("mahony", "madgwick", "ekf")}
+PEERS = {p: {"filter": p, "gyro": "raw"} for p in ("mahony", "madgwick", "ekf", "fusion")}
 LAYOUT = Path(__file__).resolve().parents[1] / "experiments" / "foxglove-layout.json"
 PANEL_TYPES = {"3D", "Plot", "RawMessages"}
 N = 40
@@ -226,6 +226,15 @@ def test_the_check_catches_a_missing_topic_field_and_frame(layout: dict[str, Any
     assert "transform frame:imu_kalman is not a /tf frame" in problems
     assert "topic /markers is not in the file" in problems
     assert len(problems.splitlines()) == 5
+
+
+def test_the_shipped_layout_is_the_generated_one(layout: dict[str, Any], mcap: Path) -> None:
+    """``experiments/foxglove-layout.json`` is ``testbench layout --format lichtblick`` of a run with
+    the default estimators and denoisers and the peers (Fusion included): regenerate it with
+    ``layout_of(file_summary(run), "lichtblick")`` when the generator changes."""
+    from testbench.recording.layout import layout_of
+
+    assert layout == layout_of(summary.file_summary(mcap), "lichtblick")
 
 
 def test_message_path_parser() -> None:

@@ -53,8 +53,18 @@ TABLE_FRAMES = ("world", "base", "outer", "platform", "imu")
 ANGLES = ("roll", "pitch", "heading")
 #: Legacy (``lichtblick``) panel type of each current ``panelType``.
 LEGACY_TYPE = {"ThreeDee": "3D", "Plot": "Plot", "RawMessages": "RawMessages"}
-#: Keys of the shipped 3D config that the current format has no field for (legacy only).
-_LEGACY_ONLY_3D = {"foxglovePanelTitle", "lichtblickPanelTitle"}
+#: The 3D panel's view: camera, follow mode, frame axes, a 2 m grid of 0.1 m on the floor.
+THREE_D_VIEW: dict[str, Any] = {
+    "cameraState": {"perspective": True, "distance": 1.6, "phi": 62, "thetaOffset": 35, "target": [0, 0, 0],
+                    "targetOffset": [0, 0, 0.3], "targetOrientation": [0, 0, 0, 1], "fovy": 45, "near": 0.01,
+                    "far": 100},
+    "followMode": "follow-pose",
+    "followTf": "world",
+    "scene": {"transforms": {"showLabel": True, "labelSize": 0.02, "lineWidth": 1, "axisSize": 0.6}},
+    "layers": {"grid": {"layerId": "foxglove.Grid", "instanceId": "grid", "label": "Grid (0.1 m)",
+                        "visible": True, "frameId": "world", "size": 2, "divisions": 20, "lineWidth": 1,
+                        "color": "#248eff", "position": [0, 0, 0], "rotation": [0, 0, 0], "order": 1}},
+}  # fmt: skip
 
 
 def shipped_layout() -> dict[str, Any]:
@@ -184,7 +194,7 @@ def layout_content(topics: dict[str, str]) -> dict[str, Any]:
                 (1, _named(_plot("Gyro y (rad/s): raw, denoised, truth", gyro, "rad/s"), "gyro_y")),
                 (
                     1,
-                    _named(_plot("Filter gain kp (rad/s) and ACF motion class", state, "kp"), "filter_state"),
+                    _named(_plot("Filter gain kp (rad/s) and ACF motion class", state, "kp"), "acf_state"),
                 ),
             ),
         ),
@@ -196,10 +206,8 @@ def layout_content(topics: dict[str, str]) -> dict[str, Any]:
 
 
 def _three_d(topics: dict[str, str], estimators: list[str]) -> dict[str, Any]:
-    """The shipped 3D panel with the frames of this file's estimators."""
-    shipped = shipped_layout()["configById"]["3D!turntable"]
-    config = {k: copy.deepcopy(v) for k, v in shipped.items() if k not in _LEGACY_ONLY_3D}
-    config["scene"] = {k: v for k, v in config["scene"].items() if k != "topicsVisible"}
+    """The 3D panel (:data:`THREE_D_VIEW`) with the frames of this file's estimators."""
+    config = copy.deepcopy(THREE_D_VIEW)
     table = TABLE_FRAMES if ch.TOPIC_JOINTS in topics else ("world",)
     frames = [*table, *(ch.estimate_frame_id(e) for e in estimators)]
     config["transforms"] = {f"frame:{f}": {"visible": True} for f in frames}
