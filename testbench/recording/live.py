@@ -62,6 +62,10 @@ SUBPROTOCOLS = ("foxglove.sdk.v1", "foxglove.websocket.v1")
 BACKLOG = 1024
 #: Largest message a client may send (its requests are small JSON; publishing is not offered).
 MAX_CLIENT_MESSAGE = 1 << 20
+#: Messages the event loop queues for its clients before it lets their writers run: a block of a
+#: fast run (thousands of messages) is delivered in such slices, so a client that keeps up loses
+#: nothing to the backlog.
+DISPATCH_SLICE = 256
 #: Seconds :meth:`LiveServer.stop` waits for the clients' queues to drain before closing.
 DRAIN_S = 2.0
 #: Binary message data: opcode 1, subscription id (uint32), log time (uint64 ns), then the payload.
@@ -143,6 +147,8 @@ class LiveServer:
         self._topics: dict[str, tuple[str, int]] = {}  # publishing thread: topic -> (schema, id)
         self._adverts: dict[int, dict[str, Any]] = {}  # event loop: id -> advertised channel
         self._clients: set[_Client] = set()
+        self._blocks: collections.deque[list[tuple[int, int, bytes]]] = collections.deque()  # event loop
+        self._pump: asyncio.Task[None] | None = None
         self._session = str(time.time_ns())
         self._wall0: float | None = None
         self._sim0: int | None = None
@@ -261,7 +267,12 @@ class LiveServer:
 
         async def close() -> None:
             deadline = time.monotonic() + DRAIN_S
-            while any(c.queue for c in self._clients) and time.monotonic() < deadline:
+
+            def busy() -> bool:
+                pumping = self._pump is not None and not self._pump.done()
+                return bool(self._blocks) or pumping or any(c.queue for c in self._clients)
+
+            while busy() and time.monotonic() < deadline:
                 await asyncio.sleep(0.01)
             self._server.close()
             await self._server.wait_closed()
@@ -292,6 +303,19 @@ class LiveServer:
             client.put(text)
 
     def _dispatch(self, items: list[tuple[int, int, bytes]]) -> None:
+        """Queue a block for the clients, :data:`DISPATCH_SLICE` messages at a time (in order)."""
+        self._blocks.append(items)
+        if self._pump is None or self._pump.done():
+            self._pump = self._loop.create_task(self._pump_blocks())
+
+    async def _pump_blocks(self) -> None:
+        while self._blocks:
+            items = self._blocks.popleft()
+            for start in range(0, len(items), DISPATCH_SLICE):
+                self._deliver(items[start : start + DISPATCH_SLICE])
+                await asyncio.sleep(0)  # the writers send what is queued
+
+    def _deliver(self, items: list[tuple[int, int, bytes]]) -> None:
         for client in self._clients:
             subs = client.subs
             if not subs:
