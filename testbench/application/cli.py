@@ -251,8 +251,9 @@ def cmd_layout(args: argparse.Namespace) -> int:
         raise ConfigError("--out", f"{out} is the input file")
     _require_directory(out)
     check_file_output(out, args.force)
-    names = write_layout(src, out)
-    print(f"{out}: Foxglove layout, error plots of {', '.join(names) if names else 'no estimator'}")
+    names = write_layout(src, out, args.format)
+    shown = ", ".join(names) if names else "no estimator"
+    print(f"{out}: Foxglove layout ({args.format} form), plots of {shown}")
     return 0
 
 
@@ -304,7 +305,7 @@ def cmd_info(args: argparse.Namespace) -> int:
 
 
 def _add_live_options(p: argparse.ArgumentParser) -> None:
-    g = p.add_argument_group("live view (Foxglove WebSocket, foxglove-sdk)")
+    g = p.add_argument_group("live view (Foxglove WebSocket: Foxglove, Lichtblick)")
     g.add_argument("--live", action="store_true", help="serve the channels live as they are produced")
     g.add_argument(
         "--live-pace",
@@ -330,7 +331,7 @@ def _live_server(args: argparse.Namespace) -> Iterator[Any]:
         server = LiveServer(args.live_host, args.live_port, args.live_pace)
     except ImportError:
         raise TestbenchError(
-            "--live needs foxglove-sdk: pip install 'mems-turntable-testbench[live]'"
+            "--live needs the websockets package: pip install 'mems-turntable-testbench[live]'"
         ) from None
     except RuntimeError as exc:
         raise TestbenchError(f"--live: cannot serve on {args.live_host}:{args.live_port} ({exc})") from None
@@ -465,6 +466,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("file", help="MCAP file written by testbench run, rerun or process")
     p.add_argument("--out", required=True, help="output layout JSON")
+    p.add_argument(
+        "--format",
+        choices=("foxglove", "lichtblick"),
+        default="foxglove",
+        help="foxglove: the current Foxglove layout format (default); lichtblick: the configById form",
+    )
     p.add_argument("--force", action="store_true", help="replace an existing output")
     p.set_defaults(func=cmd_layout)
     p = sub.add_parser("info", help="channels, counts, duration and metadata of an MCAP file")
