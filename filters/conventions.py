@@ -35,6 +35,8 @@ permutations, no rounding), so data taken out into a foreign frame and back are 
   (scipy, ROS messages, Eigen's coeffs()); what it maps (:data:`QUATERNION_MAPS`): ``body_to_nav``
   (ours, ``v^n = C(q) v^b``) or ``nav_to_body`` (its conjugate). :func:`quaternion_to_ours` undoes
   both, then the frames.
+- Euler angles of a foreign frame (:func:`euler_in_frame`): REP-103 / aerospace roll about x,
+  pitch about y, yaw about z (``Rz Ry Rx``) for ``flu`` and ``frd``; ours for ``rfu``.
 """
 
 from __future__ import annotations
@@ -457,6 +459,61 @@ def quaternion_from_ours(q: ArrayLike, *, body: str, nav: str, order: str, maps:
     if maps == "nav_to_body":
         q = quat_conjugate(q)
     return np.array(q[..., [1, 2, 3, 0]] if order == "xyzw" else q)
+
+
+#: Euler sequence (scipy, intrinsic) of a foreign body frame's own angles: yaw about z, pitch about
+#: y, roll about x -- REP-103's roll/pitch/yaw (tf2 ``getRPY``) of an FLU body in ENU and the
+#: aerospace 3-2-1 angles of an FRD body in NED. Ours (``rfu``) keep eq. (6) (:data:`EULER_SEQUENCE`).
+FOREIGN_EULER_SEQUENCE = "ZYX"
+
+
+def euler_in_frame(q: ArrayLike, body: str) -> FloatArray:
+    """Euler angles ``[roll, pitch, heading]`` (rad) of attitudes ``q_f^m`` (N, 4, scalar first) of body
+    frame ``body`` in the convention that frame's users read.
+
+    ``rfu`` (ours): eq. (6)-(7) (:func:`quat_to_euler`: roll about body y, pitch about body x).
+    ``flu`` / ``frd``: ``C_f^m = Rz(yaw) Ry(pitch) Rx(roll)`` (:data:`FOREIGN_EULER_SEQUENCE`): roll
+    about the forward axis x, pitch about y (REP-103: y left, so nose down is positive pitch; FRD:
+    y right, nose up positive), yaw about z (FLU/ENU counter-clockwise, FRD/NED clockwise from
+    above). Roll in ``[-pi, pi]``, pitch in ``[-pi/2, pi/2]``, yaw in ``[-pi, pi]``.
+    """
+    q = _real(q, "q")
+    if body_frame_name(body) == "rfu":
+        return quat_to_euler(q)
+    zyx = to_rotation(q).as_euler(FOREIGN_EULER_SEQUENCE)
+    return np.asarray(zyx[..., ::-1], dtype=np.float64)
+
+
+def heading_zero(body: str, nav: str) -> float:
+    """The heading (rad, :func:`euler_in_frame`) our zero attitude has in frame ``body`` / ``nav``.
+
+    Ours: body y (forward) along north is heading 0. An FLU body in ENU has yaw 0 with x (forward)
+    along east, so our zero is its yaw +90 deg; FRD in NED shares our zero (forward along north).
+    """
+    return float(euler_in_frame(attitude_from_ours(np.array([[1.0, 0.0, 0.0, 0.0]]), body, nav), body)[0, 2])
+
+
+def estimate_from_ours(q: ArrayLike, body: str, nav: str) -> FloatArray:
+    """An estimate ``q_b^n`` whose heading zero is arbitrary (no magnetometer) in frame ``body`` / ``nav``:
+    :func:`attitude_from_ours`, then turned about the nav vertical by ``-heading_zero(body, nav)`` so
+    that our heading zero is that frame's yaw zero (an FLU estimate starts at yaw 0, as ROS AHRS
+    filters without a magnetometer start). Tilt is unchanged; a reference (a real heading) is
+    converted with :func:`attitude_from_ours` alone."""
+    out = attitude_from_ours(q, body, nav)
+    h0 = heading_zero(body, nav)
+    if h0 == 0.0:
+        return out
+    turn = np.array([np.cos(-h0 / 2.0), 0.0, 0.0, np.sin(-h0 / 2.0)])
+    return canonical(quat_multiply(turn, out))
+
+
+def estimate_to_ours(q: ArrayLike, body: str, nav: str) -> FloatArray:
+    """The inverse of :func:`estimate_from_ours` (to rounding)."""
+    q = _real(q, "q")
+    h0 = heading_zero(body, nav)
+    if h0 != 0.0:
+        q = quat_multiply(np.array([np.cos(h0 / 2.0), 0.0, 0.0, np.sin(h0 / 2.0)]), q)
+    return attitude_to_ours(q, body, nav)
 
 
 def tilt_from_accel(accel: ArrayLike) -> FloatArray:

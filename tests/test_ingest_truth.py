@@ -75,6 +75,7 @@ def test_processed_file_has_only_real_channels(processed, which: str) -> None:
     path, _, _ = processed[which]
     topics = _topics(path)
     expected = {"/tf", "/imu/raw", "/attitude/cf", "/filter/cf/state", "/attitude/acf", "/filter/acf/state"}
+    expected |= {"/imu/cf/data", "/imu/acf/data"}  # each estimate as sensor_msgs/msg/Imu (issue 24)
     if which == "ref":
         expected.add(chn.TOPIC_ATTITUDE_REFERENCE)
     assert set(topics) == expected
@@ -108,8 +109,8 @@ def test_independent_decoders_decode_every_channel(processed, which: str) -> Non
                 ref_q.append([o.w, o.x, o.y, o.z])
     assert counts == _topics(path)
     assert tf_children == {"imu_cf", "imu_acf"}  # no turntable frames: only what is known
-    if which == "ref":  # the input's orientation, in our frames (FLU -> RFU), bit for bit
-        np.testing.assert_array_equal(np.array(ref_q), attitude_to_ours(q_ros, "flu", "enu"))
+    if which == "ref":  # the input's orientation, in the input's frames (FLU/ENU: through ours and back)
+        np.testing.assert_allclose(np.array(ref_q), q_ros, rtol=0, atol=1e-15)
     n = 0
     with path.open("rb") as fh:
         for _s, channel, _m, decoded in make_reader(
@@ -127,7 +128,8 @@ def test_reader_says_truth_is_absent(processed) -> None:
     path, t_ns, q_ros = processed["ref"]
     rec = read_recording(path)
     assert rec.truth == TRUTH_REFERENCE and not rec.has_truth
-    np.testing.assert_array_equal(rec.quaternion, attitude_to_ours(q_ros, "flu", "enu"))
+    # written in the input's frames (FLU/ENU) and read back into ours: to rounding
+    np.testing.assert_allclose(rec.quaternion, attitude_to_ours(q_ros, "flu", "enu"), rtol=0, atol=1e-15)
     for name in ("body_rate", "specific_force", "joint_angle", "joint_rate", "joint_reference"):
         assert np.all(np.isnan(getattr(rec, name))), name  # absent, not zeros
     _, w, _, _ = _motion()

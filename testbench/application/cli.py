@@ -120,6 +120,8 @@ def cmd_process(args: argparse.Namespace) -> int:
         warmup_s=args.warmup,
         force=args.force,
     )
+    for warning in res.warnings:
+        print(f"testbench: warning: {warning}", file=sys.stderr)
     ing = res.ingest
     print(
         f"{res.mcap_path}: {ing.samples} samples at {ing.rate_hz:.6g} Hz ({ing.duration_s:.3f} s) from "

@@ -237,14 +237,17 @@ class McapSink:
         Target file.
     force : bool
         Replace an existing file.
+    frames : FileFrames, optional
+        The frames of the messages (:class:`testbench.recording.channels.FileFrames`; default ours).
     """
 
     stage: str | None = "mcap"
 
-    def __init__(self, path: str | Path, *, force: bool = False) -> None:
+    def __init__(self, path: str | Path, *, force: bool = False, frames: Any = None) -> None:
         self.path = Path(path)
         self.label = str(self.path)
         self.force = force
+        self.frames = frames  # FileFrames of the messages (None: ours; `testbench process`: the input's)
         self._writer: McapRunWriter | None = None
         self._frames: list[Any] = []
         self._scene: dict[str, Any] | None = None
@@ -254,7 +257,9 @@ class McapSink:
         from testbench.recording.channels import ESTIMATION_METADATA, RUN_METADATA
         from testbench.recording.writer import McapRunWriter
 
-        writer = McapRunWriter(self.path, force=self.force, imu_variance=imu_variance(header)).open()
+        writer = McapRunWriter(
+            self.path, force=self.force, imu_variance=imu_variance(header), frames=self.frames
+        ).open()
         self._writer = writer
         writer.add_metadata(RUN_METADATA, header.metadata)
         if header.settings is not None:

@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from filters.conventions import body_frame_name
 from testbench.application.config import (
     ExperimentConfig,
     apply_overrides,
@@ -46,6 +47,7 @@ from testbench.core.samples import Recording
 from testbench.evaluation.estimators import PEER_KINDS, EstimationConfig, EstimatorBank
 from testbench.evaluation.recording_figures import write_recording_figures
 from testbench.evaluation.recording_report import recording_metrics, scored_mask, write_recording_report
+from testbench.recording.channels import IMU_FRAME, FileFrames
 from testbench.recording.ingest import CsvOptions, IngestReport, Reference, load_recording
 from testbench.simulation.simulator import rng_for
 
@@ -63,6 +65,9 @@ class ProcessOutput:
     ingest: IngestReport
     metrics: dict[str, Any]
     timings: Timings
+    frames: FileFrames = dataclasses.field(default_factory=FileFrames)
+    #: One-line warnings for stderr (the CSV's frame assumed, not declared).
+    warnings: list[str] = dataclasses.field(default_factory=list)
 
 
 def estimation_config(
@@ -91,6 +96,22 @@ def estimation_config(
             raise ConfigError("--warmup", f"expected a non-negative number of seconds, got {warmup_s!r}")
         est = dataclasses.replace(est, warmup_s=float(warmup_s))
     return dataclasses.replace(config, estimation=est)
+
+
+def output_frames(rec: Recording, ingest: IngestReport) -> FileFrames:
+    """The frames of the outputs: the input's (module docstring).
+
+    A ROS bag: its body frame (``--body``, default REP-103 ``flu``), the reference's nav frame
+    (``--reference-nav``, default ENU) and the Imu messages' ``frame_id``; a CSV: ``--body`` /
+    ``--reference-nav`` (``frame_id`` ``imu``); a testbench file: the frames it names (a simulation:
+    ours, which simulated truth always is).
+    """
+    if ingest.format == "testbench":
+        from testbench.recording.reader import read_frames
+
+        return FileFrames() if rec.has_truth else read_frames(ingest.path)
+    frame_id = str(ingest.details.get("frame_id") or IMU_FRAME)
+    return FileFrames(body_frame_name(ingest.body_frame), ingest.reference_nav, frame_id)
 
 
 def _header(config: ExperimentConfig, rec: Recording, source: str) -> RunHeader:
@@ -218,9 +239,19 @@ def process_file(
         out_dir, [mcap_name, "report.md", "metrics.json"], force, "the processed recording", trees=["figures"]
     )
     out_dir.mkdir(parents=True, exist_ok=True)
+    frames = output_frames(rec, ingest)
+    warnings: list[str] = []
+    if ingest.format == "csv" and body_frame is None:
+        warnings.append(
+            f"{path.name}: the CSV's body frame is not declared: taken as rfu (x right, y forward, z up), "
+            "and the outputs are in it; declare it with --body flu|rfu|frd (and --reference-nav)"
+        )
+        ingest.notes.append(f"body frame assumed, not declared: {warnings[-1].split(': ', 1)[1]}")
     header = _header(config, rec, source)
     memory = MemorySink()
-    stream_recording(rec, ingest.dt, config, header, [McapSink(mcap_path, force=force), memory], timings)
+    stream_recording(
+        rec, ingest.dt, config, header, [McapSink(mcap_path, force=force, frames=frames), memory], timings
+    )
     run = memory.result()
     names: list[str] = []
     if figures:
@@ -231,6 +262,7 @@ def process_file(
         metrics = recording_metrics(
             run, ref, ingest, warmup_s=warmup, gravity=config.gravity, source=source, figures=names
         )
+        metrics["output_frames"] = frames.metadata()
     with timings.stage("report"):
         write_recording_report(out_dir, metrics)
-    return ProcessOutput(mcap_path, run, ref, ingest, metrics, timings)
+    return ProcessOutput(mcap_path, run, ref, ingest, metrics, timings, frames, warnings)

@@ -132,7 +132,11 @@ def report_markdown(metrics: dict[str, Any]) -> str:
         ],
         ["IMU topic", f"`{ing['topic']}` ({ing['msgtype']})" if ing["topic"] else "CSV columns"],
         ["time", _time_text(ing)],
-        ["body frame", f"{ing['body_frame']} (converted into ours: x right, y forward, z up)"],
+        [
+            "body frame",
+            f"{ing['body_frame']} (scored in ours: x right, y forward, z up, the tables below; the MCAP "
+            f"is in {_frames_text(metrics)})",
+        ],
         [
             "reference",
             ing["reference"] + (f" (nav {ing['reference_nav']})" if ing["reference"] != "none" else ""),
@@ -239,6 +243,13 @@ def report_markdown(metrics: dict[str, Any]) -> str:
         lines += ["No reference attitude in the recording: nothing is scored.", ""]
     lines += ["## Figures", ""] + [f"- `figures/{f}`" for f in metrics["figures"]] + [""]
     return "\n".join(lines)
+
+
+def _frames_text(metrics: dict[str, Any]) -> str:
+    frames = metrics.get("output_frames")
+    if not frames:
+        return "ours"
+    return f"the input's frames: {frames['frames']}"
 
 
 def _time_text(ing: dict[str, Any]) -> str:

@@ -86,6 +86,74 @@ ESTIMATION_METADATA = "testbench.estimation"
 #: ``format_version``, versions.
 STATUS_METADATA = "testbench.status"
 
+#: Metadata record naming the frames a file's messages are in (:class:`FileFrames`), written first
+#: in every file: a simulation is in ours, a processed recording in its input's.
+FRAMES_METADATA = "testbench.frames"
+#: Its keys.
+META_BODY_FRAME = "body_frame"
+META_NAV_FRAME = "nav_frame"
+META_IMU_FRAME_ID = "imu_frame_id"
+META_FRAMES = "frames"
+
+_BODY_TEXT = {
+    "rfu": "rfu (ours: x right, y forward, z up)",
+    "flu": "flu (ROS REP-103: x forward, y left, z up)",
+    "frd": "frd (aerospace: x forward, y right, z down)",
+}
+_NAV_TEXT = {"enu": "enu (x east, y north, z up)", "ned": "ned (x north, y east, z down)"}
+_EULER_TEXT = {
+    "rfu": "roll about body y, pitch about body x, heading about z (paper eq. (6)-(7))",
+    "flu": "roll about x, pitch about y, yaw about z, C = Rz Ry Rx (REP-103 roll/pitch/yaw)",
+    "frd": "roll about x, pitch about y, yaw about z, C = Rz Ry Rx (aerospace 3-2-1)",
+}
+
+
+@dataclass(frozen=True)
+class FileFrames:
+    """The frames of a file's messages (metadata record :data:`FRAMES_METADATA`).
+
+    Every body vector (``/imu/raw``, ``/gyro/*``, ``gyro_bias``, ``/imu/<estimator>/data``) is in body
+    frame :attr:`body` (:data:`filters.conventions.BODY_FRAMES`), every attitude (``/tf``,
+    ``/attitude/*``, the Imu orientations) is ``q_body^nav`` of that body in nav frame :attr:`nav`,
+    and the ``*_deg`` Euler fields follow that body frame's convention
+    (:func:`filters.conventions.euler_in_frame`). ``imu_frame_id`` is the ``header.frame_id`` of
+    the body-frame messages. A simulation is in ours (``rfu``, ``enu``, ``imu``); a processed
+    recording in its input's (REP-103 for a ROS bag, ``imu_link`` or whatever its messages say).
+    """
+
+    body: str = "rfu"
+    nav: str = "enu"
+    imu_frame_id: str = IMU_FRAME
+
+    @property
+    def ours(self) -> bool:
+        """Whether these are the testbench's own frames (then nothing is converted)."""
+        return self.body in ("rfu", "ours") and self.nav == "enu"
+
+    def metadata(self) -> dict[str, str]:
+        """The :data:`FRAMES_METADATA` record of these frames (with a sentence for a human reader)."""
+        text = (
+            f"body {_BODY_TEXT.get(self.body, self.body)}; nav {_NAV_TEXT.get(self.nav, self.nav)}; "
+            f"quaternions q_body^nav; Euler angles {_EULER_TEXT.get(self.body, '')}; "
+            f"IMU frame_id {self.imu_frame_id}"
+        )
+        return {
+            META_BODY_FRAME: self.body,
+            META_NAV_FRAME: self.nav,
+            META_IMU_FRAME_ID: self.imu_frame_id,
+            META_FRAMES: text,
+        }
+
+    @classmethod
+    def of(cls, metadata: Mapping[str, str]) -> FileFrames:
+        """The frames a :data:`FRAMES_METADATA` record names (ours when the file has none: older files)."""
+        return cls(
+            metadata.get(META_BODY_FRAME) or "rfu",
+            metadata.get(META_NAV_FRAME) or "enu",
+            metadata.get(META_IMU_FRAME_ID) or IMU_FRAME,
+        )
+
+
 #: Run metadata ``source`` of a file ``testbench process`` wrote from a recording of a real IMU (a
 #: simulated file has no ``source``); see :data:`PROCESSED_ALWAYS`.
 SOURCE_RECORDING = "recording"
@@ -112,6 +180,11 @@ def attitude_topic(estimator: str) -> str:
 def filter_state_topic(estimator: str) -> str:
     """``/filter/<estimator>/state``: the estimator's diagnostics (``testbench_msgs/msg/FilterState``)."""
     return f"/filter/{estimator}/state"
+
+
+def imu_estimate_topic(estimator: str) -> str:
+    """``/imu/<estimator>/data``: the estimate as ``sensor_msgs/msg/Imu`` (processed recordings)."""
+    return f"/imu/{estimator}/data"
 
 
 def gyro_topic(denoiser: str) -> str:
@@ -404,8 +477,9 @@ IMU_RAW = ChannelSpec(
     "(`orientation_covariance[0] = -1`); covariance diagonals = per-sample variance of the model's "
     "white noise (`N^2 f_out`; 0 for `ideal`)",
     units=_XYZ,
-    processed_what="the input's gyro and accel in our body frame, frame `imu`; no orientation; covariance "
-    "diagonals from the noise model the estimators were given (`--imu`)",
+    processed_what="the input's gyro and accel in the input's body frame (metadata `body_frame`) with its "
+    "`frame_id`; no orientation; covariance diagonals from the noise model the estimators were given "
+    "(`--imu`)",
 )
 IMU_TRUTH = ChannelSpec(
     TOPIC_IMU_TRUTH,
@@ -426,9 +500,9 @@ ATTITUDE_REFERENCE = ChannelSpec(
     "",
     processed=PROCESSED_REFERENCE,
     simulated=False,
-    processed_what="the input's reference attitude `q_b^n` in our frames (its Imu `orientation`, or a "
-    "pose topic slerped onto the IMU samples: NaN outside the pose topic's time range): a measurement, "
-    "not truth",
+    processed_what="the input's reference attitude in the input's frames (metadata `frames`: its Imu "
+    "`orientation`, or a pose topic slerped onto the IMU samples: NaN outside the pose topic's time "
+    "range): a measurement, not truth",
 )
 JOINTS = ChannelSpec(
     TOPIC_JOINTS,
@@ -457,8 +531,20 @@ ATTITUDE_EST = ChannelSpec(
     ATTITUDE_ESTIMATE,
     True,
     "estimated attitude, its Euler angles and its error: estimate minus truth, each wrapped to [-180, 180)",
-    processed_what="estimated attitude and its Euler angles; the `*_error_deg` fields are estimate minus "
+    processed_what="estimated attitude of the input's body in its nav frame and its Euler angles in "
+    "that frame's convention (metadata `frames`); the `*_error_deg` fields are estimate minus "
     "`/attitude/reference` (heading offset not removed), NaN without a reference",
+)
+IMU_EST = ChannelSpec(
+    "/imu/<estimator>/data",
+    IMU,
+    True,
+    "",
+    units=_XYZ,
+    simulated=False,
+    processed_what="the estimate as a ROS AHRS filter publishes it (imu_filter_madgwick): the input's "
+    "`frame_id`, gyro and accel, `orientation` = the estimated attitude in the input's frames, "
+    "`orientation_covariance` all 0 (unknown: no estimator here gives one)",
 )
 FILTER = ChannelSpec(
     "/filter/<estimator>/state",
@@ -481,6 +567,7 @@ CHANNELS: tuple[ChannelSpec, ...] = (
     GYRO,
     ATTITUDE_EST,
     FILTER,
+    IMU_EST,
 )
 
 #: Topic -> schema name of the channels every simulated file (recording or run) has.
@@ -506,7 +593,7 @@ def forbidden_channels(source: str | None) -> tuple[str, ...]:
     truth; a simulation: ``/attitude/reference``)."""
     if source == SOURCE_RECORDING:
         return tuple(c.topic for c in CHANNELS if c.processed == PROCESSED_NEVER)
-    return tuple(c.topic for c in CHANNELS if not c.simulated)
+    return tuple(c.topic for c in CHANNELS if not c.simulated and not c.is_pattern)
 
 
 def spec_of(topic: str) -> tuple[ChannelSpec, str] | None:

@@ -129,6 +129,8 @@ class _Collect:
                 f"{where}: topic {self.imu_topic} carries {len(self.frames)} frame_ids ({names}): "
                 "two sensors on one topic? record one sensor per topic"
             )
+        if self.frames:
+            report.details["frame_id"] = next(iter(self.frames))  # the outputs' frame_id (process)
         q = arr[:, 6:10]
         marked = arr[:, 10] != -1.0
         norm = np.linalg.norm(q, axis=1)

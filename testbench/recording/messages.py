@@ -22,7 +22,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from filters.conventions import body_to_nav, quat_multiply
+from filters.conventions import (
+    attitude_from_ours,
+    body_from_ours,
+    body_to_nav,
+    estimate_from_ours,
+    euler_in_frame,
+    quat_multiply,
+)
 from testbench.core.frames import FrameSpec
 from testbench.core.results import RAW, RunResult
 from testbench.core.samples import JOINTS, TRUTH_NONE, TRUTH_REFERENCE, Recording
@@ -67,17 +74,65 @@ ExtraTransform = tuple[str, str, NDArray[np.float64], NDArray[np.float64]]
 ImuVariance = tuple[Sequence[float], Sequence[float]]
 
 
+class OutFrames:
+    """Our body vectors and attitudes as a file in frames ``frames`` carries them
+    (:class:`~testbench.recording.channels.FileFrames`; None: ours).
+
+    In our frames everything passes unchanged (the same arrays); otherwise vectors go through
+    :func:`filters.conventions.body_from_ours` (exact) and attitudes through
+    :func:`filters.conventions.attitude_from_ours` (to rounding), NaN rows (a reference outside its
+    time range) staying NaN; Euler angles are :func:`filters.conventions.euler_in_frame` of the
+    converted attitude.
+    """
+
+    def __init__(self, frames: ch.FileFrames | None) -> None:
+        self.frames = frames or ch.FileFrames()
+        self.ours = self.frames.ours
+
+    def vec(self, v: NDArray[np.float64]) -> NDArray[np.float64]:
+        return v if self.ours else body_from_ours(v, self.frames.body)
+
+    def quat(self, q: NDArray[np.float64], estimate: bool = False) -> NDArray[np.float64]:
+        """Attitudes in the file's frames; an ``estimate`` (heading zero arbitrary) with that frame's
+        yaw zero (:func:`filters.conventions.estimate_from_ours`), a reference as it is."""
+        if self.ours:
+            return q
+        convert = estimate_from_ours if estimate else attitude_from_ours
+        ok = np.all(np.isfinite(q), axis=1)
+        if ok.all():
+            return convert(q, self.frames.body, self.frames.nav)
+        out = np.full(q.shape, np.nan)
+        if ok.any():
+            out[ok] = convert(q[ok], self.frames.body, self.frames.nav)
+        return out
+
+    def euler(self, q_file: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Euler angles (rad) of attitudes already in the file's frames; NaN where a row is NaN."""
+        if self.ours:
+            return _euler_or_nan(q_file)
+        ok = np.all(np.isfinite(q_file), axis=1)
+        out = np.full((len(q_file), 3), np.nan)
+        if ok.any():
+            out[ok] = euler_in_frame(q_file[ok], self.frames.body)
+        return out
+
+
 def recording_slots(
     rec: Recording,
     frames: Sequence[FrameSpec],
     sl: slice,
     extra_tf: Sequence[ExtraTransform] = (),
     imu_variance: ImuVariance | None = None,
+    out: OutFrames | None = None,
 ) -> list[Slot]:
     """The recording channels' messages of samples ``sl`` (times already checked by the writer);
-    ``extra_tf`` are appended to each ``/tf`` message after the truth edges; ``imu_variance`` fills
-    the diagonals of ``/imu/raw``'s ``angular_velocity_covariance`` and
-    ``linear_acceleration_covariance`` (None: 0, unknown)."""
+    ``extra_tf`` are appended to each ``/tf`` message after the truth edges (already in the file's
+    frames); ``imu_variance`` fills the diagonals of ``/imu/raw``'s ``angular_velocity_covariance``
+    and ``linear_acceleration_covariance`` (None: 0, unknown); ``out`` the file's frames (None:
+    ours; a recording from elsewhere only -- simulated truth is always written in ours)."""
+    out = out or OutFrames(None)
+    if rec.has_truth and not out.ours:
+        raise ValueError("a simulated recording is written in the testbench's own frames")
     t_ns = np.asarray(rec.time_ns[sl], dtype=np.int64)
     n = len(t_ns)
     if n == 0:
@@ -114,24 +169,16 @@ def recording_slots(
     slots: list[Slot] = []
     if transforms:
         slots.append((ch.TOPIC_TF, _encode(ch.TF, n, tf_values, transforms=transforms)))
-    imu = {"header": {"frame_id": ch.IMU_FRAME}}
-    raw = (
-        _header(stamp)
-        | _xyz("angular_velocity", arrays["gyro"])
-        | _xyz("linear_acceleration", arrays["accel"])
-    )
+    imu = {"header": {"frame_id": out.frames.imu_frame_id}}
+    raw = imu_values(stamp, out.vec(arrays["gyro"]), out.vec(arrays["accel"]), imu_variance)
     raw["orientation_covariance[0]"] = -1.0  # REP 145: no orientation estimate
-    if imu_variance is not None:
-        for key, var in zip(("angular_velocity", "linear_acceleration"), imu_variance, strict=True):
-            for k in range(3):
-                raw[f"{key}_covariance[{4 * k}]"] = float(var[k])
     slots.append((ch.TOPIC_IMU_RAW, _encode(ch.IMU_RAW, n, raw, **imu)))
     world = {"header": {"frame_id": ch.WORLD_FRAME}}
     if not rec.has_truth:
         if rec.truth == TRUTH_REFERENCE:
-            slots.append(
-                (ch.TOPIC_ATTITUDE_REFERENCE, _encode(ch.ATTITUDE_REFERENCE, n, _attitude(stamp, q), **world))
-            )
+            q_file = out.quat(q)
+            att = _attitude(stamp, q_file, out.euler(q_file))
+            slots.append((ch.TOPIC_ATTITUDE_REFERENCE, _encode(ch.ATTITUDE_REFERENCE, n, att, **world)))
         return slots
     truth = _header(stamp) | _quat("orientation", q)
     truth |= _xyz("angular_velocity", arrays["body_rate"]) | _xyz(
@@ -150,8 +197,27 @@ def recording_slots(
     return slots
 
 
-def _attitude(stamp: tuple[NDArray[np.int64], NDArray[np.int64]], q: NDArray[np.float64]) -> dict[str, Any]:
-    euler = np.degrees(_euler_or_nan(q))
+def imu_values(
+    stamp: tuple[NDArray[np.int64], NDArray[np.int64]],
+    gyro: NDArray[np.float64],
+    accel: NDArray[np.float64],
+    imu_variance: ImuVariance | None,
+) -> dict[str, Any]:
+    """The stamp, gyro, accel and covariance diagonals of a block of ``sensor_msgs/msg/Imu``."""
+    values = _header(stamp) | _xyz("angular_velocity", gyro) | _xyz("linear_acceleration", accel)
+    if imu_variance is not None:
+        for key, var in zip(("angular_velocity", "linear_acceleration"), imu_variance, strict=True):
+            for k in range(3):
+                values[f"{key}_covariance[{4 * k}]"] = float(var[k])
+    return values
+
+
+def _attitude(
+    stamp: tuple[NDArray[np.int64], NDArray[np.int64]],
+    q: NDArray[np.float64],
+    euler_rad: NDArray[np.float64] | None = None,
+) -> dict[str, Any]:
+    euler = np.degrees(_euler_or_nan(q) if euler_rad is None else euler_rad)
     att = _header(stamp) | _quat("quaternion", q)
     return att | {f"{a}_deg": euler[:, k] for k, a in enumerate(("roll", "pitch", "heading"))}
 
@@ -175,8 +241,17 @@ def run_slots(
     scene: Mapping[str, Any] | None,
     scene_period_s: float | None,
     imu_variance: ImuVariance | None = None,
+    out: OutFrames | None = None,
 ) -> tuple[list[Slot], list[tuple[int, str, bytes]]]:
     """All messages of samples ``sl`` of a run, and the ``/scene`` messages due in the slice.
+
+    ``out``: the file's frames (None: ours). A recording from elsewhere also gets
+    ``/imu/<estimator>/data`` per estimator (after ``/filter/<estimator>/state``): the input's
+    ``frame_id``, gyro and accel with ``/imu/raw``'s covariance diagonals, ``orientation`` = the
+    estimate in the file's frames and ``orientation_covariance`` all 0 -- "covariance unknown" in
+    ``sensor_msgs/msg/Imu``'s words, as imu_filter_madgwick publishes by default; ``-1`` in
+    element 0 would say "no orientation" (REP-145) and consumers such as robot_localization would
+    drop it. None of the estimators here gives an orientation covariance.
 
     Returns
     -------
@@ -195,23 +270,33 @@ def run_slots(
     imu_frame = frames[-1].child if frames else ch.IMU_FRAME
     ja = np.asarray(rec.joint_angle[sl], dtype=np.float64)
     imu_pos = frame_poses_in_world(frames, ja)[imu_frame][0] if frames else np.zeros((n, 3))
+    out = out or OutFrames(None)
     no_truth = rec.truth == TRUTH_NONE  # error fields NaN: nothing to compare with
-    truth_euler = None if no_truth else _euler_or_nan(np.asarray(rec.quaternion[sl], dtype=np.float64))
+    truth_euler = None if no_truth else out.euler(out.quat(np.asarray(rec.quaternion[sl], dtype=np.float64)))
     est_tf: list[ExtraTransform] = []
     att: list[Slot] = []
     state: list[Slot] = []
+    imu_est: list[Slot] = []
+    foreign = not rec.has_truth
+    if foreign:
+        body_frame = {"header": {"frame_id": out.frames.imu_frame_id}}
+        gyro_in = out.vec(np.asarray(rec.gyro[sl], dtype=np.float64))
+        accel_in = out.vec(np.asarray(rec.accel[sl], dtype=np.float64))
     for name, track in run.estimates.items():
-        q = np.asarray(track.quaternion[sl], dtype=np.float64)
-        euler = ch.euler_angles(q)
+        q = out.quat(np.asarray(track.quaternion[sl], dtype=np.float64), estimate=True)
+        euler = out.euler(q) if not out.ours else ch.euler_angles(q)
         err = np.full((n, 3), np.nan) if truth_euler is None else ch.euler_error_deg(euler, truth_euler)
         est_tf.append((ch.WORLD_FRAME, ch.estimate_frame_id(name), imu_pos, q))
+        if foreign:
+            values = imu_values(stamp, gyro_in, accel_in, imu_variance) | _quat("orientation", q)
+            imu_est.append((ch.imu_estimate_topic(name), _encode(ch.IMU_EST, n, values, **body_frame)))
         values = _header(stamp) | _quat("quaternion", q)
         for k, a in enumerate(("roll", "pitch", "heading")):
             values[f"{a}_deg"] = np.degrees(euler[:, k])
             values[f"{a}_error_deg"] = err[:, k]
         world = {"header": {"frame_id": ch.WORLD_FRAME}}
         att.append((ch.attitude_topic(name), _encode(ch.ATTITUDE_EST, n, values, **world)))
-        values = _header(stamp) | _xyz("gyro_bias", np.asarray(track.bias[sl], dtype=np.float64))
+        values = _header(stamp) | _xyz("gyro_bias", out.vec(np.asarray(track.bias[sl], dtype=np.float64)))
         values |= {
             "kp": np.asarray(track.kp[sl], dtype=np.float64),
             "alpha_g": np.asarray(track.alpha[sl], dtype=np.float64),
@@ -219,7 +304,7 @@ def run_slots(
             "flags": np.asarray(track.flags[sl]),
         }
         fixed = {
-            "header": {"frame_id": ch.IMU_FRAME},
+            "header": {"frame_id": out.frames.imu_frame_id},
             "filter": track.filter,
             "gyro_source": track.gyro_source,
         }
@@ -230,13 +315,13 @@ def run_slots(
             _encode(
                 ch.GYRO,
                 n,
-                _header(stamp) | _xyz("vector", np.asarray(w[sl], dtype=np.float64)),
-                header={"frame_id": ch.IMU_FRAME},
+                _header(stamp) | _xyz("vector", out.vec(np.asarray(w[sl], dtype=np.float64))),
+                header={"frame_id": out.frames.imu_frame_id},
             ),
         )
         for k, w in run.denoised.items()
     ]
-    slots = recording_slots(rec, frames, sl, est_tf, imu_variance) + gyro + att + state
+    slots = recording_slots(rec, frames, sl, est_tf, imu_variance, out) + gyro + att + state + imu_est
     extra: list[tuple[int, str, bytes]] = []
     if scene is not None:
         all_t = np.asarray(rec.time_ns, dtype=np.int64)

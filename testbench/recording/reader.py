@@ -321,8 +321,8 @@ def _recording_plan(topic: str, schema: str) -> tuple[list[str], list[str]] | No
 
 def _run_plan(topic: str, schema: str) -> tuple[list[str], list[str]] | None:
     hit = ch.spec_of(topic)
-    if hit is None or hit[0].schema_name != schema or schema not in _DECODED:
-        return None
+    if hit is None or hit[0].schema_name != schema or schema not in _DECODED or hit[0] is ch.IMU_EST:
+        return None  # /imu/<estimator>/data repeats /attitude/<estimator> and /imu/raw: not decoded
     return _fields(schema)
 
 
@@ -401,13 +401,41 @@ def _recording(f: _File, require_complete: bool) -> Recording:
     )
 
 
+class _InFrames:
+    """A file's body vectors and attitudes back in our frames (the inverse of the writer's
+    :class:`~testbench.recording.messages.OutFrames`): vectors exactly, attitudes to rounding;
+    a file in our frames is read as is (bit for bit)."""
+
+    def __init__(self, f: _File) -> None:
+        self.frames = ch.FileFrames.of(f.record(ch.FRAMES_METADATA) or {})
+
+    def vec(self, v: NDArray[np.float64]) -> NDArray[np.float64]:
+        from filters.conventions import body_to_ours
+
+        return v if self.frames.ours else body_to_ours(v, self.frames.body)
+
+    def quat(self, q: NDArray[np.float64], estimate: bool = False) -> NDArray[np.float64]:
+        from filters.conventions import attitude_to_ours, estimate_to_ours
+
+        if self.frames.ours:
+            return q
+        convert = estimate_to_ours if estimate else attitude_to_ours
+        ok = np.all(np.isfinite(q), axis=1)
+        out = np.full(q.shape, np.nan)
+        if ok.any():
+            out[ok] = convert(q[ok], self.frames.body, self.frames.nav)
+        return out
+
+
 def _processed(f: _File, time_ns: NDArray[np.int64], metadata: dict[str, str]) -> Recording:
-    """A processed recording: the IMU, the reference if any, NaN for the truth it does not have."""
+    """A processed recording: the IMU, the reference if any, NaN for the truth it does not have;
+    in our frames whatever frames the file is in (:class:`_InFrames`)."""
     n = len(time_ns)
+    inf = _InFrames(f)
     raw = _same_times(f, ch.TOPIC_IMU_RAW, time_ns)
     if ch.TOPIC_ATTITUDE_REFERENCE in f.topics():
         quaternion, truth = (
-            _same_times(f, ch.TOPIC_ATTITUDE_REFERENCE, time_ns).vec("quaternion", "wxyz"),
+            inf.quat(_same_times(f, ch.TOPIC_ATTITUDE_REFERENCE, time_ns).vec("quaternion", "wxyz")),
             "reference",
         )
     else:
@@ -420,8 +448,8 @@ def _processed(f: _File, time_ns: NDArray[np.int64], metadata: dict[str, str]) -
         joint_angle=np.full((n, len(JOINTS)), np.nan),
         joint_rate=np.full((n, len(JOINTS)), np.nan),
         joint_reference=np.full((n, len(JOINTS)), np.nan),
-        gyro=raw.vec("angular_velocity", "xyz"),
-        accel=raw.vec("linear_acceleration", "xyz"),
+        gyro=inf.vec(raw.vec("angular_velocity", "xyz")),
+        accel=inf.vec(raw.vec("linear_acceleration", "xyz")),
         metadata=metadata,
         attachments={a.name: bytes(a.data) for a in f.attachments},
         truth=truth,
@@ -444,7 +472,8 @@ def read_run(
     path: str | os.PathLike[str], *, require_complete: bool = False, recover: bool = False
 ) -> RunResult:
     """Load a file written by :func:`~testbench.recording.writer.write_run_file` back into its
-    :class:`RunResult`, bit for bit.
+    :class:`RunResult`, bit for bit (a processed recording in its input's frames: back in ours,
+    the vectors bit for bit, the attitudes to rounding).
 
     The recording comes from the channels :func:`read_recording` reads; ``denoised[name]`` from
     ``/gyro/<name>``; ``estimates[name]`` from ``/attitude/<name>`` (quaternion) and
@@ -467,8 +496,9 @@ def read_run(
     p = f.path
     found = ch.check_channels(p, f.topics(), _source(f))
     rec = _recording(f, require_complete)
+    inf = _InFrames(f)
     denoised = {
-        name: _same_times(f, ch.gyro_topic(name), rec.time_ns).vec("vector", "xyz")
+        name: inf.vec(_same_times(f, ch.gyro_topic(name), rec.time_ns).vec("vector", "xyz"))
         for name in found.denoisers
     }
     estimates = {}
@@ -492,8 +522,8 @@ def read_run(
             name=name,
             filter=st.text("filter"),
             gyro_source=source,
-            quaternion=att.vec("quaternion", "wxyz"),
-            bias=st.vec("gyro_bias", "xyz"),
+            quaternion=inf.quat(att.vec("quaternion", "wxyz"), estimate=True),
+            bias=inf.vec(st.vec("gyro_bias", "xyz")),
             kp=st.cols["kp"],
             alpha=st.cols["alpha_g"],
             motion_class=mc.astype(np.int8),
@@ -544,6 +574,11 @@ def read_provenance(path: str | os.PathLike[str]) -> tuple[dict[str, str], dict[
     if metadata is None:
         raise fail(f.path, f"no {ch.RUN_METADATA} metadata record: not written by testbench")
     return metadata, {a.name: bytes(a.data) for a in f.attachments}
+
+
+def read_frames(path: str | os.PathLike[str]) -> ch.FileFrames:
+    """The frames a testbench file's messages are in (its ``testbench.frames`` record; ours if none)."""
+    return ch.FileFrames.of(_read(path, _NOTHING).record(ch.FRAMES_METADATA) or {})
 
 
 # --------------------------------------------------------------------------------------------------

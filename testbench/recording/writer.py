@@ -13,6 +13,10 @@ into the recording channels, :meth:`McapRunWriter.write_run` a slice of a
 bounded by the slice: the mcap Writer holds one chunk, the rest goes to the file as it is written.
 
 All messages have ``log_time = publish_time`` = the sample time in integer ns, in log-time order.
+Every message is in the frames of the writer's ``frames`` (:class:`~testbench.recording.channels.FileFrames`;
+default ours; ``testbench process``: its input's), which every file names in its first metadata
+record ``testbench.frames`` (``body_frame``, ``nav_frame``, ``imu_frame_id`` and the sentence
+``frames``).
 Every file also carries the run description (metadata record ``testbench.run``), a status record
 (``testbench.status``: ``complete``, message count, writer versions) and attachments (MJCF, config);
 run files also the record ``testbench.estimation`` (:attr:`RunResult.settings`).
@@ -40,7 +44,7 @@ from testbench.recording import channels as ch
 from testbench.recording import ros2_msgs
 from testbench.recording.channels import ESTIMATION_METADATA, RUN_METADATA, SCENE_PERIOD_S, STATUS_METADATA
 from testbench.recording.message_adder import MessageAdder
-from testbench.recording.messages import ImuVariance, check_run, recording_slots, run_slots
+from testbench.recording.messages import ImuVariance, OutFrames, check_run, recording_slots, run_slots
 from testbench.recording.schemas import FOXGLOVE_SCHEMAS_VERSION
 
 _MEDIA_TYPES = {
@@ -108,6 +112,7 @@ class McapRunWriter:
         chunk_size: int = 1024 * 1024,
         library: str | None = None,
         imu_variance: ImuVariance | None = None,
+        frames: ch.FileFrames | None = None,
     ) -> None:
         self.path = Path(path)
         self.imu_variance = imu_variance
@@ -124,6 +129,7 @@ class McapRunWriter:
         self._complete = True
         self._reason = ""
         self._closed = False
+        self._out = OutFrames(frames)
 
     # -- lifecycle ---------------------------------------------------------------------------------
 
@@ -145,6 +151,7 @@ class McapRunWriter:
             versions = writer_versions()
             library = self.library or f"testbench {versions['testbench']}; mcap-python {versions['mcap']}"
             self._writer.start(profile=ros2_msgs.PROFILE, library=library)
+            self._writer.add_metadata(ch.FRAMES_METADATA, self._out.frames.metadata())
             self._adder = MessageAdder(self._writer)  # add_message's bytes, cheaper
         except BaseException:
             self.abort()
@@ -357,6 +364,10 @@ class McapRunWriter:
             raise TypeError(f"metadata {name!r}: keys and values must be str (bad keys: {bad})")
         if name == STATUS_METADATA:
             raise ValueError(f"metadata name {STATUS_METADATA!r} is reserved for the writer")
+        if name == ch.FRAMES_METADATA:  # written by open() from frames=; a copy of it is no news
+            if dict(data) != self._out.frames.metadata():
+                raise ValueError(f"metadata {ch.FRAMES_METADATA!r} differs from the writer's frames=")
+            return
         writer.add_metadata(name, dict(data))
 
     def add_attachment(
@@ -418,7 +429,8 @@ class McapRunWriter:
         self.register_recording_channels(rec)
         sl = slice(start, stop)
         t_ns = self._slice_times(rec, sl)
-        return self._emit(t_ns, recording_slots(rec, frames, sl, imu_variance=self.imu_variance), [])
+        slots = recording_slots(rec, frames, sl, imu_variance=self.imu_variance, out=self._out)
+        return self._emit(t_ns, slots, [])
 
     def register_run_channels(self, run: RunResult, *, scene: bool = False) -> None:
         """Register the channels of :meth:`write_run`: the recording's, then ``/scene`` (if ``scene``),
@@ -432,6 +444,9 @@ class McapRunWriter:
             self.register(ch.attitude_topic(name), ch.ATTITUDE_EST.schema_name)
         for name in run.estimates:
             self.register(ch.filter_state_topic(name), ch.FILTER.schema_name)
+        if not run.recording.has_truth:
+            for name in run.estimates:
+                self.register(ch.imu_estimate_topic(name), ch.IMU_EST.schema_name)
 
     def write_run(
         self,
@@ -485,7 +500,7 @@ class McapRunWriter:
         check_run(run, sl)
         self.register_run_channels(run, scene=scene is not None)
         t_ns = self._slice_times(run.recording, sl)
-        slots, extra = run_slots(run, frames, sl, scene, scene_period_s, self.imu_variance)
+        slots, extra = run_slots(run, frames, sl, scene, scene_period_s, self.imu_variance, self._out)
         return self._emit(t_ns, slots, extra)
 
     def _slice_times(self, rec: Recording, sl: slice) -> NDArray[np.int64]:
