@@ -43,7 +43,12 @@ def test_simulation_exported_to_ros2_and_csv_gives_the_pipelines_estimates(tmp_p
     sim = write_recording_file(tmp_path / "simfile.mcap", rec, list(outcome.header.table.frames()))
     for path in (bag, csv, sim):
         res = process_file(
-            path, tmp_path / f"out-{path.name}", experiment="swing", figures=False, warmup_s=2.0
+            path,
+            tmp_path / f"out-{path.name}",
+            experiment="swing",
+            figures=False,
+            warmup_s=2.0,
+            keep_run=True,
         )
         assert res.ingest.uniform
         np.testing.assert_array_equal(res.run.recording.gyro, rec.gyro)

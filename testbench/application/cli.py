@@ -126,7 +126,7 @@ def cmd_process(args: argparse.Namespace) -> int:
     print(
         f"{res.mcap_path}: {ing.samples} samples at {ing.rate_hz:.6g} Hz ({ing.duration_s:.3f} s) from "
         f"{ing.format}{' ' + ing.topic if ing.topic else ''}, reference: {ing.reference}, "
-        f"estimators: {', '.join(res.run.estimates)}"
+        f"estimators: {', '.join(res.metrics['estimates'])}"
     )
     for note in ing.notes:
         print(f"note: {note}")

@@ -46,7 +46,12 @@ from testbench.core.results import RAW, RunResult
 from testbench.core.samples import Recording
 from testbench.evaluation.estimators import PEER_KINDS, EstimationConfig, EstimatorBank
 from testbench.evaluation.recording_figures import write_recording_figures
-from testbench.evaluation.recording_report import recording_metrics, scored_mask, write_recording_report
+from testbench.evaluation.recording_report import (
+    scored_mask,
+    streamed_recording_metrics,
+    write_recording_report,
+)
+from testbench.evaluation.recording_stream import RecordingScorer
 from testbench.recording.channels import IMU_FRAME, FileFrames
 from testbench.recording.ingest import CsvOptions, IngestReport, Reference, load_recording
 from testbench.simulation.simulator import rng_for
@@ -60,6 +65,7 @@ class ProcessOutput:
     """What :func:`process_file` wrote and computed."""
 
     mcap_path: Path
+    #: The whole run with ``keep_run``, else its decimated copy (every ``step``-th sample: the figures').
     run: RunResult
     reference: Reference | None
     ingest: IngestReport
@@ -203,8 +209,16 @@ def process_file(
     warmup_s: float | None = None,
     force: bool = False,
     figures: bool = True,
+    keep_run: bool = False,
+    chunk_samples: int = CHUNK_SAMPLES,
 ) -> ProcessOutput:
-    """``testbench process``: read, check, estimate, write the MCAP, score and report (module docstring)."""
+    """``testbench process``: read, check, estimate, write the MCAP, score and report (module docstring).
+
+    The estimates stream chunk by chunk (``chunk_samples``) into the MCAP writer and a
+    :class:`~testbench.evaluation.recording_stream.RecordingScorer`; they are never joined, so
+    :attr:`ProcessOutput.run` holds every ``step``-th sample the figures draw -- unless
+    ``keep_run`` (tests), which keeps the whole run in memory as well.
+    """
     path, out_dir = Path(path), Path(out_dir)
     timings = Timings()
     with timings.stage("simulation"):  # reading the input stands where the simulation would
@@ -248,21 +262,30 @@ def process_file(
         )
         ingest.notes.append(f"body frame assumed, not declared: {warnings[-1].split(': ', 1)[1]}")
     header = _header(config, rec, source)
-    memory = MemorySink()
+    scorer = RecordingScorer(rec, ref, warmup)
+    memory = MemorySink() if keep_run else None
+    sinks: list[Sink] = [McapSink(mcap_path, force=force, frames=frames), scorer]
     stream_recording(
-        rec, ingest.dt, config, header, [McapSink(mcap_path, force=force, frames=frames), memory], timings
+        rec, ingest.dt, config, header, sinks + ([memory] if memory else []), timings, chunk_samples
     )
-    run = memory.result()
+    small, small_ref, small_mask = scorer.figure_run()
     names: list[str] = []
     if figures:
         with timings.stage("figures"):
-            mask = scored_mask(run, warmup, ref)
-            names = write_recording_figures(out_dir / "figures", run, ref, mask, path.name)
+            names = write_recording_figures(out_dir / "figures", small, small_ref, small_mask, path.name)
     with timings.stage("metrics"):
-        metrics = recording_metrics(
-            run, ref, ingest, warmup_s=warmup, gravity=config.gravity, source=source, figures=names
+        metrics = streamed_recording_metrics(
+            scorer,
+            rec,
+            ingest,
+            settings=header.settings,
+            warmup_s=warmup,
+            gravity=config.gravity,
+            source=source,
+            figures=names,
         )
         metrics["output_frames"] = frames.metadata()
+    run = memory.result() if memory is not None else small
     with timings.stage("report"):
         write_recording_report(out_dir, metrics)
     return ProcessOutput(mcap_path, run, ref, ingest, metrics, timings, frames, warnings)

@@ -285,6 +285,33 @@ def recording_metrics(
     return out
 
 
+def streamed_recording_metrics(
+    scorer: Any,
+    recording: Any,
+    ingest: IngestReport,
+    *,
+    settings: Any,
+    warmup_s: float,
+    gravity: float,
+    source: str,
+    figures: list[str],
+) -> dict[str, Any]:
+    """:func:`recording_metrics`'s dict from a
+    :class:`~testbench.evaluation.recording_stream.RecordingScorer` that saw every chunk (the
+    estimates never joined) and the input ``recording``."""
+    out: dict[str, Any] = {
+        "input": ingest.as_dict(),
+        "estimation": {"source": source, "warmup_s": warmup_s, "gravity": gravity, "settings": settings},
+        "imu": imu_statistics(RunResult(recording=recording)),
+        "estimates": scorer.estimate_summary(),
+        "scored_samples": scorer.scored if scorer.ref is not None else 0,
+        "figures": figures,
+    }
+    if scorer.ref is not None:
+        out["scores"] = scorer.reference_scores()
+    return out
+
+
 def write_recording_report(out_dir: Path, metrics: dict[str, Any]) -> None:
     """``report.md`` and ``metrics.json`` in ``out_dir`` (each written atomically)."""
     atomic_write(out_dir / "metrics.json", (json.dumps(metrics, indent=2, sort_keys=True) + "\n").encode())

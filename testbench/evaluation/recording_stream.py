@@ -1,0 +1,376 @@
+"""The scores of ``testbench process`` accumulated as the chunks come (issue 24, item 4).
+
+:class:`RecordingScorer` is a sink of the pipeline (:class:`testbench.application.pipeline.Sink`):
+it sees every chunk of estimates once and keeps only running sums and a decimated copy for the
+figures, so scoring a recording takes memory independent of its length (the estimates themselves
+are never joined).
+
+What it computes is what :func:`testbench.evaluation.recording_report.estimate_summary` and
+:func:`~testbench.evaluation.recording_report.reference_scores` compute from a whole run (tested to
+rounding in tests/test_process_stream.py):
+
+- per estimator: mean Euler angles over the scored samples, the final ones, the heading drift (the
+  least-squares slope of the unwrapped heading: centred sums, with time taken from the first scored
+  sample), the count of samples carrying each flag;
+- against a reference: per angle the mean, RMSE, max ``|e|``, standard deviation and settle time
+  of ``estimate - reference`` (the reference turned about the vertical at the first scored sample,
+  :func:`~testbench.evaluation.recording_report.aligned_reference`).
+
+Bit for bit the same whatever the chunking: the chunks are re-cut into fixed blocks of
+:data:`SCORE_BLOCK` samples (counted from the first sample) before anything is summed, each block is
+reduced with NumPy, and the blocks are combined in order (means and standard deviations by Chan's
+pairwise update, whose result depends only on the block boundaries). The figures get every
+``step``-th sample (``step = ceil(N / MAX_POINTS)``, the figure module's own decimation), also
+independent of the chunking.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from filters import Flag
+from filters.conventions import (
+    EULER_NAMES,
+    euler_error,
+    euler_to_quat,
+    quat_multiply,
+    quat_to_euler,
+    wrap_angle,
+)
+from testbench.core.results import EstimateTrack, RunResult
+from testbench.core.samples import Recording
+from testbench.evaluation.metrics import SETTLE_THRESHOLD_DEG
+from testbench.recording.ingest import Reference
+
+FloatArray = NDArray[np.float64]
+
+#: Samples per scoring block (the unit of every sum; fixed, so chunking never changes a bit).
+SCORE_BLOCK = 1 << 16
+
+
+@dataclass
+class Moments:
+    """Count, mean, sum of squared deviations (Chan et al.'s pairwise update), sum of squares and
+    max ``|x|`` of columns, fed block by block."""
+
+    width: int
+    n: int = 0
+    mean: FloatArray = field(default_factory=lambda: np.zeros(0))
+    m2: FloatArray = field(default_factory=lambda: np.zeros(0))
+    sumsq: FloatArray = field(default_factory=lambda: np.zeros(0))
+    max_abs: FloatArray = field(default_factory=lambda: np.zeros(0))
+
+    def __post_init__(self) -> None:
+        self.mean = np.zeros(self.width)
+        self.m2 = np.zeros(self.width)
+        self.sumsq = np.zeros(self.width)
+        self.max_abs = np.full(self.width, -np.inf)
+
+    def add(self, x: FloatArray) -> None:
+        """Add the rows of ``x`` (m, width)."""
+        m = len(x)
+        if m == 0:
+            return
+        mean_b = np.mean(x, axis=0)
+        m2_b = np.sum((x - mean_b) ** 2, axis=0)
+        n = self.n + m
+        delta = mean_b - self.mean
+        self.mean = self.mean + delta * (m / n)
+        self.m2 = self.m2 + m2_b + delta * delta * (self.n * m / n)
+        self.sumsq = self.sumsq + np.sum(x * x, axis=0)
+        self.max_abs = np.maximum(self.max_abs, np.max(np.abs(x), axis=0))
+        self.n = n
+
+    @property
+    def std(self) -> FloatArray:
+        return np.sqrt(self.m2 / self.n) if self.n else np.full(self.width, np.nan)
+
+    @property
+    def rms(self) -> FloatArray:
+        return np.sqrt(self.sumsq / self.n) if self.n else np.full(self.width, np.nan)
+
+
+@dataclass
+class _Track:
+    """The running state of one estimator."""
+
+    name: str
+    filter: str
+    gyro_source: str
+    euler: Moments = field(default_factory=lambda: Moments(3))
+    euler_all: Moments = field(default_factory=lambda: Moments(3))  # when nothing is scored
+    error: Moments = field(default_factory=lambda: Moments(3))
+    final: FloatArray | None = None
+    flags: dict[str, int] = field(default_factory=dict)
+    # heading unwrap carried across blocks (raw and unwrapped last value)
+    last_raw: float | None = None
+    last_unwrapped: float = 0.0
+    # drift: sums of t, e, t*t, t*e over the scored samples, t from the first scored sample
+    sums: FloatArray = field(default_factory=lambda: np.zeros(4))
+    drift_n: int = 0
+    sums_all: FloatArray = field(default_factory=lambda: np.zeros(4))  # t from the first sample
+    drift_all_n: int = 0
+    heading_offset: float | None = None  # the reference's turn about the vertical (rad)
+    settle: list[float | None] = field(default_factory=lambda: [None, None, None])
+    pending: list[bool] = field(default_factory=lambda: [False, False, False])
+    decimated: list[dict[str, NDArray[Any]]] = field(default_factory=list)
+
+
+class RecordingScorer:
+    """Scores and figure series of a processed recording, chunk by chunk (module docstring).
+
+    Parameters
+    ----------
+    recording : Recording
+        The whole input (times and, for the figures, the IMU data; only indexed, never copied).
+    reference : Reference or None
+        The reference attitude on the recording's samples.
+    warmup_s : float
+        Samples before ``t0 + warmup_s`` are not scored.
+    max_points : int
+        Most samples kept per figure series (the figures' decimation).
+    """
+
+    label = ""
+    stage: str | None = "metrics"
+
+    def __init__(
+        self, recording: Recording, reference: Reference | None, warmup_s: float, max_points: int = 20_000
+    ) -> None:
+        self.rec = recording
+        self.ref = reference
+        self.warmup_ns = int(round(warmup_s * 1e9))
+        self.step = max(1, math.ceil(len(recording) / max_points))
+        self.tracks: dict[str, _Track] = {}
+        self._pending: list[RunResult] = []
+        self._pending_n = 0
+        self._done = 0  # samples scored so far (a multiple of SCORE_BLOCK until finish)
+        self.first_scored: int | None = None
+        self.scored = 0
+
+    # -- the sink protocol ----------------------------------------------------------------------------
+
+    def begin(self, header: Any) -> None:
+        pass
+
+    def write(self, part: RunResult) -> None:
+        self._pending.append(part)
+        self._pending_n += len(part.recording)
+        while self._pending_n >= SCORE_BLOCK:
+            self._block(SCORE_BLOCK)
+
+    def finish(self, incomplete: str | None) -> None:
+        if self._pending_n:
+            self._block(self._pending_n)
+
+    def abort(self) -> None:
+        self._pending = []
+        self._pending_n = 0
+
+    # -- the blocks -----------------------------------------------------------------------------------
+
+    def _take(self, m: int) -> dict[str, dict[str, NDArray[Any]]]:
+        """The next ``m`` samples of every estimate, joined from the pending chunks."""
+        taken: list[tuple[RunResult, int, int]] = []
+        need = m
+        while need:
+            part = self._pending[0]
+            n = len(part.recording)
+            if n <= need:
+                taken.append((part, 0, n))
+                self._pending.pop(0)
+                need -= n
+            else:
+                taken.append((part, 0, need))
+                self._pending[0] = _tail(part, need)
+                need = 0
+        self._pending_n -= m
+        out: dict[str, dict[str, NDArray[Any]]] = {}
+        first = taken[0][0]
+        for name, track in first.estimates.items():
+            if name not in self.tracks:
+                self.tracks[name] = _Track(name, track.filter, track.gyro_source)
+            out[name] = {
+                key: np.concatenate([getattr(p.estimates[name], key)[a:b] for p, a, b in taken])
+                for key in ("quaternion", "bias", "kp", "alpha", "motion_class", "flags")
+            }
+        return out
+
+    def _block(self, m: int) -> None:
+        lo, hi = self._done, self._done + m
+        data = self._take(m)
+        t_ns = self.rec.time_ns[lo:hi]
+        mask = (t_ns - self.rec.time_ns[0]) >= self.warmup_ns
+        if self.ref is not None:
+            mask &= self.ref.valid[lo:hi]
+        if self.first_scored is None and np.any(mask):
+            self.first_scored = lo + int(np.argmax(mask))
+        self.scored += int(np.count_nonzero(mask))
+        keep = np.arange(lo, hi)
+        keep = keep[keep % self.step == 0] - lo
+        t = t_ns.astype(np.float64) * 1e-9
+        for name, d in data.items():
+            tr = self.tracks[name]
+            q = d["quaternion"]
+            euler = quat_to_euler(q)
+            e_deg = np.degrees(euler)
+            tr.euler.add(e_deg[mask])
+            tr.euler_all.add(e_deg)
+            tr.final = e_deg[-1]
+            flags = np.asarray(d["flags"])
+            for f in Flag:
+                if f.name:
+                    c = int(np.count_nonzero(flags & int(f)))
+                    tr.flags[f.name.lower()] = tr.flags.get(f.name.lower(), 0) + c
+            self._drift(tr, t, euler[:, 2], mask)
+            if self.ref is not None:
+                self._errors(tr, t, euler, q, lo, mask)
+            tr.decimated.append({k: v[keep] for k, v in d.items()})
+        self._done = hi
+
+    def _drift(self, tr: _Track, t: FloatArray, heading: FloatArray, mask: NDArray[np.bool_]) -> None:
+        if tr.last_raw is None:
+            unwrapped = np.unwrap(heading)
+        else:
+            unwrapped = np.unwrap(np.concatenate([[tr.last_raw], heading]))[1:] + (
+                tr.last_unwrapped - tr.last_raw
+            )
+        tr.last_raw, tr.last_unwrapped = float(heading[-1]), float(unwrapped[-1])
+        e_all = np.degrees(unwrapped)
+        ta = t - float(self.rec.time_ns[0]) * 1e-9
+        tr.sums_all += np.array([np.sum(ta), np.sum(e_all), np.dot(ta, ta), np.dot(ta, e_all)])
+        tr.drift_all_n += len(ta)
+        if not np.any(mask):
+            return
+        assert self.first_scored is not None
+        t0 = float(self.rec.time_ns[self.first_scored]) * 1e-9
+        ts, e = t[mask] - t0, e_all[mask]
+        tr.sums += np.array([np.sum(ts), np.sum(e), np.dot(ts, ts), np.dot(ts, e)])
+        tr.drift_n += len(ts)
+
+    def _errors(
+        self, tr: _Track, t: FloatArray, euler: FloatArray, q: FloatArray, lo: int, mask: NDArray[np.bool_]
+    ) -> None:
+        assert self.ref is not None
+        if not np.any(mask):
+            return
+        q_ref = self.ref.quaternion[lo : lo + len(q)]
+        if not self.ref.heading_observable:
+            if tr.heading_offset is None:
+                k = int(np.argmax(mask))
+                tr.heading_offset = float(wrap_angle(euler[k, 2] - quat_to_euler(q_ref[k])[2]))
+            q_ref = quat_multiply(euler_to_quat([0.0, 0.0, tr.heading_offset]), q_ref[mask])
+        else:
+            q_ref = q_ref[mask]
+        err = np.degrees(euler_error(euler[mask], quat_to_euler(q_ref)))
+        tr.error.add(err)
+        ts = t[mask]
+        for k in range(3):  # settle: the scored sample after the last one outside the threshold
+            outside = np.flatnonzero(np.abs(err[:, k]) > SETTLE_THRESHOLD_DEG)
+            if tr.settle[k] is None and not tr.pending[k]:
+                tr.settle[k] = float(ts[0])
+            if outside.size:
+                last = int(outside[-1])
+                if last + 1 < len(ts):
+                    tr.settle[k], tr.pending[k] = float(ts[last + 1]), False
+                else:
+                    tr.settle[k], tr.pending[k] = None, True
+            elif tr.pending[k]:
+                tr.settle[k], tr.pending[k] = float(ts[0]), False
+
+    # -- the results ----------------------------------------------------------------------------------
+
+    def estimate_summary(self) -> dict[str, Any]:
+        """:func:`~testbench.evaluation.recording_report.estimate_summary`'s dict, from the sums."""
+        out: dict[str, Any] = {}
+        for name, tr in self.tracks.items():
+            scored = tr.euler.n > 0  # else over every sample (a warm-up as long as the recording)
+            n = tr.drift_n if scored else tr.drift_all_n
+            s_t, s_e, s_tt, s_te = tr.sums if scored else tr.sums_all
+            den = s_tt - s_t * s_t / n if n >= 2 else 0.0
+            drift = (s_te - s_t * s_e / n) / den if den > 0.0 else float("nan")
+            final = tr.final if tr.final is not None else np.full(3, np.nan)
+            mean = (tr.euler if scored else tr.euler_all).mean
+            out[name] = {
+                "filter": tr.filter,
+                "gyro_source": tr.gyro_source,
+                "mean_deg": {k: _f(mean[i]) for i, k in enumerate(EULER_NAMES)},
+                "final_deg": {k: _f(final[i]) for i, k in enumerate(EULER_NAMES)},
+                "heading_drift_deg_s": _f(drift),
+                "flagged_samples": {k: v for k, v in tr.flags.items() if v},
+            }
+        return out
+
+    def reference_scores(self) -> dict[str, Any]:
+        """:func:`~testbench.evaluation.recording_report.reference_scores`'s dict, from the sums."""
+        if self.ref is None or not self.scored:
+            return {}
+        out: dict[str, Any] = {}
+        for name, tr in self.tracks.items():
+            m = tr.error
+            out[name] = {
+                a: {
+                    "mean": _f(m.mean[k]),
+                    "rmse": _f(m.rms[k]),
+                    "max_abs": _f(m.max_abs[k]),
+                    "std": _f(m.std[k]),
+                    "settle_s": _f(np.nan if tr.settle[k] is None else tr.settle[k]),
+                }
+                for k, a in enumerate(EULER_NAMES)
+            }
+        return out
+
+    def figure_run(self) -> tuple[RunResult, Reference | None, NDArray[np.bool_]]:
+        """Every ``step``-th sample: the run, reference and scored mask the figures draw."""
+        sl = slice(None, None, self.step)
+        rec = self.rec
+        small = Recording(
+            **{k: getattr(rec, k)[sl] for k in Recording.ARRAY_FIELDS},
+            metadata=rec.metadata,
+            truth=rec.truth,
+        )
+        estimates = {}
+        for name, tr in self.tracks.items():
+            d = {k: np.concatenate([b[k] for b in tr.decimated]) for k in tr.decimated[0]}
+            estimates[name] = EstimateTrack(name=name, filter=tr.filter, gyro_source=tr.gyro_source, **d)
+        ref = None
+        if self.ref is not None:
+            ref = Reference(
+                self.ref.source, self.ref.quaternion[sl], self.ref.valid[sl], self.ref.heading_observable
+            )
+        t = small.time_ns
+        mask = (t - rec.time_ns[0]) >= self.warmup_ns
+        if ref is not None:
+            mask &= ref.valid
+        return RunResult(recording=small, estimates=estimates), ref, mask
+
+
+def _tail(part: RunResult, start: int) -> RunResult:
+    """Samples ``start:`` of a chunk (views)."""
+    n = len(part.recording)
+    rec = part.recording.slice(start, n)
+    estimates = {
+        name: EstimateTrack(
+            name=t.name,
+            filter=t.filter,
+            gyro_source=t.gyro_source,
+            quaternion=t.quaternion[start:],
+            bias=t.bias[start:],
+            kp=t.kp[start:],
+            alpha=t.alpha[start:],
+            motion_class=t.motion_class[start:],
+            flags=t.flags[start:],
+        )
+        for name, t in part.estimates.items()
+    }
+    return RunResult(recording=rec, estimates=estimates)
+
+
+def _f(x: float) -> float | None:
+    x = float(x)
+    return x if np.isfinite(x) else None
