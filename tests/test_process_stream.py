@@ -16,7 +16,12 @@ from ingest_bags import write_csv, write_ros2_mcap  # noqa: E402
 
 from testbench.application.process import process_file  # noqa: E402
 from testbench.evaluation import recording_stream  # noqa: E402
-from testbench.evaluation.recording_report import estimate_summary, reference_scores, scored_mask  # noqa: E402
+from testbench.evaluation.recording_report import (  # noqa: E402
+    estimate_summary,
+    imu_statistics,
+    reference_scores,
+    scored_mask,
+)
 
 G = 9.80665
 RATE = 200.0
@@ -63,6 +68,15 @@ def test_streamed_scores_equal_the_whole_run_scores(tmp_path, small_blocks) -> N
     assert ref is not None and len(run.recording) == N
     mask = scored_mask(run, 1.5, ref)
     assert res.metrics["scored_samples"] == int(mask.sum())
+    want_imu = imu_statistics(run)
+    for group in ("gyro_rad_s", "accel_m_s2"):
+        for ax in "xyz":
+            for stat in ("mean", "std", "min", "max"):
+                got = res.metrics["imu"][group][ax][stat]
+                assert got == pytest.approx(want_imu[group][ax][stat], rel=1e-9, abs=1e-12), (group, ax, stat)
+    for stat in ("mean", "std"):
+        got = res.metrics["imu"]["accel_norm_m_s2"][stat]
+        assert got == pytest.approx(want_imu["accel_norm_m_s2"][stat], rel=1e-9)
     want_summary = estimate_summary(run, mask)
     want_scores = reference_scores(run, ref, mask)
     got_summary, got_scores = res.metrics["estimates"], res.metrics["scores"]
@@ -112,3 +126,34 @@ def test_tiny_chunks_give_the_same_bytes(tmp_path) -> None:
     assert json.loads((a / "metrics.json").read_text()) == json.loads((b / "metrics.json").read_text())
     for fig in ("imu.png", "attitude.png", "attitude_error.png"):
         assert (a / "figures" / fig).read_bytes() == (b / "figures" / fig).read_bytes(), fig
+
+
+def test_csv_blocks_give_the_same_samples_and_name_the_line(tmp_path, monkeypatch) -> None:
+    """The CSV reader consumes its rows in blocks: 7-row blocks give the arrays of one block, and a
+    bad cell or a short row in a later block is named by its line in the file."""
+    from testbench.recording import ingest_csv
+    from testbench.recording.ingest import IngestError, load_recording
+
+    csv = _csv(tmp_path / "log.csv")
+    one, ref_one, _ = load_recording(csv, body_frame="flu")
+    monkeypatch.setattr(ingest_csv, "CSV_BLOCK_ROWS", 7)
+    many, ref_many, _ = load_recording(csv, body_frame="flu")
+    for name in ("time_ns", "gyro", "accel", "quaternion"):
+        np.testing.assert_array_equal(getattr(many, name), getattr(one, name))
+    assert ref_one is not None and ref_many is not None
+    np.testing.assert_array_equal(ref_many.quaternion, ref_one.quaternion)
+    lines = csv.read_text().splitlines()
+    bad = lines.copy()
+    bad[40] = bad[40].replace(bad[40].split(",")[4], "x1", 1)  # line 41: ax is not a number
+    (tmp_path / "bad.csv").write_text("\n".join(bad) + "\n")
+    with pytest.raises(IngestError, match=r"line 41 column 'ax' \(ax\): 'x1' is not a number"):
+        load_recording(tmp_path / "bad.csv")
+    short = lines[:30] + [",".join(lines[30].split(",")[:5])] + lines[31:]
+    (tmp_path / "short.csv").write_text("\n".join(short) + "\n")
+    with pytest.raises(IngestError, match="line 31 has 5 fields, the header 11$"):
+        load_recording(tmp_path / "short.csv")
+    (tmp_path / "cut.csv").write_text("\n".join(lines[:-1] + [lines[-1][:9]]) + "\n")
+    with pytest.raises(
+        IngestError, match=rf"line {len(lines)} has 1 fields, the header 11 \(truncated file\?\)"
+    ):
+        load_recording(tmp_path / "cut.csv")

@@ -45,7 +45,6 @@ from testbench.core.provenance import package_versions
 from testbench.core.results import RAW, RunResult
 from testbench.core.samples import Recording
 from testbench.evaluation.estimators import PEER_KINDS, EstimationConfig, EstimatorBank
-from testbench.evaluation.recording_figures import write_recording_figures
 from testbench.evaluation.recording_report import (
     scored_mask,
     streamed_recording_metrics,
@@ -102,6 +101,25 @@ def estimation_config(
             raise ConfigError("--warmup", f"expected a non-negative number of seconds, got {warmup_s!r}")
         est = dataclasses.replace(est, warmup_s=float(warmup_s))
     return dataclasses.replace(config, estimation=est)
+
+
+def release_free_memory() -> None:
+    """Hand the C heap's free pages back to the system (glibc ``malloc_trim``; elsewhere nothing).
+
+    Reading a long recording frees many medium-sized blocks that glibc keeps in its heap; without
+    this the process would carry them (tens of MB at a million samples) through the rest of the run.
+    """
+    import ctypes
+    import ctypes.util
+
+    name = ctypes.util.find_library("c")
+    try:
+        libc = ctypes.CDLL(name) if name else None
+        trim = getattr(libc, "malloc_trim", None)
+    except OSError:
+        return
+    if trim is not None:
+        trim(0)
 
 
 def output_frames(rec: Recording, ingest: IngestReport) -> FileFrames:
@@ -232,6 +250,7 @@ def process_file(
             reference_nav=reference_nav,
             fix_time=fix_time,
         )
+    release_free_memory()
     config = estimation_config(experiment, imu, estimators, warmup_s)
     source = f"experiment {config.name}" if experiment is not None else "the default chains"
     if not ingest.uniform:
@@ -268,10 +287,14 @@ def process_file(
     stream_recording(
         rec, ingest.dt, config, header, sinks + ([memory] if memory else []), timings, chunk_samples
     )
+    release_free_memory()
     small, small_ref, small_mask = scorer.figure_run()
     names: list[str] = []
     if figures:
         with timings.stage("figures"):
+            # matplotlib imported here, after the input's text is gone (its ~30 MB not on top of it)
+            from testbench.evaluation.recording_figures import write_recording_figures
+
             names = write_recording_figures(out_dir / "figures", small, small_ref, small_mask, path.name)
     with timings.stage("metrics"):
         metrics = streamed_recording_metrics(

@@ -302,7 +302,7 @@ def streamed_recording_metrics(
     out: dict[str, Any] = {
         "input": ingest.as_dict(),
         "estimation": {"source": source, "warmup_s": warmup_s, "gravity": gravity, "settings": settings},
-        "imu": imu_statistics(RunResult(recording=recording)),
+        "imu": scorer.imu_statistics(),
         "estimates": scorer.estimate_summary(),
         "scored_samples": scorer.scored if scorer.ref is not None else 0,
         "figures": figures,

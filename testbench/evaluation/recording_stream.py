@@ -5,10 +5,12 @@ it sees every chunk of estimates once and keeps only running sums and a decimate
 figures, so scoring a recording takes memory independent of its length (the estimates themselves
 are never joined).
 
-What it computes is what :func:`testbench.evaluation.recording_report.estimate_summary` and
+What it computes is what :func:`testbench.evaluation.recording_report.imu_statistics`,
+:func:`~testbench.evaluation.recording_report.estimate_summary` and
 :func:`~testbench.evaluation.recording_report.reference_scores` compute from a whole run (tested to
 rounding in tests/test_process_stream.py):
 
+- the IMU's per-axis mean, standard deviation, min and max, and the mean and deviation of ``|a|``;
 - per estimator: mean Euler angles over the scored samples, the final ones, the heading drift (the
   least-squares slope of the unwrapped heading: centred sums, with time taken from the first scored
   sample), the count of samples carrying each flag;
@@ -64,12 +66,16 @@ class Moments:
     m2: FloatArray = field(default_factory=lambda: np.zeros(0))
     sumsq: FloatArray = field(default_factory=lambda: np.zeros(0))
     max_abs: FloatArray = field(default_factory=lambda: np.zeros(0))
+    low: FloatArray = field(default_factory=lambda: np.zeros(0))
+    high: FloatArray = field(default_factory=lambda: np.zeros(0))
 
     def __post_init__(self) -> None:
         self.mean = np.zeros(self.width)
         self.m2 = np.zeros(self.width)
         self.sumsq = np.zeros(self.width)
         self.max_abs = np.full(self.width, -np.inf)
+        self.low = np.full(self.width, np.inf)
+        self.high = np.full(self.width, -np.inf)
 
     def add(self, x: FloatArray) -> None:
         """Add the rows of ``x`` (m, width)."""
@@ -84,6 +90,8 @@ class Moments:
         self.m2 = self.m2 + m2_b + delta * delta * (self.n * m / n)
         self.sumsq = self.sumsq + np.sum(x * x, axis=0)
         self.max_abs = np.maximum(self.max_abs, np.max(np.abs(x), axis=0))
+        self.low = np.minimum(self.low, np.min(x, axis=0))
+        self.high = np.maximum(self.high, np.max(x, axis=0))
         self.n = n
 
     @property
@@ -152,6 +160,7 @@ class RecordingScorer:
         self._done = 0  # samples scored so far (a multiple of SCORE_BLOCK until finish)
         self.first_scored: int | None = None
         self.scored = 0
+        self.imu = {"gyro_rad_s": Moments(3), "accel_m_s2": Moments(3), "accel_norm_m_s2": Moments(1)}
 
     # -- the sink protocol ----------------------------------------------------------------------------
 
@@ -205,6 +214,10 @@ class RecordingScorer:
         lo, hi = self._done, self._done + m
         data = self._take(m)
         t_ns = self.rec.time_ns[lo:hi]
+        accel = self.rec.accel[lo:hi]
+        self.imu["gyro_rad_s"].add(self.rec.gyro[lo:hi])
+        self.imu["accel_m_s2"].add(accel)
+        self.imu["accel_norm_m_s2"].add(np.linalg.norm(accel, axis=1)[:, None])
         mask = (t_ns - self.rec.time_ns[0]) >= self.warmup_ns
         if self.ref is not None:
             mask &= self.ref.valid[lo:hi]
@@ -284,6 +297,19 @@ class RecordingScorer:
                 tr.settle[k], tr.pending[k] = float(ts[0]), False
 
     # -- the results ----------------------------------------------------------------------------------
+
+    def imu_statistics(self) -> dict[str, Any]:
+        """:func:`~testbench.evaluation.recording_report.imu_statistics`'s dict, from the sums."""
+        out: dict[str, Any] = {}
+        for name in ("gyro_rad_s", "accel_m_s2"):
+            m = self.imu[name]
+            out[name] = {
+                ax: {"mean": _f(m.mean[k]), "std": _f(m.std[k]), "min": _f(m.low[k]), "max": _f(m.high[k])}
+                for k, ax in enumerate("xyz")
+            }
+        norm = self.imu["accel_norm_m_s2"]
+        out["accel_norm_m_s2"] = {"mean": _f(norm.mean[0]), "std": _f(norm.std[0])}
+        return out
 
     def estimate_summary(self) -> dict[str, Any]:
         """:func:`~testbench.evaluation.recording_report.estimate_summary`'s dict, from the sums."""

@@ -214,11 +214,24 @@ def detect_format(path: Path) -> str:
     return "csv"
 
 
+#: Rows checked at a time by :func:`check_finite_rows` / :func:`check_plausible_rows` (their
+#: temporaries stay small for a long recording).
+CHECK_BLOCK_ROWS = 1 << 16
+
+
+def _first_row(arr: FloatArray, bad_rows: Any) -> int | None:
+    """The first row of ``arr`` for which ``bad_rows(block)`` (a bool per row) is true, block by block."""
+    for lo in range(0, len(arr), CHECK_BLOCK_ROWS):
+        bad = bad_rows(arr[lo : lo + CHECK_BLOCK_ROWS])
+        if np.any(bad):
+            return lo + int(np.argmax(bad))
+    return None
+
+
 def check_finite_rows(path: Path, what: str, arr: FloatArray, where: str = "sample") -> None:
     """Refuse a NaN or infinite value, naming the first sample (or CSV row) that has one."""
-    bad = ~np.isfinite(arr).reshape(len(arr), -1).all(axis=1)
-    if np.any(bad):
-        k = int(np.argmax(bad))
+    k = _first_row(arr, lambda b: ~np.isfinite(b).reshape(len(b), -1).all(axis=1))
+    if k is not None:
         raise IngestError(
             f"{path}: {what} has a non-finite value at {where} {k} (of {len(arr)}); drop or fill such rows"
         )
@@ -227,9 +240,8 @@ def check_finite_rows(path: Path, what: str, arr: FloatArray, where: str = "samp
 def check_plausible_rows(path: Path, what: str, arr: FloatArray, limit: float, unit: str, where: str) -> None:
     """Refuse a sensor value beyond ``limit`` (the recording-values policy,
     :data:`testbench.core.validate.GYRO_LIMIT_RAD_S` / ``ACCEL_LIMIT_M_S2``), naming the first sample."""
-    bad = (np.abs(arr) > limit).reshape(len(arr), -1).any(axis=1)
-    if np.any(bad):
-        k = int(np.argmax(bad))
+    k = _first_row(arr, lambda b: (np.abs(b) > limit).reshape(len(b), -1).any(axis=1))
+    if k is not None:
         peak = float(np.abs(arr[k]).max())
         raise IngestError(
             f"{path}: {what} reads {peak:.4g} {unit} at {where} {k} (of {len(arr)}), beyond any MEMS "
@@ -366,14 +378,21 @@ def build_recording(
         raise IngestError(f"{path}: fewer than 2 distinct sample times")
     dt = timing(t_ns, report)
     report._dt = dt
-    gyro = body_to_ours(raw.gyro[order], report.body_frame)
-    accel = body_to_ours(raw.accel[order], report.body_frame)
+    in_order = len(order) == n and bool(np.all(order[1:] > order[:-1]))  # nothing sorted or dropped
+    gyro = body_to_ours(raw.gyro if in_order else raw.gyro[order], report.body_frame)
+    raw.gyro = np.empty((0, 3))  # the reader's copy is not needed again: not held beside ours
+    accel = body_to_ours(raw.accel if in_order else raw.accel[order], report.body_frame)
+    raw.accel = np.empty((0, 3))
     ref = _reference(path, raw, order, poses, t_ns, report, time=time, choice=reference)
     m = len(t_ns)
-    q = np.full((m, 4), np.nan)
-    if ref is not None:  # outside the reference's time range there is none: NaN, not held values
+    if ref is None:
+        q = _absent(m, 4)
+    elif ref.valid.all():
+        q = ref.quaternion  # the same values: not a second copy of a long recording
+    else:  # outside the reference's time range there is none: NaN, not held values
+        q = np.full((m, 4), np.nan)
         q[ref.valid] = ref.quaternion[ref.valid]
-    unknown = np.full((m, 3), np.nan)
+    unknown = _absent(m, 3)
     metadata = {
         "experiment": path.stem,
         "source": SOURCE_RECORDING,
@@ -388,16 +407,22 @@ def build_recording(
         time_ns=t_ns,
         quaternion=q,
         body_rate=unknown,
-        specific_force=unknown.copy(),
-        joint_angle=np.full((m, 2), np.nan),
-        joint_rate=np.full((m, 2), np.nan),
-        joint_reference=np.full((m, 2), np.nan),
+        specific_force=unknown,
+        joint_angle=_absent(m, 2),
+        joint_rate=_absent(m, 2),
+        joint_reference=_absent(m, 2),
         gyro=gyro,
         accel=accel,
         metadata=metadata,
         truth=TRUTH_REFERENCE if ref is not None else TRUTH_NONE,
     )
     return rec, ref
+
+
+def _absent(n: int, width: int) -> FloatArray:
+    """``(n, width)`` NaN (truth a recording does not have) as a read-only broadcast of one row:
+    no memory per sample (a day-long log would otherwise hold gigabytes of NaN)."""
+    return np.broadcast_to(np.full(width, np.nan), (n, width))
 
 
 def _placeholder(q: FloatArray | None) -> bool:

@@ -28,7 +28,11 @@ read through :func:`testbench.core.outputs.read_bounded` (a regular file of at m
 
 from __future__ import annotations
 
+import io
+import os
 import re
+import stat
+from collections.abc import Iterator
 from decimal import Decimal
 from pathlib import Path
 
@@ -161,105 +165,184 @@ def _all_numbers(cells: list[str]) -> bool:
 _COLUMN = re.compile(f"(?:(?:{NUMBER_PATTERN.pattern})\n)*", re.IGNORECASE)
 
 
-def read_csv(path: Path, opts: CsvOptions, report: IngestReport) -> tuple[RawImu, list[RawPose]]:
-    """Read the IMU columns (and an optional quaternion reference) of a CSV file."""
-    from testbench.core.errors import TestbenchError
-    from testbench.core.outputs import read_bounded
+#: Rows parsed and converted at a time (:func:`read_csv` keeps the numbers, never the text, of a file).
+CSV_BLOCK_ROWS = 1 << 14
 
-    try:  # the size and regular-file rules of every reader (a device, a FIFO: refused unread)
-        text = read_bounded(path, MAX_CSV_BYTES, "CSV recording").decode("utf-8-sig")
-    except UnicodeDecodeError:
-        raise IngestError(f"{path}: not a text (CSV) file") from None
-    except TestbenchError as exc:
-        raise IngestError(str(exc)) from None
-    lines = [
-        (k + 1, ln)
-        for k, ln in enumerate(text.splitlines())
-        if ln.strip() and not ln.lstrip().startswith("#")
-    ]
-    if not lines:
+
+def _open_text(path: Path) -> io.TextIOWrapper:
+    """The file as UTF-8 text (BOM dropped), after the size and regular-file rules of every reader
+    (:func:`testbench.core.outputs.read_bounded`: a device or a FIFO is refused unread)."""
+    from testbench.core.outputs import note_input
+
+    note_input(path)
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+    except OSError as exc:
+        raise IngestError(f"cannot read CSV recording {str(path)!r}: {exc.strerror or exc}") from None
+    st = os.fstat(fd)
+    regular = stat.S_ISREG(st.st_mode)
+    if not regular or st.st_size > MAX_CSV_BYTES:
+        os.close(fd)
+        why = f"larger than {MAX_CSV_BYTES >> 20} MiB" if regular else "not a regular file"
+        raise IngestError(f"cannot read CSV recording {str(path)!r}: {why}")
+    return io.TextIOWrapper(os.fdopen(fd, "rb"), encoding="utf-8-sig", newline=None)
+
+
+def _lines(fh: io.TextIOWrapper) -> Iterator[tuple[int, str, bool]]:
+    """``(line number, text, is the last row)`` of every row that is not blank or a ``#`` comment."""
+    held: tuple[int, str] | None = None
+    for k, ln in enumerate(fh):
+        ln = ln.rstrip("\r\n")
+        if not ln.strip() or ln.lstrip().startswith("#"):
+            continue
+        if held is not None:
+            yield held[0], held[1], False
+        held = (k + 1, ln)
+    if held is not None:
+        yield held[0], held[1], True
+
+
+def read_csv(path: Path, opts: CsvOptions, report: IngestReport) -> tuple[RawImu, list[RawPose]]:
+    """Read the IMU columns (and an optional quaternion reference) of a CSV file.
+
+    The rows are consumed in blocks of :data:`CSV_BLOCK_ROWS`: each block is split, checked and
+    converted to numbers before the next is read, so what stays in memory is the numbers of the
+    used columns (8 bytes each), not the file's text (issue 24, item 4). Every check names the
+    line as before; a problem is reported in the first block that has one.
+    """
+    with _open_text(path) as fh:
+        try:
+            return _read_rows(path, _lines(fh), opts, report)
+        except UnicodeDecodeError:
+            raise IngestError(f"{path}: not a text (CSV) file") from None
+
+
+def _read_rows(
+    path: Path, lines: Iterator[tuple[int, str, bool]], opts: CsvOptions, report: IngestReport
+) -> tuple[RawImu, list[RawPose]]:
+    first_line = next(lines, None)
+    if first_line is None:
         raise IngestError(f"{path}: empty file (no header, no rows)")
-    delim = opts.delimiter or _sniff(lines[0][1])
-    first = _split(lines[0][1], delim)
+    delim = opts.delimiter or _sniff(first_line[1])
+    first = _split(first_line[1], delim)
     has_header = not all(_is_number(f) for f in first)
     header = first if has_header else [str(i) for i in range(len(first))]
-    rows = lines[1:] if has_header else lines
     report.details["columns"] = header
     report.details["delimiter"] = {None: "whitespace", "\t": "tab"}.get(delim, delim)
     mapping = _map_columns(path, header, has_header, opts)
     report.details["mapping"] = {r: header[i] for r, i in mapping.items()}
-    if not rows:
-        raise IngestError(f"{path}: no IMU samples (a header and no rows)")
-    table: list[list[str]] = []
-    width = len(header)
-    for lineno, ln in rows:
-        fields = _split(ln, delim)
-        if len(fields) != width:
-            last = lineno == rows[-1][0]
-            raise IngestError(
-                f"{path}: line {lineno} has {len(fields)} fields, the header {width}"
-                + (" (truncated file?)" if last else "")
-            )
-        table.append(fields)
-    report.messages = len(table)
-
-    def column(role: str) -> np.ndarray:
-        i = mapping[role]
-        cells = [r[i] for r in table]
-        try:
-            if not _all_numbers(cells):
-                raise ValueError(role)
-            vals = np.asarray(cells, dtype=np.float64)
-        except ValueError:
-            k = next(k for k, r in enumerate(table) if not _is_number(r[i]))
-            raise IngestError(
-                f"{path}: line {rows[k][0]} column {shown(header[i])} ({role}): "
-                f"{shown(table[k][i])} is not a number"
-            ) from None
-        bad = ~np.isfinite(vals)
-        if np.any(bad):
-            k = int(np.argmax(bad))
-            raise IngestError(
-                f"{path}: line {rows[k][0]} column {shown(header[i])} ({role}) is "
-                f"{shown(table[k][i], quote=False)}; drop or fill such rows"
-            )
-        return vals
-
     units = {g: _unit(path, g, opts, header, mapping) for g in ("gyro", "accel", "time")}
-    report.details["units"] = units
-    gyro = np.column_stack([column(r) for r in ("gx", "gy", "gz")]) * UNITS["gyro"][units["gyro"]]
-    accel = np.column_stack([column(r) for r in ("ax", "ay", "az")]) * UNITS["accel"][units["accel"]]
-    _check_units(path, gyro, accel, units, header, mapping)
-    if opts.rate_hz is not None:
-        if not 0.1 <= opts.rate_hz <= 100_000.0:  # inf and nan too: the option is wrong, not the data
-            raise IngestError(f"--rate: expected a rate of 0.1 .. 100000 Hz, got {opts.rate_hz!r}")
-        t_ns = np.round(np.arange(len(table)) * (1e9 / opts.rate_hz)).astype(np.int64)
-        report.details["time"] = f"fixed rate {opts.rate_hz:g} Hz"
-        if "time" in mapping:
-            name = header[mapping["time"]]
-            _check_rate_against_column(
-                path, opts.rate_hz, [r[mapping["time"]] for r in table], units["time"], name
-            )
-            report.notes.append(f"time column {header[mapping['time']]!r} ignored: --rate given")
-    elif "time" in mapping:
-        t_ns = _time_ns(
-            path, [r[mapping["time"]] for r in table], units["time"], header[mapping["time"]], rows
-        )
-        report.details["time"] = f"column {header[mapping['time']]!r} in {units['time']}"
-        _check_rate(path, t_ns, header[mapping["time"]], units["time"])
-    else:
+    with_q = all(r in mapping for r in ("qw", "qx", "qy", "qz"))
+    if opts.rate_hz is not None and not 0.1 <= opts.rate_hz <= 100_000.0:  # inf and nan too
+        raise IngestError(f"--rate: expected a rate of 0.1 .. 100000 Hz, got {opts.rate_hz!r}")
+    if opts.rate_hz is None and "time" not in mapping:
         raise IngestError(
             f"{path}: no time column (header: {shown_header(header)}); name it with --columns time=NAME "
             "or give a fixed --rate HZ"
         )
+    groups = {"gyro": ["gx", "gy", "gz"], "accel": ["ax", "ay", "az"]}
+    if with_q:
+        groups["q"] = ["qw", "qx", "qy", "qz"]
+    values: dict[str, list[np.ndarray]] = {g: [] for g in groups}  # one (m, 3|4) array per block
+    times: list[np.ndarray] = []
+    rate_column: list[np.ndarray] | None = [] if opts.rate_hz is not None and "time" in mapping else None
+    width = len(header)
+    n_rows = 0
+    pending = [] if has_header else [first_line]
+    while True:
+        block = pending
+        for item in lines:
+            block.append(item)
+            if len(block) >= CSV_BLOCK_ROWS:
+                break
+        pending = []
+        if not block:
+            break
+        rows = [(lineno, ln) for lineno, ln, _ in block]
+        table: list[list[str]] = []
+        for lineno, ln, last in block:
+            fields = _split(ln, delim)
+            if len(fields) != width:
+                raise IngestError(
+                    f"{path}: line {lineno} has {len(fields)} fields, the header {width}"
+                    + (" (truncated file?)" if last else "")
+                )
+            table.append(fields)
+        for g, group in groups.items():
+            values[g].append(np.column_stack([_column(path, table, rows, mapping, header, r) for r in group]))
+        if opts.rate_hz is None:
+            i = mapping["time"]
+            times.append(_time_ns(path, [t[i] for t in table], units["time"], header[i], rows))
+        elif rate_column is not None:
+            col = _rate_times(path, [t[mapping["time"]] for t in table], units["time"])
+            rate_column = None if col is None else rate_column + [col]
+        n_rows += len(table)
+    if n_rows == 0:
+        raise IngestError(f"{path}: no IMU samples (a header and no rows)")
+    report.messages = n_rows
+    report.details["units"] = units
+
+    def joined(group: str) -> np.ndarray:
+        return np.concatenate(values.pop(group))
+
+    gyro = joined("gyro")
+    gyro *= UNITS["gyro"][units["gyro"]]  # in place: the same products, no second copy
+    accel = joined("accel")
+    accel *= UNITS["accel"][units["accel"]]
+    _check_units(path, gyro, accel, units, header, mapping)
+    if opts.rate_hz is not None:
+        t_ns = np.round(np.arange(n_rows) * (1e9 / opts.rate_hz)).astype(np.int64)
+        report.details["time"] = f"fixed rate {opts.rate_hz:g} Hz"
+        if "time" in mapping:
+            name = header[mapping["time"]]
+            if rate_column is not None:
+                _check_rate_against_column(
+                    path, opts.rate_hz, np.concatenate(rate_column), units["time"], name
+                )
+            report.notes.append(f"time column {header[mapping['time']]!r} ignored: --rate given")
+    else:
+        t_ns = np.concatenate(times)
+        report.details["time"] = f"column {header[mapping['time']]!r} in {units['time']}"
+        _check_rate(path, t_ns, header[mapping["time"]], units["time"])
     poses: list[RawPose] = []
-    if all(r in mapping for r in ("qw", "qx", "qy", "qz")):
-        q = np.column_stack([column(r) for r in ("qw", "qx", "qy", "qz")])
+    if with_q:
+        q = joined("q")
         name = "csv quaternion " + ",".join(header[mapping[r]] for r in ("qw", "qx", "qy", "qz"))
         poses.append(
             RawPose(topic=name, msgtype="quaternion columns", quaternion=q, header_ns=t_ns, log_ns=None)
         )
     return RawImu(gyro=gyro, accel=accel, header_ns=t_ns, log_ns=None), poses
+
+
+def _column(
+    path: Path,
+    table: list[list[str]],
+    rows: list[tuple[int, str]],
+    mapping: dict[str, int],
+    header: list[str],
+    role: str,
+) -> np.ndarray:
+    """Column ``role`` of a block of rows as float64, or the line and value that is not a number."""
+    i = mapping[role]
+    cells = [r[i] for r in table]
+    try:
+        if not _all_numbers(cells):
+            raise ValueError(role)
+        vals = np.asarray(cells, dtype=np.float64)
+    except ValueError:
+        k = next(k for k, r in enumerate(table) if not _is_number(r[i]))
+        raise IngestError(
+            f"{path}: line {rows[k][0]} column {shown(header[i])} ({role}): "
+            f"{shown(table[k][i])} is not a number"
+        ) from None
+    bad = ~np.isfinite(vals)
+    if np.any(bad):
+        k = int(np.argmax(bad))
+        raise IngestError(
+            f"{path}: line {rows[k][0]} column {shown(header[i])} ({role}) is "
+            f"{shown(table[k][i], quote=False)}; drop or fill such rows"
+        )
+    return vals
 
 
 def _map_columns(path: Path, header: list[str], has_header: bool, opts: CsvOptions) -> dict[str, int]:
@@ -408,12 +491,19 @@ def _time_ns(path: Path, texts: list[str], unit: str, name: str, rows: list[tupl
     return np.asarray(ns, dtype=np.int64)
 
 
-def _check_rate_against_column(path: Path, rate_hz: float, texts: list[str], unit: str, name: str) -> None:
-    """``--rate`` beside a time column: the two must agree within 1 % (else which one is right?)."""
-    if len(texts) < 2 or not all(_is_number(t) for t in texts):
-        return  # a column that is not a time: --rate stands (the note says the column is ignored)
+def _rate_times(path: Path, texts: list[str], unit: str) -> np.ndarray | None:
+    """A block of a time column beside ``--rate`` in ns (float), or None if it is not all numbers."""
+    if not all(_is_number(t) for t in texts):
+        return None  # a column that is not a time: --rate stands (the note says the column is ignored)
     scale = UNITS["time"][unit]
-    t = np.asarray([float(Decimal(x) * scale) for x in texts], dtype=np.float64)
+    return np.asarray([float(Decimal(x) * scale) for x in texts], dtype=np.float64)
+
+
+def _check_rate_against_column(path: Path, rate_hz: float, t: np.ndarray, unit: str, name: str) -> None:
+    """``--rate`` beside a time column (``t`` in ns): the two must agree within 1 % (else which one is
+    right?)."""
+    if len(t) < 2:
+        return
     d = np.diff(t)
     d = d[d > 0]
     if len(d) == 0 or not np.all(np.isfinite(d)):
