@@ -538,6 +538,12 @@ def add_bench_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the result as JSON instead of tables")
     p.add_argument("--quick", action="store_true", help="small sizes: a smoke test (about 3 min on 2 cores)")
     p.add_argument("--no-24h", dest="no_24h", action="store_true", help="skip the 24 h memory runs")
+    p.add_argument(
+        "--process-rows",
+        type=int,
+        metavar="N",
+        help="only measure `testbench process` (peak RSS, samples/s) on a generated N-row 1 kHz CSV",
+    )
     p.set_defaults(func=cmd_bench)
     return p
 
@@ -548,6 +554,17 @@ def cmd_bench(args: argparse.Namespace) -> int:
     def say(message: str) -> None:
         print(f"bench: {message}", file=sys.stderr, flush=True)
 
+    if args.process_rows is not None:
+        from testbench.application.bench_process import format_process, process_benchmarks
+        from testbench.core.errors import TestbenchError
+
+        if args.process_rows < 2:
+            raise TestbenchError(f"--process-rows {args.process_rows}: at least 2 rows")
+        say(f"process: generated CSVs of 10000 and {args.process_rows} rows at 1 kHz")
+        with _workdir() as workdir:
+            res = process_benchmarks(args.process_rows, workdir)
+        print(json.dumps(res, indent=2) if args.json else "\n".join(["[process]", *format_process(res)]))
+        return 0
     result = run_bench(quick=args.quick, include_24h=not args.no_24h, progress=say)
     print(json.dumps(result, indent=2) if args.json else format_bench(result))
     return 0

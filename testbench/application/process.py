@@ -15,6 +15,12 @@ stem>.mcap`` (the input as ``/imu/raw``, its reference on ``/attitude/reference`
 every estimate; no simulated truth channels: :data:`testbench.recording.channels.PROCESSED_CHANNELS`),
 ``report.md``, ``metrics.json`` and ``figures/*.png``. Existing
 outputs are refused unless ``force``; each file is written atomically.
+
+The MCAP is in the input's frames (:func:`output_frames`: REP-103 for a ROS bag, ``--body`` /
+``--reference-nav`` for a CSV, named in its ``testbench.frames`` record), each estimate also as
+``sensor_msgs/msg/Imu`` on ``/imu/<estimator>/data``; the estimates stream into the MCAP and a
+:class:`~testbench.evaluation.recording_stream.RecordingScorer` and are never joined in memory
+(docs/processing.md).
 """
 
 from __future__ import annotations
