@@ -72,6 +72,7 @@ class ProcessOutput:
     mcap_path: Path
     #: The whole run with ``keep_run``, else its decimated copy (every ``step``-th sample: the figures').
     run: RunResult
+    #: The reference on :attr:`run`'s samples (decimated as it is).
     reference: Reference | None
     ingest: IngestReport
     metrics: dict[str, Any]
@@ -293,8 +294,12 @@ def process_file(
     stream_recording(
         rec, ingest.dt, config, header, sinks + ([memory] if memory else []), timings, chunk_samples
     )
-    release_free_memory()
     small, small_ref, small_mask = scorer.figure_run()
+    run = memory.result() if memory is not None else small
+    reference = ref if keep_run else small_ref
+    scorer.release()  # the input is not needed again: the figures and the report go without it
+    del rec, ref, sinks, memory
+    release_free_memory()
     names: list[str] = []
     if figures:
         with timings.stage("figures"):
@@ -305,7 +310,6 @@ def process_file(
     with timings.stage("metrics"):
         metrics = streamed_recording_metrics(
             scorer,
-            rec,
             ingest,
             settings=header.settings,
             warmup_s=warmup,
@@ -314,7 +318,6 @@ def process_file(
             figures=names,
         )
         metrics["output_frames"] = frames.metadata()
-    run = memory.result() if memory is not None else small
     with timings.stage("report"):
         write_recording_report(out_dir, metrics)
-    return ProcessOutput(mcap_path, run, ref, ingest, metrics, timings, frames, warnings)
+    return ProcessOutput(mcap_path, run, reference, ingest, metrics, timings, frames, warnings)

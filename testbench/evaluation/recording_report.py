@@ -287,7 +287,6 @@ def recording_metrics(
 
 def streamed_recording_metrics(
     scorer: Any,
-    recording: Any,
     ingest: IngestReport,
     *,
     settings: Any,
@@ -298,7 +297,7 @@ def streamed_recording_metrics(
 ) -> dict[str, Any]:
     """:func:`recording_metrics`'s dict from a
     :class:`~testbench.evaluation.recording_stream.RecordingScorer` that saw every chunk (the
-    estimates never joined) and the input ``recording``."""
+    estimates never joined)."""
     out: dict[str, Any] = {
         "input": ingest.as_dict(),
         "estimation": {"source": source, "warmup_s": warmup_s, "gravity": gravity, "settings": settings},

@@ -351,12 +351,20 @@ class RecordingScorer:
             }
         return out
 
+    def release(self) -> None:
+        """Let go of the input (the results need only the sums and the decimated copy)."""
+        self.rec = Recording.concatenate([self.rec.slice(0, 1)])
+        if self.ref is not None:
+            r = self.ref
+            self.ref = Reference(r.source, r.quaternion[:1].copy(), r.valid[:1].copy(), r.heading_observable)
+
     def figure_run(self) -> tuple[RunResult, Reference | None, NDArray[np.bool_]]:
-        """Every ``step``-th sample: the run, reference and scored mask the figures draw."""
+        """Every ``step``-th sample (copies, not views of the input): the run, reference and scored
+        mask the figures draw."""
         sl = slice(None, None, self.step)
         rec = self.rec
         small = Recording(
-            **{k: getattr(rec, k)[sl] for k in Recording.ARRAY_FIELDS},
+            **{k: np.array(getattr(rec, k)[sl]) for k in Recording.ARRAY_FIELDS},
             metadata=rec.metadata,
             truth=rec.truth,
         )
@@ -367,7 +375,10 @@ class RecordingScorer:
         ref = None
         if self.ref is not None:
             ref = Reference(
-                self.ref.source, self.ref.quaternion[sl], self.ref.valid[sl], self.ref.heading_observable
+                self.ref.source,
+                np.array(self.ref.quaternion[sl]),
+                np.array(self.ref.valid[sl]),
+                self.ref.heading_observable,
             )
         t = small.time_ns
         mask = (t - rec.time_ns[0]) >= self.warmup_ns
