@@ -1125,9 +1125,11 @@ def test_scene_has_one_entity_per_visual_body(scene: dict[str, Any], turntable: 
 
 def test_readme_channel_tables_are_the_contract() -> None:
     readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
-    every, runs = chn.markdown_tables()
+    from testbench.recording.channel_docs import processed_table, simulated_tables
+
+    every, runs = simulated_tables()
     assert every in readme and runs in readme
-    assert chn.markdown_processed_table() in readme
+    assert processed_table() in readme
 
 
 def test_leaves_carry_units() -> None:

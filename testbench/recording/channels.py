@@ -19,8 +19,8 @@ and the message definition:
 - **checks**: :func:`columns` and :func:`strings` read fields of decoded messages with errors naming
   the message and field; :func:`check_channels` checks a file's channel list against the contract;
   :func:`check_message` one decoded message;
-- **docs**: :func:`markdown_tables` and :func:`markdown_processed_table` give the README's channel
-  tables (tests/test_mcap.py checks them).
+- **docs**: :mod:`testbench.recording.channel_docs` gives the README's channel tables
+  (tests/test_mcap.py checks them).
 
 The writer (:mod:`testbench.recording.writer`), the reader (:mod:`testbench.recording.reader`), the summary
 of ``testbench info`` (:mod:`testbench.recording.summary`), the Foxglove layout check and the tests use it.
@@ -47,6 +47,7 @@ from numpy.typing import NDArray
 
 from testbench.core.errors import McapFormatError
 from testbench.recording import ros2_msgs
+from testbench.recording.file_frames import FRAMES_METADATA, FileFrames  # noqa: F401  (re-exported)
 
 # --------------------------------------------------------------------------------------------------
 # Names: message types, topics, frames, metadata records.
@@ -86,74 +87,6 @@ ESTIMATION_METADATA = "testbench.estimation"
 #: ``format_version``, versions.
 STATUS_METADATA = "testbench.status"
 
-#: Metadata record naming the frames a file's messages are in (:class:`FileFrames`), written first
-#: in every file: a simulation is in ours, a processed recording in its input's.
-FRAMES_METADATA = "testbench.frames"
-#: Its keys.
-META_BODY_FRAME = "body_frame"
-META_NAV_FRAME = "nav_frame"
-META_IMU_FRAME_ID = "imu_frame_id"
-META_FRAMES = "frames"
-
-_BODY_TEXT = {
-    "rfu": "rfu (ours: x right, y forward, z up)",
-    "flu": "flu (ROS REP-103: x forward, y left, z up)",
-    "frd": "frd (aerospace: x forward, y right, z down)",
-}
-_NAV_TEXT = {"enu": "enu (x east, y north, z up)", "ned": "ned (x north, y east, z down)"}
-_EULER_TEXT = {
-    "rfu": "roll about body y, pitch about body x, heading about z (paper eq. (6)-(7))",
-    "flu": "roll about x, pitch about y, yaw about z, C = Rz Ry Rx (REP-103 roll/pitch/yaw)",
-    "frd": "roll about x, pitch about y, yaw about z, C = Rz Ry Rx (aerospace 3-2-1)",
-}
-
-
-@dataclass(frozen=True)
-class FileFrames:
-    """The frames of a file's messages (metadata record :data:`FRAMES_METADATA`).
-
-    Every body vector (``/imu/raw``, ``/gyro/*``, ``gyro_bias``, ``/imu/<estimator>/data``) is in body
-    frame :attr:`body` (:data:`filters.conventions.BODY_FRAMES`), every attitude (``/tf``,
-    ``/attitude/*``, the Imu orientations) is ``q_body^nav`` of that body in nav frame :attr:`nav`,
-    and the ``*_deg`` Euler fields follow that body frame's convention
-    (:func:`filters.conventions.euler_in_frame`). ``imu_frame_id`` is the ``header.frame_id`` of
-    the body-frame messages. A simulation is in ours (``rfu``, ``enu``, ``imu``); a processed
-    recording in its input's (REP-103 for a ROS bag, ``imu_link`` or whatever its messages say).
-    """
-
-    body: str = "rfu"
-    nav: str = "enu"
-    imu_frame_id: str = IMU_FRAME
-
-    @property
-    def ours(self) -> bool:
-        """Whether these are the testbench's own frames (then nothing is converted)."""
-        return self.body in ("rfu", "ours") and self.nav == "enu"
-
-    def metadata(self) -> dict[str, str]:
-        """The :data:`FRAMES_METADATA` record of these frames (with a sentence for a human reader)."""
-        text = (
-            f"body {_BODY_TEXT.get(self.body, self.body)}; nav {_NAV_TEXT.get(self.nav, self.nav)}; "
-            f"quaternions q_body^nav; Euler angles {_EULER_TEXT.get(self.body, '')}; "
-            f"IMU frame_id {self.imu_frame_id}"
-        )
-        return {
-            META_BODY_FRAME: self.body,
-            META_NAV_FRAME: self.nav,
-            META_IMU_FRAME_ID: self.imu_frame_id,
-            META_FRAMES: text,
-        }
-
-    @classmethod
-    def of(cls, metadata: Mapping[str, str]) -> FileFrames:
-        """The frames a :data:`FRAMES_METADATA` record names (ours when the file has none: older files)."""
-        return cls(
-            metadata.get(META_BODY_FRAME) or "rfu",
-            metadata.get(META_NAV_FRAME) or "enu",
-            metadata.get(META_IMU_FRAME_ID) or IMU_FRAME,
-        )
-
-
 #: Run metadata ``source`` of a file ``testbench process`` wrote from a recording of a real IMU (a
 #: simulated file has no ``source``); see :data:`PROCESSED_ALWAYS`.
 SOURCE_RECORDING = "recording"
@@ -180,11 +113,6 @@ def attitude_topic(estimator: str) -> str:
 def filter_state_topic(estimator: str) -> str:
     """``/filter/<estimator>/state``: the estimator's diagnostics (``testbench_msgs/msg/FilterState``)."""
     return f"/filter/{estimator}/state"
-
-
-def imu_estimate_topic(estimator: str) -> str:
-    """``/imu/<estimator>/data``: the estimate as ``sensor_msgs/msg/Imu`` (processed recordings)."""
-    return f"/imu/{estimator}/data"
 
 
 def gyro_topic(denoiser: str) -> str:
@@ -767,21 +695,3 @@ def check_message(spec: ChannelSpec, msg: Any) -> str | None:
         if not ok:
             return f"field {leaf.path} is not of type {leaf.type}"
     return None
-
-
-# --------------------------------------------------------------------------------------------------
-# Docs (:mod:`testbench.recording.channel_docs`).
-
-
-def markdown_tables() -> tuple[str, str]:
-    """The README's two channel tables of simulated files (every file; what runs add)."""
-    from testbench.recording.channel_docs import simulated_tables
-
-    return simulated_tables()
-
-
-def markdown_processed_table() -> str:
-    """The README's table of the channels of a processed recording (``testbench process``)."""
-    from testbench.recording.channel_docs import processed_table
-
-    return processed_table()

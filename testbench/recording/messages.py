@@ -289,7 +289,7 @@ def run_slots(
         est_tf.append((ch.WORLD_FRAME, ch.estimate_frame_id(name), imu_pos, q))
         if foreign:
             values = imu_values(stamp, gyro_in, accel_in, imu_variance) | _quat("orientation", q)
-            imu_est.append((ch.imu_estimate_topic(name), _encode(ch.IMU_EST, n, values, **body_frame)))
+            imu_est.append((ch.IMU_EST.topic_for(name), _encode(ch.IMU_EST, n, values, **body_frame)))
         values = _header(stamp) | _quat("quaternion", q)
         for k, a in enumerate(("roll", "pitch", "heading")):
             values[f"{a}_deg"] = np.degrees(euler[:, k])

@@ -446,7 +446,7 @@ class McapRunWriter:
             self.register(ch.filter_state_topic(name), ch.FILTER.schema_name)
         if not run.recording.has_truth:
             for name in run.estimates:
-                self.register(ch.imu_estimate_topic(name), ch.IMU_EST.schema_name)
+                self.register(ch.IMU_EST.topic_for(name), ch.IMU_EST.schema_name)
 
     def write_run(
         self,
