@@ -164,6 +164,24 @@ def test_rep103_bag_outputs_agree_with_its_reference_in_its_frame(tmp_path, caps
     assert np.max(tilt) < AGREE_DEG
     np.testing.assert_array_equal(run.recording.gyro, body_to_ours(w, "flu"))
     np.testing.assert_allclose(run.recording.quaternion, q_ours, rtol=0, atol=1e-15)
+    # the processed file processed again: read back into ours, written out in the frames it names
+    again = tmp_path / "again"
+    assert (
+        main(
+            [
+                "process",
+                str(out / "rep103.mcap"),
+                "--out",
+                str(again),
+                "--estimators",
+                "cf,acf",
+                "--warmup",
+                "2",
+            ]
+        )
+        == 0
+    )
+    _check_outputs(again / "rep103.mcap", rot, w, "imu_link", "flu")
 
 
 @pytest.mark.parametrize("declared", [True, False])
