@@ -1125,10 +1125,12 @@ def test_scene_has_one_entity_per_visual_body(scene: dict[str, Any], turntable: 
 
 
 def test_readme_channel_tables_are_the_contract() -> None:
+    from testbench.recording.channel_docs import processed_table, simulated_tables
+
+    every, runs = simulated_tables()
     channels = CHANNELS_DOC.read_text(encoding="utf-8")
-    every, runs = chn.markdown_tables()
     assert every in channels and runs in channels
-    assert chn.markdown_processed_table() in RECORDINGS_DOC.read_text(encoding="utf-8")
+    assert processed_table() in RECORDINGS_DOC.read_text(encoding="utf-8")
 
 
 def test_leaves_carry_units() -> None:

@@ -20,6 +20,12 @@ stem>.mcap`` (the input as ``/imu/raw``, its reference on ``/attitude/reference`
 every estimate; no simulated truth channels: :data:`testbench.recording.channels.PROCESSED_CHANNELS`),
 ``report.md``, ``metrics.json`` and ``figures/*.png``. Existing
 outputs are refused unless ``force``; each file is written atomically.
+
+The MCAP is in the input's frames (:func:`output_frames`: REP-103 for a ROS bag, ``--body`` /
+``--reference-nav`` for a CSV, named in its ``testbench.frames`` record), each estimate also as
+``sensor_msgs/msg/Imu`` on ``/imu/<estimator>/data``; the estimates stream into the MCAP and a
+:class:`~testbench.evaluation.recording_stream.RecordingScorer` and are never joined in memory
+(docs/processing.md).
 """
 
 from __future__ import annotations
@@ -34,6 +40,7 @@ from typing import Any
 
 import numpy as np
 
+from filters.conventions import body_frame_name
 from testbench.application.config import (
     ExperimentConfig,
     apply_overrides,
@@ -56,8 +63,13 @@ from testbench.evaluation.bias_check import (
     preset_bound_text,
 )
 from testbench.evaluation.estimators import EstimationConfig, EstimatorBank
-from testbench.evaluation.recording_figures import write_recording_figures
-from testbench.evaluation.recording_report import recording_metrics, scored_mask, write_recording_report
+from testbench.evaluation.recording_report import (
+    scored_mask,
+    streamed_recording_metrics,
+    write_recording_report,
+)
+from testbench.evaluation.recording_stream import RecordingScorer
+from testbench.recording.channels import IMU_FRAME, FileFrames
 from testbench.recording.ingest import CsvOptions, IngestReport, Reference, load_recording
 from testbench.simulation.simulator import rng_for
 
@@ -70,11 +82,16 @@ class ProcessOutput:
     """What :func:`process_file` wrote and computed."""
 
     mcap_path: Path
+    #: The whole run with ``keep_run``, else its decimated copy (every ``step``-th sample: the figures').
     run: RunResult
+    #: The reference on :attr:`run`'s samples (decimated as it is).
     reference: Reference | None
     ingest: IngestReport
     metrics: dict[str, Any]
     timings: Timings
+    frames: FileFrames = dataclasses.field(default_factory=FileFrames)
+    #: One-line warnings for stderr (the CSV's frame assumed, not declared).
+    warnings: list[str] = dataclasses.field(default_factory=list)
 
 
 def estimation_config(
@@ -103,6 +120,41 @@ def estimation_config(
             raise ConfigError("--warmup", f"expected a non-negative number of seconds, got {warmup_s!r}")
         est = dataclasses.replace(est, warmup_s=float(warmup_s))
     return dataclasses.replace(config, estimation=est)
+
+
+def release_free_memory() -> None:
+    """Hand the C heap's free pages back to the system (glibc ``malloc_trim``; elsewhere nothing).
+
+    Reading a long recording frees many medium-sized blocks that glibc keeps in its heap; without
+    this the process would carry them (tens of MB at a million samples) through the rest of the run.
+    """
+    import ctypes
+    import ctypes.util
+
+    name = ctypes.util.find_library("c")
+    try:
+        libc = ctypes.CDLL(name) if name else None
+        trim = getattr(libc, "malloc_trim", None)
+    except OSError:
+        return
+    if trim is not None:
+        trim(0)
+
+
+def output_frames(rec: Recording, ingest: IngestReport) -> FileFrames:
+    """The frames of the outputs: the input's (module docstring).
+
+    A ROS bag: its body frame (``--body``, default REP-103 ``flu``), the reference's nav frame
+    (``--reference-nav``, default ENU) and the Imu messages' ``frame_id``; a CSV: ``--body`` /
+    ``--reference-nav`` (``frame_id`` ``imu``); a testbench file: the frames it names (a simulation:
+    ours, which simulated truth always is).
+    """
+    if ingest.format == "testbench":
+        from testbench.recording.reader import read_frames
+
+        return FileFrames() if rec.has_truth else read_frames(ingest.path)
+    frame_id = str(ingest.details.get("frame_id") or IMU_FRAME)
+    return FileFrames(body_frame_name(ingest.body_frame), ingest.reference_nav, frame_id)
 
 
 def _header(config: ExperimentConfig, rec: Recording, source: str) -> RunHeader:
@@ -194,8 +246,16 @@ def process_file(
     warmup_s: float | None = None,
     force: bool = False,
     figures: bool = True,
+    keep_run: bool = False,
+    chunk_samples: int = CHUNK_SAMPLES,
 ) -> ProcessOutput:
-    """``testbench process``: read, check, estimate, write the MCAP, score and report (module docstring)."""
+    """``testbench process``: read, check, estimate, write the MCAP, score and report (module docstring).
+
+    The estimates stream chunk by chunk (``chunk_samples``) into the MCAP writer and a
+    :class:`~testbench.evaluation.recording_stream.RecordingScorer`; they are never joined, so
+    :attr:`ProcessOutput.run` holds every ``step``-th sample the figures draw -- unless
+    ``keep_run`` (tests), which keeps the whole run in memory as well.
+    """
     path, out_dir = Path(path), Path(out_dir)
     timings = Timings()
     with timings.stage("simulation"):  # reading the input stands where the simulation would
@@ -209,6 +269,7 @@ def process_file(
             reference_nav=reference_nav,
             fix_time=fix_time,
         )
+    release_free_memory()
     config = estimation_config(experiment, imu, estimators, warmup_s)
     source = f"experiment {config.name}" if experiment is not None else "the default chains"
     warmup = config.estimation.warmup_s
@@ -224,15 +285,34 @@ def process_file(
         out_dir, [mcap_name, "report.md", "metrics.json"], force, "the processed recording", trees=["figures"]
     )
     out_dir.mkdir(parents=True, exist_ok=True)
+    frames = output_frames(rec, ingest)
+    warnings: list[str] = []
+    if ingest.format == "csv" and body_frame is None:
+        warnings.append(
+            f"{path.name}: the CSV's body frame is not declared: taken as rfu (x right, y forward, z up), "
+            "and the outputs are in it; declare it with --body flu|rfu|frd (and --reference-nav)"
+        )
+        ingest.notes.append(f"body frame assumed, not declared: {warnings[-1].split(': ', 1)[1]}")
     header = _header(config, rec, source)
-    memory = MemorySink()
-    stream_recording(rec, ingest.dt, config, header, [McapSink(mcap_path, force=force), memory], timings)
-    run = memory.result()
+    scorer = RecordingScorer(rec, ref, warmup)
+    memory = MemorySink() if keep_run else None
+    sinks: list[Sink] = [McapSink(mcap_path, force=force, frames=frames), scorer]
+    stream_recording(
+        rec, ingest.dt, config, header, sinks + ([memory] if memory else []), timings, chunk_samples
+    )
+    small, small_ref, small_mask = scorer.figure_run()
+    run = memory.result() if memory is not None else small
+    reference = ref if keep_run else small_ref
+    scorer.release()  # the input is not needed again: the figures and the report go without it
+    del rec, ref, sinks, memory
+    release_free_memory()
     names: list[str] = []
     if figures:
         with timings.stage("figures"):
-            mask = scored_mask(run, warmup, ref)
-            names = write_recording_figures(out_dir / "figures", run, ref, mask, path.name)
+            # matplotlib imported here, after the input's text is gone (its ~30 MB not on top of it)
+            from testbench.evaluation.recording_figures import write_recording_figures
+
+            names = write_recording_figures(out_dir / "figures", small, small_ref, small_mask, path.name)
     with timings.stage("metrics"):
         # the plausible bias range: the --imu model's, else the stated default (bias_check module)
         bound = (
@@ -240,10 +320,17 @@ def process_file(
             if imu is not None
             else (np.full(3, math.radians(RECORDING_DEFAULT_BOUND_DEG_S)), default_bound_text())
         )
-        metrics = recording_metrics(
-            run, ref, ingest, warmup_s=warmup, gravity=config.gravity, source=source, figures=names,
+        metrics = streamed_recording_metrics(
+            scorer,
+            ingest,
+            settings=header.settings,
+            warmup_s=warmup,
+            gravity=config.gravity,
+            source=source,
+            figures=names,
             bias_bound=bound,
-        )  # fmt: skip
+        )
+        metrics["output_frames"] = frames.metadata()
     with timings.stage("report"):
         write_recording_report(out_dir, metrics)
-    return ProcessOutput(mcap_path, run, ref, ingest, metrics, timings)
+    return ProcessOutput(mcap_path, run, reference, ingest, metrics, timings, frames, warnings)

@@ -133,7 +133,11 @@ def report_markdown(metrics: dict[str, Any]) -> str:
         ],
         ["IMU topic", f"`{ing['topic']}` ({ing['msgtype']})" if ing["topic"] else "CSV columns"],
         ["time", _time_text(ing)],
-        ["body frame", f"{ing['body_frame']} (converted into ours: x right, y forward, z up)"],
+        [
+            "body frame",
+            f"{ing['body_frame']} (scored in ours: x right, y forward, z up, the tables below; the MCAP "
+            f"is in {_frames_text(metrics)})",
+        ],
         [
             "reference",
             ing["reference"] + (f" (nav {ing['reference_nav']})" if ing["reference"] != "none" else ""),
@@ -245,6 +249,13 @@ def report_markdown(metrics: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def _frames_text(metrics: dict[str, Any]) -> str:
+    frames = metrics.get("output_frames")
+    if not frames:
+        return "ours"
+    return f"the input's frames: {frames['frames']}"
+
+
 def _time_text(ing: dict[str, Any]) -> str:
     if ing["format"] == "csv":
         return str(ing["details"].get("time", "csv"))
@@ -286,6 +297,35 @@ def recording_metrics(
         rows = after if np.any(after) else np.ones(len(t), dtype=bool)
         biases = {n: tr.bias for n, tr in run.estimates.items()}
         out["bias_check"] = check_biases(biases, bias_bound[0], rows, bias_bound[1])
+    return out
+
+
+def streamed_recording_metrics(
+    scorer: Any,
+    ingest: IngestReport,
+    *,
+    settings: Any,
+    warmup_s: float,
+    gravity: float,
+    source: str,
+    figures: list[str],
+    bias_bound: tuple[np.ndarray, str] | None = None,
+) -> dict[str, Any]:
+    """:func:`recording_metrics`'s dict from a
+    :class:`~testbench.evaluation.recording_stream.RecordingScorer` that saw every chunk (the
+    estimates never joined); ``bias_bound`` as there (the peaks accumulated by the scorer)."""
+    out: dict[str, Any] = {
+        "input": ingest.as_dict(),
+        "estimation": {"source": source, "warmup_s": warmup_s, "gravity": gravity, "settings": settings},
+        "imu": scorer.imu_statistics(),
+        "estimates": scorer.estimate_summary(),
+        "scored_samples": scorer.scored if scorer.ref is not None else 0,
+        "figures": figures,
+    }
+    if scorer.ref is not None:
+        out["scores"] = scorer.reference_scores()
+    if bias_bound is not None:
+        out["bias_check"] = check_biases(scorer.bias_peaks(), bias_bound[0], slice(None), bias_bound[1])
     return out
 
 

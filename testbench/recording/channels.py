@@ -19,8 +19,8 @@ and the message definition:
 - **checks**: :func:`columns` and :func:`strings` read fields of decoded messages with errors naming
   the message and field; :func:`check_channels` checks a file's channel list against the contract;
   :func:`check_message` one decoded message;
-- **docs**: :func:`markdown_tables` and :func:`markdown_processed_table` give the channel
-  tables of docs/channels.md and docs/recordings.md (tests/test_mcap.py checks them).
+- **docs**: :mod:`testbench.recording.channel_docs` gives the channel tables of docs/channels.md
+  and docs/recordings.md (tests/test_mcap.py checks them).
 
 The writer (:mod:`testbench.recording.writer`), the reader (:mod:`testbench.recording.reader`), the summary
 of ``testbench info`` (:mod:`testbench.recording.summary`), the Foxglove layout check and the tests use it.
@@ -47,6 +47,7 @@ from numpy.typing import NDArray
 
 from testbench.core.errors import McapFormatError
 from testbench.recording import ros2_msgs
+from testbench.recording.file_frames import FRAMES_METADATA, FileFrames  # noqa: F401  (re-exported)
 
 # --------------------------------------------------------------------------------------------------
 # Names: message types, topics, frames, metadata records.
@@ -404,8 +405,9 @@ IMU_RAW = ChannelSpec(
     "(`orientation_covariance[0] = -1`); covariance diagonals = per-sample variance of the model's "
     "white noise (`N^2 f_out`; 0 for `ideal`)",
     units=_XYZ,
-    processed_what="the input's gyro and accel in our body frame, frame `imu`; no orientation; covariance "
-    "diagonals from the noise model the estimators were given (`--imu`)",
+    processed_what="the input's gyro and accel in the input's body frame (metadata `body_frame`) with its "
+    "`frame_id`; no orientation; covariance diagonals from the noise model the estimators were given "
+    "(`--imu`)",
 )
 IMU_TRUTH = ChannelSpec(
     TOPIC_IMU_TRUTH,
@@ -426,9 +428,9 @@ ATTITUDE_REFERENCE = ChannelSpec(
     "",
     processed=PROCESSED_REFERENCE,
     simulated=False,
-    processed_what="the input's reference attitude `q_b^n` in our frames (its Imu `orientation`, or a "
-    "pose topic slerped onto the IMU samples: NaN outside the pose topic's time range): a measurement, "
-    "not truth",
+    processed_what="the input's reference attitude in the input's frames (metadata `frames`: its Imu "
+    "`orientation`, or a pose topic slerped onto the IMU samples: NaN outside the pose topic's time "
+    "range): a measurement, not truth",
 )
 JOINTS = ChannelSpec(
     TOPIC_JOINTS,
@@ -457,8 +459,20 @@ ATTITUDE_EST = ChannelSpec(
     ATTITUDE_ESTIMATE,
     True,
     "estimated attitude, its Euler angles and its error: estimate minus truth, each wrapped to [-180, 180)",
-    processed_what="estimated attitude and its Euler angles; the `*_error_deg` fields are estimate minus "
+    processed_what="estimated attitude of the input's body in its nav frame and its Euler angles in "
+    "that frame's convention (metadata `frames`); the `*_error_deg` fields are estimate minus "
     "`/attitude/reference` (heading offset not removed), NaN without a reference",
+)
+IMU_EST = ChannelSpec(
+    "/imu/<estimator>/data",
+    IMU,
+    True,
+    "",
+    units=_XYZ,
+    simulated=False,
+    processed_what="the estimate as a ROS AHRS filter publishes it (imu_filter_madgwick): the input's "
+    "`frame_id`, gyro and accel, `orientation` = the estimated attitude in the input's frames, "
+    "`orientation_covariance` all 0 (unknown: no estimator here gives one)",
 )
 FILTER = ChannelSpec(
     "/filter/<estimator>/state",
@@ -481,6 +495,7 @@ CHANNELS: tuple[ChannelSpec, ...] = (
     GYRO,
     ATTITUDE_EST,
     FILTER,
+    IMU_EST,
 )
 
 #: Topic -> schema name of the channels every simulated file (recording or run) has.
@@ -506,7 +521,7 @@ def forbidden_channels(source: str | None) -> tuple[str, ...]:
     truth; a simulation: ``/attitude/reference``)."""
     if source == SOURCE_RECORDING:
         return tuple(c.topic for c in CHANNELS if c.processed == PROCESSED_NEVER)
-    return tuple(c.topic for c in CHANNELS if not c.simulated)
+    return tuple(c.topic for c in CHANNELS if not c.simulated and not c.is_pattern)
 
 
 def spec_of(topic: str) -> tuple[ChannelSpec, str] | None:
@@ -680,21 +695,3 @@ def check_message(spec: ChannelSpec, msg: Any) -> str | None:
         if not ok:
             return f"field {leaf.path} is not of type {leaf.type}"
     return None
-
-
-# --------------------------------------------------------------------------------------------------
-# Docs (:mod:`testbench.recording.channel_docs`).
-
-
-def markdown_tables() -> tuple[str, str]:
-    """The two channel tables of docs/channels.md of simulated files (every file; what runs add)."""
-    from testbench.recording.channel_docs import simulated_tables
-
-    return simulated_tables()
-
-
-def markdown_processed_table() -> str:
-    """The table (docs/recordings.md) of the channels of a processed recording (``testbench process``)."""
-    from testbench.recording.channel_docs import processed_table
-
-    return processed_table()

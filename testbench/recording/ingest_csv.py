@@ -32,8 +32,11 @@ read through :func:`testbench.core.outputs.read_bounded` (a regular file of at m
 from __future__ import annotations
 
 import csv
+import io
 import itertools
+import os
 import re
+import stat
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from decimal import Decimal
@@ -408,53 +411,98 @@ def _is_number(text: str) -> bool:
     return is_number_text(text)
 
 
-def read_csv(path: Path, opts: CsvOptions, report: IngestReport) -> tuple[RawImu, list[RawPose]]:
-    """Read the IMU columns (and an optional quaternion reference) of a CSV file."""
-    from testbench.core.errors import TestbenchError
-    from testbench.core.outputs import read_bounded
+#: Rows parsed and converted at a time: :func:`read_csv` keeps the numbers of the used columns, never
+#: the file's text (issue 24, item 4).
+CSV_BLOCK_ROWS = 1 << 14
 
-    try:  # the size and regular-file rules of every reader (a device, a FIFO: refused unread)
-        text = read_bounded(path, MAX_CSV_BYTES, "CSV recording").decode("utf-8-sig")
-    except UnicodeDecodeError:
-        raise IngestError(f"{path}: not a text (CSV) file") from None
-    except TestbenchError as exc:
-        raise IngestError(str(exc)) from None
-    head, blocks = csv_blocks(path, text.splitlines(), opts.delimiter)
+
+def _open_text(path: Path) -> io.TextIOWrapper:
+    """The file as UTF-8 text (BOM dropped), after the size and regular-file rules of every reader
+    (as :func:`testbench.core.outputs.read_bounded`: a device or a FIFO is refused unread)."""
+    from testbench.core.outputs import note_input
+
+    note_input(path)
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+    except OSError as exc:
+        raise IngestError(f"cannot read CSV recording {str(path)!r}: {exc.strerror or exc}") from None
+    st = os.fstat(fd)
+    regular = stat.S_ISREG(st.st_mode)
+    if not regular or st.st_size > MAX_CSV_BYTES:
+        os.close(fd)
+        why = f"larger than {MAX_CSV_BYTES >> 20} MiB" if regular else "not a regular file"
+        raise IngestError(f"cannot read CSV recording {str(path)!r}: {why}")
+    return io.TextIOWrapper(os.fdopen(fd, "rb"), encoding="utf-8-sig", newline=None)
+
+
+def read_csv(path: Path, opts: CsvOptions, report: IngestReport) -> tuple[RawImu, list[RawPose]]:
+    """Read the IMU columns (and an optional quaternion reference) of a CSV file.
+
+    The file is read and converted in blocks of :data:`CSV_BLOCK_ROWS` rows (:func:`csv_blocks`,
+    Python's ``csv`` for the quoting): each block's used columns become numbers before the next is
+    read, so what stays in memory is 8 bytes per used cell, not the file's text. Every check names
+    the line, column and value; a problem is reported in the first block that has one.
+    """
+    with _open_text(path) as fh:
+        try:
+            return _read_blocks(path, fh, opts, report)
+        except UnicodeDecodeError:
+            raise IngestError(f"{path}: not a text (CSV) file") from None
+
+
+def _read_blocks(
+    path: Path, fh: io.TextIOWrapper, opts: CsvOptions, report: IngestReport
+) -> tuple[RawImu, list[RawPose]]:
+    head, blocks = csv_blocks(path, fh, opts.delimiter, CSV_BLOCK_ROWS)
     header, has_header, delim = head.header, head.has_header, head.delimiter
     report.details["columns"] = header
     report.details["delimiter"] = {None: "whitespace", "\t": "tab"}.get(delim, delim)
     mapping = _map_columns(path, header, has_header, opts)
     report.details["mapping"] = {r: header[i] for r, i in mapping.items()}
-    rows: list[tuple[int, str]] = []  # (line number, text) of each row
-    columns: list[list[str]] = [[] for _ in header]  # its fields, column by column
-    for block in blocks:
-        rows += block.lines
-        for col, part in zip(columns, block.columns, strict=True):
-            col += part
-    if not rows:
-        raise IngestError(f"{path}: no IMU samples (a header and no rows)")
-    report.messages = len(rows)
-
-    def column(role: str) -> np.ndarray:
-        i = mapping[role]
-        return parse_column(path, columns[i], rows, header[i], role)
-
     units = {g: _unit(path, g, opts, header, mapping) for g in ("gyro", "accel", "time")}
     report.details["units"] = units
+    if opts.rate_hz is not None and not 0.1 <= opts.rate_hz <= 100_000.0:
+        # inf and nan too: the option is wrong, not the data
+        raise IngestError(f"--rate: expected a rate of 0.1 .. 100000 Hz, got {opts.rate_hz!r}")
+    quat = all(r in mapping for r in ("qw", "qx", "qy", "qz"))
+    roles = ["gx", "gy", "gz", "ax", "ay", "az", *(("qw", "qx", "qy", "qz") if quat else ())]
+    parts: dict[str, list[np.ndarray]] = {r: [] for r in roles}
+    times: list[np.ndarray] = []
+    rate_times: list[np.ndarray] | None = [] if opts.rate_hz is not None and "time" in mapping else None
+    n = 0
+    for block in blocks:
+        n += len(block.lines)
+        for r in roles:
+            i = mapping[r]
+            parts[r].append(parse_column(path, block.columns[i], block.lines, header[i], r))
+        if "time" in mapping:
+            i = mapping["time"]
+            if opts.rate_hz is None:
+                times.append(_time_ns(path, block.columns[i], units["time"], header[i], block.lines))
+            elif rate_times is not None:
+                t = _rate_times(block.columns[i], units["time"])
+                rate_times = None if t is None else [*rate_times, t]
+    if not n:
+        raise IngestError(f"{path}: no IMU samples (a header and no rows)")
+    report.messages = n
+
+    def column(role: str) -> np.ndarray:
+        return np.concatenate(parts.pop(role))
+
     gyro = np.column_stack([column(r) for r in ("gx", "gy", "gz")]) * UNITS["gyro"][units["gyro"]]
     accel = np.column_stack([column(r) for r in ("ax", "ay", "az")]) * UNITS["accel"][units["accel"]]
     _check_units(path, gyro, accel, units, header, mapping)
     if opts.rate_hz is not None:
-        if not 0.1 <= opts.rate_hz <= 100_000.0:  # inf and nan too: the option is wrong, not the data
-            raise IngestError(f"--rate: expected a rate of 0.1 .. 100000 Hz, got {opts.rate_hz!r}")
-        t_ns = np.round(np.arange(len(rows)) * (1e9 / opts.rate_hz)).astype(np.int64)
+        t_ns = np.round(np.arange(n) * (1e9 / opts.rate_hz)).astype(np.int64)
         report.details["time"] = f"fixed rate {opts.rate_hz:g} Hz"
         if "time" in mapping:
             name = header[mapping["time"]]
-            _check_rate_against_column(path, opts.rate_hz, columns[mapping["time"]], units["time"], name)
+            if rate_times is not None:
+                t_all = np.concatenate(rate_times)
+                _check_rate_against_column(path, opts.rate_hz, t_all, units["time"], name)
             report.notes.append(f"time column {header[mapping['time']]!r} ignored: --rate given")
     elif "time" in mapping:
-        t_ns = _time_ns(path, columns[mapping["time"]], units["time"], header[mapping["time"]], rows)
+        t_ns = np.concatenate(times)
         report.details["time"] = f"column {header[mapping['time']]!r} in {units['time']}"
         _check_rate(path, t_ns, header[mapping["time"]], units["time"])
     else:
@@ -463,7 +511,7 @@ def read_csv(path: Path, opts: CsvOptions, report: IngestReport) -> tuple[RawImu
             "or give a fixed --rate HZ"
         )
     poses: list[RawPose] = []
-    if all(r in mapping for r in ("qw", "qx", "qy", "qz")):
+    if quat:
         q = np.column_stack([column(r) for r in ("qw", "qx", "qy", "qz")])
         name = "csv quaternion " + ",".join(header[mapping[r]] for r in ("qw", "qx", "qy", "qz"))
         poses.append(
@@ -618,12 +666,19 @@ def _time_ns(path: Path, texts: list[str], unit: str, name: str, rows: list[tupl
     return np.asarray(ns, dtype=np.int64)
 
 
-def _check_rate_against_column(path: Path, rate_hz: float, texts: list[str], unit: str, name: str) -> None:
-    """``--rate`` beside a time column: the two must agree within 1 % (else which one is right?)."""
-    if len(texts) < 2 or not all(_is_number(t) for t in texts):
-        return  # a column that is not a time: --rate stands (the note says the column is ignored)
+def _rate_times(texts: Sequence[str], unit: str) -> np.ndarray | None:
+    """A block of a time column beside ``--rate`` in ns (float), or None if it is not all numbers."""
+    if not all(_is_number(t) for t in texts):
+        return None  # a column that is not a time: --rate stands (the note says the column is ignored)
     scale = UNITS["time"][unit]
-    t = np.asarray([float(Decimal(x) * scale) for x in texts], dtype=np.float64)
+    return np.asarray([float(Decimal(x) * scale) for x in texts], dtype=np.float64)
+
+
+def _check_rate_against_column(path: Path, rate_hz: float, t: np.ndarray, unit: str, name: str) -> None:
+    """``--rate`` beside a time column (``t`` in ns): the two must agree within 1 % (else which one is
+    right?)."""
+    if len(t) < 2:
+        return
     d = np.diff(t)
     d = d[d > 0]
     if len(d) == 0 or not np.all(np.isfinite(d)):
