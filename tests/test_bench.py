@@ -181,10 +181,10 @@ def test_cmd_bench_json(
         return result
 
     monkeypatch.setattr(bench, "run_bench", fake)
-    assert bench.cmd_bench(argparse.Namespace(json=True, quick=True, no_24h=True)) == 0
+    assert bench.cmd_bench(argparse.Namespace(json=True, quick=True, no_24h=True, process_rows=None)) == 0
     assert json.loads(capsys.readouterr().out) == result
     assert seen == {"quick": True, "include_24h": False}
-    assert bench.cmd_bench(argparse.Namespace(json=False, quick=True, no_24h=False)) == 0
+    assert bench.cmd_bench(argparse.Namespace(json=False, quick=True, no_24h=False, process_rows=None)) == 0
     assert "[memory]" in capsys.readouterr().out and seen["include_24h"] is True
 
 
