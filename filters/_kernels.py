@@ -454,7 +454,7 @@ def _quat_norm(w, x, y, z):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, inline="always")
-def _dcm_into(w, x, y, z, norm, m):  # type: ignore[no-untyped-def]
+def dcm_into(w, x, y, z, norm, m):  # type: ignore[no-untyped-def]
     """``m = C_b^n`` (3x3) of the scalar-first quaternion ``(w, x, y, z)`` in scipy's arithmetic:
     ``Rotation.from_quat``'s normalisation by ``norm`` (:func:`_quat_norm`, positive: the callers
     check it), then ``as_matrix``'s entries."""
@@ -474,7 +474,7 @@ def _dcm_into(w, x, y, z, norm, m):  # type: ignore[no-untyped-def]
 @njit(cache=True)
 def dcm_entries_loop(q, which, out):  # type: ignore[no-untyped-def]
     """``out[e, k] = C_b^n[which[e] // 3, which[e] % 3]`` of ``q[k]`` ((N, 4) -> (len(which), N),
-    one contiguous row per entry): :func:`_dcm_into` row by row, the arithmetic of
+    one contiguous row per entry): :func:`dcm_into` row by row, the arithmetic of
     :func:`filters.conventions.quat_to_dcm`. Returns False, at the first quaternion whose norm is
     not positive (zero or NaN), with the rest of ``out`` unwritten."""
     m = np.empty((3, 3))
@@ -483,7 +483,7 @@ def dcm_entries_loop(q, which, out):  # type: ignore[no-untyped-def]
         norm = _quat_norm(w, x, y, z)
         if not norm > 0.0:
             return False
-        _dcm_into(w, x, y, z, norm, m)
+        dcm_into(w, x, y, z, norm, m)
         for e in range(which.shape[0]):
             out[e, r] = m[which[e] // 3, which[e] % 3]
     return True
@@ -499,7 +499,7 @@ def quat_via_dcm_loop(q, out):  # type: ignore[no-untyped-def]
     v = np.empty(4)
     for r in range(q.shape[0]):
         w, x, y, z = q[r, 0], q[r, 1], q[r, 2], q[r, 3]
-        _dcm_into(w, x, y, z, _quat_norm(w, x, y, z), m)
+        dcm_into(w, x, y, z, _quat_norm(w, x, y, z), m)
         trace = m[0, 0] + m[1, 1] + m[2, 2]
         choice, best = 0, m[0, 0]
         for c in range(1, 3):

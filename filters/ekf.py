@@ -105,7 +105,7 @@ from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 from filters._checks import as_quaternion, batch_inputs, flag, positive, sample_inputs
-from filters._kernels import _dcm_into, exp_step
+from filters._kernels import dcm_into, exp_step
 from filters.conventions import STANDARD_GRAVITY, quat_to_euler
 
 FloatArray = NDArray[np.float64]
@@ -249,7 +249,7 @@ def _ekf_loop(  # pragma: no cover - compiled
                     state[0], state[1], state[2], state[3], wx, wy, wz, dt
                 )
                 # Phi = [[I, -C dt], [0, I]], C of the propagated estimate
-                _dcm_into(state[0], state[1], state[2], state[3], 1.0, dcm)
+                dcm_into(state[0], state[1], state[2], state[3], 1.0, dcm)
                 for j in range(3):
                     for m in range(3):
                         coup[j, m] = -dcm[j, m] * dt
@@ -263,7 +263,7 @@ def _ekf_loop(  # pragma: no cover - compiled
             if a_ok:
                 alpha = abs(math.sqrt(ax * ax + ay * ay + az * az) - grav) / grav
                 if alpha <= reject:
-                    _dcm_into(state[0], state[1], state[2], state[3], 1.0, dcm)
+                    dcm_into(state[0], state[1], state[2], state[3], 1.0, dcm)
                     # h = g C^T e_z (third row of C_b^n); H t = g (t_x C^T e_y - t_y C^T e_x)
                     h0, h1, h2 = grav * dcm[2, 0], grav * dcm[2, 1], grav * dcm[2, 2]
                     for j in range(3):

@@ -40,6 +40,12 @@ ROOT_MODULES = {
 MAX_LINES = 700
 #: Modules allowed over :data:`MAX_LINES` lines, each with why it is one cohesive thing.
 LONG_MODULES = {
+    "testbench.evaluation.allan": (
+        "the Allan deviation method as one derivation: the IEEE terms, the weighted fit and its "
+        "uncertainty (the module docstring states the method once), the series of a recording and the "
+        "comparison with a configured model; the timing of the input lives in allan_timing, the outputs "
+        "in allan_outputs"
+    ),
     "testbench.simulation.imu_model": (
         "the IMU error model: one signal chain (SensorModel/ImuModel, Gauss-Markov bias instability, the "
         "part's output chain, ImuSimulator) whose module docstring states every decision of design.md "

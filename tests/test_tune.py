@@ -141,7 +141,8 @@ def test_peer_params_are_config_keys_and_searchable(bad_cf) -> None:
     """A peer's constructor settings are its ``params`` table (validated); tune reads the library
     default of a key the table does not set and searches it as ``params.<key>``."""
     from testbench.application.config import apply_overrides, config_from_table, read_toml, with_peers
-    from testbench.application.tune import _spec_value, tuned_toml
+    from testbench.application.tune import _spec_value
+    from testbench.application.tune_outputs import tuned_toml
 
     table = with_peers(read_toml(bad_cf))
     spec = config_from_table(table, base_dir=bad_cf.parent).estimation.estimators["mahony"]

@@ -263,7 +263,7 @@ def readme_block(readme: str, name: str) -> str:
 
 def render_block(name: str, doc: Mapping[str, Any]) -> str:
     """Block ``name`` generated from ``doc`` (its markers included)."""
-    from testbench.application.tuned_board import readme_table as tuned_table
+    from testbench.evaluation.tuned_table import readme_table as tuned_table
 
     lines = {
         "paper": paper_findings,

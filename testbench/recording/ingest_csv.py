@@ -3,13 +3,12 @@
 A CSV as recorders write it: one header line (optional ``#`` comment lines before it), one row per
 sample, separated by ``,``, ``;``, tabs or spaces (sniffed: :func:`sniff_delimiter`), parsed with
 Python's :mod:`csv` (RFC 4180 quoting: a fully quoted file reads as the plain one) in blocks of rows
-(:func:`csv_blocks`, :func:`parse_column`: the API a streaming reader uses; ``docs/csv.md``).
-Columns are found by header name --
-``time``/``timestamp``/``t``/``%time``, ``gx``/``gyro_x``/``wx``/``angular_velocity.x``/
-``field.angular_velocity.x`` (``rostopic echo -p``), ``ax``/``acc_x``/``accel_x``/
-``linear_acceleration.x``, optional ``qw``..``qz``/``orientation.w``.. as a reference -- or given by
-name or 0-based index (:class:`~testbench.recording.ingest.CsvOptions`). A file without a header
-is read by position: ``time, gx, gy, gz, ax, ay, az`` (7 columns) or ``gx .. az`` (6, with a rate).
+(:func:`csv_blocks`, :func:`parse_column`; ``docs/csv.md``), converted block by block. Columns are
+found by header name -- ``time``/``timestamp``/``t``/``%time``, ``gx``/``gyro_x``/``wx``/
+``angular_velocity.x``/``field.angular_velocity.x`` (``rostopic echo -p``), ``ax``/``acc_x``/
+``accel_x``/``linear_acceleration.x``, optional ``qw``..``qz``/``orientation.w``.. as a reference --
+or by name or 0-based index (:class:`~testbench.recording.ingest.CsvOptions`); without a header
+by position: ``time, gx, gy, gz, ax, ay, az`` (7 columns) or ``gx .. az`` (6, with a rate).
 
 Units: per group or column (``gyro``/``gx``: ``rad/s`` | ``deg/s``; ``accel``/``ax``: ``m/s^2`` | ``g``;
 ``time``: ``s`` | ``ms`` | ``us`` | ``ns``), else read from the header (``gx [deg/s]``,
@@ -24,9 +23,8 @@ Nothing is resolved silently (issue 25): a bracketed header unit this reader doe
 different units in one group, is refused, two header columns that both read as one role (``gx``
 twice, ``gx`` beside ``gyro_x``) are refused, numbers follow the strict syntax of
 :func:`testbench.core.validate.is_number_text` (``1_0`` is not 10), a time beyond the int64 ns
-range is refused, and ``--rate`` beside a time column must agree with it within 1 %. The file is
-read through :func:`testbench.core.outputs.read_bounded` (a regular file of at most
-:data:`MAX_CSV_BYTES`).
+range is refused, and ``--rate`` beside a time column must agree with it within 1 %. The file must
+be a regular file of at most :data:`MAX_CSV_BYTES` (:func:`_open_text`, as ``read_bounded``).
 """
 
 from __future__ import annotations
@@ -438,11 +436,8 @@ def _open_text(path: Path) -> io.TextIOWrapper:
 def read_csv(path: Path, opts: CsvOptions, report: IngestReport) -> tuple[RawImu, list[RawPose]]:
     """Read the IMU columns (and an optional quaternion reference) of a CSV file.
 
-    The file is read and converted in blocks of :data:`CSV_BLOCK_ROWS` rows (:func:`csv_blocks`,
-    Python's ``csv`` for the quoting): each block's used columns become numbers before the next is
-    read, so what stays in memory is 8 bytes per used cell, not the file's text. Every check names
-    the line, column and value; a problem is reported in the first block that has one.
-    """
+    Read and converted in blocks of :data:`CSV_BLOCK_ROWS` rows (:func:`csv_blocks`): what stays in
+    memory is 8 bytes per used cell, not the text; a problem is named in the first block with one."""
     with _open_text(path) as fh:
         try:
             return _read_blocks(path, fh, opts, report)
