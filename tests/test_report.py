@@ -571,3 +571,21 @@ def test_claim_variants_name_their_reading_and_reference() -> None:
         Claim("bad", "bad", "bad", "no_such_quantity", ("rls", "raw"), ("x",))
     with pytest.raises(KeyError, match="nope"):
         claims_by_id("nope")
+
+
+def test_the_leaderboard_marks_ties_within_the_tie_band() -> None:
+    """One seed's ranks closer than TIE_REL (0.5 %) are ties, said so in the row, not a ranking."""
+    from testbench.evaluation.report_tables import leaderboard, vs_best
+
+    def entry(tilt: float) -> dict:
+        stats = {"rmse": 0.1, "mean": 0.0, "max_abs": 0.2}
+        return {"filter": "cf", "gyro_source": "raw", "scores": {"tilt_rmse_deg": tilt, "tilt_max_deg": 1.0},
+                "heading_drift_deg_per_s": 0.0, "roll": stats, "pitch": stats}  # fmt: skip
+
+    scores = {"attitude": {"a": entry(0.2880), "b": entry(0.2874), "c": entry(0.3100)}}
+    rows = [line for line in leaderboard(scores, None) if line.startswith("| ") and "`" in line]
+    assert [r.split(" | ")[1] for r in rows] == ["`b`", "`a`", "`c`"]
+    assert rows[0].split(" | ")[5] == "best"
+    assert rows[1].split(" | ")[5] == "+0.21 % (tie)"
+    assert rows[2].split(" | ")[5] == "+7.9 %"
+    assert vs_best(1.005, 1.0).endswith("(tie)") and not vs_best(1.0051, 1.0).endswith("(tie)")

@@ -21,6 +21,7 @@ from testbench.evaluation.paper import (
     ANGLES,
     OBSERVABLE_ANGLES,
     ROLE_LABELS,
+    TIE_REL,
     PaperTable,
     Term,
     reduction,
@@ -396,6 +397,7 @@ def leaderboard(scores: Mapping[str, Any], speeds: Mapping[str, float] | None) -
         "filter",
         "gyro",
         "tilt RMSE (deg)",
+        "vs the best",
         "tilt max (deg)",
         "heading drift (deg/s)",
         "roll RMSE (deg)",
@@ -403,8 +405,10 @@ def leaderboard(scores: Mapping[str, Any], speeds: Mapping[str, float] | None) -
         "samples/s",
     ]
     att = scores.get("attitude", {})
+    order = sorted(att, key=lambda n: _tilt_key(att, n))
+    best = _tilt_key(att, order[0]) if order else float("inf")
     rows = []
-    for rank, name in enumerate(sorted(att, key=lambda n: _tilt_key(att, n)), start=1):
+    for rank, name in enumerate(order, start=1):
         e = att[name]
         sc = e.get("scores") or {}
         speed = (speeds or {}).get(name)
@@ -415,6 +419,7 @@ def leaderboard(scores: Mapping[str, Any], speeds: Mapping[str, float] | None) -
                 e.get("filter", ""),
                 e.get("gyro_source", ""),
                 fmt(sc.get("tilt_rmse_deg")),
+                vs_best(_tilt_key(att, name), best),
                 fmt(sc.get("tilt_max_deg")),
                 fmt(e.get("heading_drift_deg_per_s"), 3),
                 fmt(e["roll"]["rmse"]),
@@ -423,8 +428,24 @@ def leaderboard(scores: Mapping[str, Any], speeds: Mapping[str, float] | None) -
             ]
         )
     out = markdown_table(header, rows)
+    out += [
+        "",
+        f"vs the best: the tilt RMSE's excess over the first row's; within {100 * TIE_REL:g} % (the "
+        "report's tie band) it is a tie, not a ranking: these are one seed's numbers.",
+    ]
     note = euler_mask_note(scores)
     return out + (["", note] if note else [])
+
+
+def vs_best(value: float, best: float) -> str:
+    """``best``, ``+0.02 % (tie)`` within :data:`TIE_REL` of the best, else ``+4.1 %``."""
+    if not (np.isfinite(value) and np.isfinite(best)) or best <= 0.0:
+        return "n/a"
+    if value == best:
+        return "best"
+    excess = value / best - 1.0
+    pct = f"+{100 * excess:.2g} %" if excess < 0.1 else f"+{100 * excess:.0f} %"
+    return pct + (" (tie)" if excess <= TIE_REL else "")
 
 
 def class_table(scores: Mapping[str, Any]) -> list[str]:
