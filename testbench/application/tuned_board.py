@@ -107,6 +107,16 @@ def markdown(doc: Mapping[str, Any], command: str) -> str:
         "",
         *readme_table(doc),
         "",
+        "What the verdict rests on (the checks against a shortcut or a mismatched comparison): every "
+        "filter is scored on the same held-out replicas (the same IMU draws), never seen by its "
+        "optimiser; the score is the frame-free tilt (no Euler axis or gimbal-lock mismatch between "
+        "filters); the IMU presets carry their coloured output chain, turn-on biases and "
+        "misalignment, not white noise alone, and the motions pass through all three of the ACF's "
+        "classes; the difference's interval is over the paired (experiment, replica) values, and a "
+        "tie is called where it includes 0. Not ruled out: the ACF's own thresholds (h, beta) stay as "
+        "the experiments set them, only kp and ki are searched, and an optimum on a range bound (listed below) "
+        "may not be the filter's best.",
+        "",
         "Searched keys and ranges:",
         "",
         *[f"- `{n}`: " + ", ".join(f"`{r}`" for r in rs) for n, rs in doc["ranges"].items()],
