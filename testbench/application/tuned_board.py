@@ -114,7 +114,8 @@ def markdown(doc: Mapping[str, Any], command: str) -> str:
         "misalignment, not white noise alone, and the motions pass through all three of the ACF's "
         "classes; the difference's interval is over the paired (experiment, replica) values, and a "
         "tie is called where it includes 0. Not ruled out: the ACF's own thresholds (h, beta) stay as "
-        "the experiments set them, only kp and ki are searched, and an optimum on a range bound (listed below) "
+        "the experiments set them, only kp and ki are searched, and an optimum on a range bound (listed "
+        "below) "
         "may not be the filter's best.",
         "",
         "Searched keys and ranges:",
