@@ -82,38 +82,6 @@ def load_for_allan(path: str | os.PathLike[str], **reader_options: Any) -> tuple
     return rec, (report.topic if report.format != "testbench" else None)
 
 
-def reader_options(
-    topic: str | None,
-    time: str,
-    columns: list[str] | None,
-    units: list[str] | None,
-    rate_hz: float | None,
-) -> dict[str, Any]:
-    """Keyword arguments of :func:`load_recording` (``topic``, ``time``, ``csv``) from the recording
-    options ``testbench allan`` and ``testbench process`` share.
-
-    ``columns`` / ``units`` are ``ROLE=VALUE`` items, comma-separated or repeated (as for
-    ``testbench process``); a malformed item is a :class:`ConfigError` naming the option.
-    """
-    from testbench.recording.ingest import CsvOptions
-
-    def pairs(values: list[str] | None, option: str) -> dict[str, str]:
-        out: dict[str, str] = {}
-        for value in values or []:
-            for item in value.split(","):
-                key, sep, val = item.partition("=")
-                if not sep or not key.strip() or not val.strip():
-                    raise ConfigError(option, f"expected KEY=VALUE items, got {item!r}")
-                key, val = key.strip(), val.strip()
-                if key in out:  # gyro=deg/s,gyro=rad/s: which one? never the last silently
-                    raise ConfigError(option, f"{key} given twice ({out[key]}, {val})")
-                out[key] = val
-        return out
-
-    csv = CsvOptions(columns=pairs(columns, "--columns"), units=pairs(units, "--units"), rate_hz=rate_hz)
-    return {"topic": topic, "time": time, "csv": csv}
-
-
 def allan_report(
     path: str | os.PathLike[str],
     out_dir: str | os.PathLike[str],
@@ -162,4 +130,4 @@ def allan_report(
     return summary
 
 
-__all__ = ["OUTPUT_FILES", "allan_report", "configured_model", "load_for_allan", "reader_options"]
+__all__ = ["OUTPUT_FILES", "allan_report", "configured_model", "load_for_allan"]

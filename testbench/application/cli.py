@@ -102,8 +102,8 @@ def _foreign_hint(path: Path) -> None:
 
 def cmd_process(args: argparse.Namespace) -> int:
     """``testbench process INPUT --out DIR``: your own recording through an estimator chain."""
-    from testbench.application.allan_inputs import reader_options
     from testbench.application.process import process_file
+    from testbench.application.reader_options import reader_options
 
     out = Path(args.out)
     res = process_file(
@@ -171,7 +171,8 @@ def cmd_allan(args: argparse.Namespace) -> int:
     Writes allan.png, allan.json, a Kalibr imu.yaml and an IMU preset imu.toml of the fit
     (:func:`testbench.application.allan_inputs.allan_report`).
     """
-    from testbench.application.allan_inputs import allan_report, reader_options
+    from testbench.application.allan_inputs import allan_report
+    from testbench.application.reader_options import reader_options
 
     out = Path(args.out)
     result = allan_report(

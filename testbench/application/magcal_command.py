@@ -83,7 +83,7 @@ def add_magcal_parser(sub: argparse._SubParsersAction) -> None:
 
 def cmd_magcal(args: argparse.Namespace) -> int:
     """``testbench magcal FILE --out DIR`` (module docstring)."""
-    from testbench.application.allan_inputs import reader_options
+    from testbench.application.reader_options import reader_options
 
     result = magcal_report(
         Path(args.file),

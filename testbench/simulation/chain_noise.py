@@ -41,6 +41,8 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
+from testbench.simulation.butterworth import sos_poles
+
 FloatArray = NDArray[np.float64]
 
 
@@ -109,10 +111,7 @@ CHAIN_DECAY = 1e-12
 
 def decay_length(sos: FloatArray) -> int:
     """Samples until the slowest pole of ``sos`` has decayed to :data:`CHAIN_DECAY`."""
-    from scipy import signal  # where used: it imports scipy.stats (see imu_model's imports)
-
-    _, poles, _ = signal.sos2zpk(sos)
-    r = float(np.max(np.abs(poles)))
+    r = float(np.max(np.abs(sos_poles(sos))))
     return int(math.ceil(math.log(CHAIN_DECAY) / math.log(r))) + 2 * sos.shape[0]
 
 

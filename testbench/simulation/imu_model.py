@@ -136,6 +136,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from filters.conventions import nav_to_body
 from testbench.core.errors import ConfigError
+from testbench.simulation.butterworth import butter_lowpass_sos, sos_impulse_response, sos_poles
 from testbench.simulation.chain_noise import CHAIN_DECAY, ChainNoise, decay_length
 
 # scipy.signal is imported in the functions that filter: importing it imports scipy.stats (about
@@ -384,9 +385,7 @@ class SensorModel:
         """
         if self.internal_rate_hz is None or self.bandwidth_hz is None:
             return 0.0
-        from scipy import signal  # where used: it imports scipy.stats (see the module imports)
-
-        _, poles, _ = signal.sos2zpk(lowpass_sos(self.bandwidth_hz, self.filter_order, self.internal_rate_hz))
+        poles = sos_poles(lowpass_sos(self.bandwidth_hz, self.filter_order, self.internal_rate_hz))
         tc = -1.0 / (self.internal_rate_hz * math.log(float(np.max(np.abs(poles)))))
         return max(1.0 / output_rate_hz, ALLAN_TIME_CONSTANTS * tc)
 
@@ -534,15 +533,15 @@ def gauss_markov_terms(
 
 
 def lowpass_sos(bandwidth_hz: float, order: int, fs_hz: float) -> FloatArray:
-    """The anti-alias / digital low-pass: ``scipy.signal.butter(order, bandwidth_hz, fs=fs_hz)`` as SOS."""
+    """The anti-alias / digital low-pass: ``scipy.signal.butter(order, bandwidth_hz, fs=fs_hz)`` as SOS
+    (:func:`~testbench.simulation.butterworth.butter_lowpass_sos`: the same design without importing
+    ``scipy.signal``)."""
     return _lowpass_sos(float(bandwidth_hz), int(order), float(fs_hz)).copy()
 
 
 @functools.lru_cache(maxsize=64)
 def _lowpass_sos(bandwidth_hz: float, order: int, fs_hz: float) -> FloatArray:
-    from scipy import signal  # where used: it imports scipy.stats (see the module imports)
-
-    return signal.butter(order, bandwidth_hz, btype="low", fs=fs_hz, output="sos")
+    return butter_lowpass_sos(order, bandwidth_hz, fs_hz)
 
 
 def chain_impulse_response(sensor: SensorModel) -> FloatArray:
@@ -563,11 +562,7 @@ def chain_impulse_response(sensor: SensorModel) -> FloatArray:
 @functools.lru_cache(maxsize=64)
 def _impulse_response(bandwidth_hz: float, order: int, rate_hz: float) -> FloatArray:
     sos = lowpass_sos(bandwidth_hz, order, rate_hz)
-    impulse = np.zeros(decay_length(sos))
-    impulse[0] = 1.0
-    from scipy import signal  # where used: it imports scipy.stats (see the module imports)
-
-    return signal.sosfilt(sos, impulse)
+    return sos_impulse_response(sos, decay_length(sos))  # sosfilt's, without importing scipy.signal
 
 
 def rotation_matrix(rotvec: ArrayLike) -> FloatArray:
