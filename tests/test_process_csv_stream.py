@@ -164,6 +164,32 @@ def test_the_file_changing_between_the_passes_is_refused(tmp_path) -> None:
         list(stream.chunks(256))
 
 
+def test_stream_holds_no_stamps_and_refuses_changed_stamps(tmp_path) -> None:
+    """The stream keeps nothing per sample (its skeleton's stamps are one broadcast value); pass 2
+    reads the stamps again and refuses a file whose stamps changed with its size, modification time
+    and row count kept (one digit of one stamp rewritten in place)."""
+    import os
+
+    csv = _plain_csv(tmp_path / "s.csv", n=3000)
+    stream, _ = open_csv_stream(csv)
+    assert stream is not None
+    assert stream.recording.time_ns.strides == (0,) and len(stream.recording) == 3000
+    rec, _, _ = load_recording(csv)
+    assert int(stream.recording.time_ns[0]) == int(rec.time_ns[0])
+    np.testing.assert_array_equal(np.concatenate([c.time_ns for c, _ in stream.chunks(700)]), rec.time_ns)
+    st = os.stat(csv)
+    lines = csv.read_text(encoding="utf-8").splitlines(keepends=True)
+    row = 2000  # a data row well past the first chunks
+    cell, rest = lines[row].split(",", 1)
+    digit = "1" if cell[-1] != "1" else "2"
+    lines[row] = cell[:-1] + digit + "," + rest
+    csv.write_text("".join(lines), encoding="utf-8")
+    os.utime(csv, ns=(st.st_atime_ns, st.st_mtime_ns))
+    assert os.stat(csv).st_size == st.st_size
+    with pytest.raises(IngestError, match="changed while it was read"):
+        list(stream.chunks(256))
+
+
 def test_scorer_takes_the_values_from_the_chunks(tmp_path) -> None:
     """A scorer given only the input's skeleton (NaN gyro/accel) scores as one given the input."""
     csv = _plain_csv(tmp_path / "k.csv", n=2000)

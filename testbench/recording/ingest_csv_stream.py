@@ -32,9 +32,11 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -97,9 +99,12 @@ def _untruthed(
 class CsvStream:
     """A checked plain CSV, read again chunk by chunk (module docstring).
 
-    ``recording`` is its skeleton: the time stamps, the metadata and NaN broadcast rows (no memory per
-    sample) -- what the sinks' headers and the scorer read; ``report`` the ingest report, filled as
-    the whole-file reader fills it.
+    ``recording`` is its skeleton, with no memory per sample: its length, its first time stamp, the
+    metadata and broadcast rows -- what the sinks' headers and the scorer read. Its ``time_ns`` is
+    the first stamp broadcast (every row!), not the stamps: those are read again in pass 2 with the
+    samples and checked against pass 1's (``stamps_crc``, the CRC-32 of their int64 bytes), so a
+    stream holds nothing per sample. ``report`` is the ingest report, filled as the whole-file reader
+    fills it.
     """
 
     path: Path
@@ -111,18 +116,20 @@ class CsvStream:
     units: dict[str, str]
     uniform_dt: float | None
     stamp: tuple[int, int]
+    stamps_crc: int
 
     def __len__(self) -> int:
         return len(self.recording)
 
-    def dt(self, lo: int, hi: int) -> float | NDArray[np.float64]:
-        """The estimators' ``dt`` of samples ``lo:hi``: the scalar of a uniform clock, else each
-        sample's interval (the first sample's: the median), as :func:`~testbench.recording.ingest.timing`."""
+    def dt(self, t_ns: NDArray[np.int64], before: int | None) -> float | NDArray[np.float64]:
+        """The estimators' ``dt`` of the samples stamped ``t_ns``: the scalar of a uniform clock, else
+        each sample's interval from the one ``before`` it (the first sample of the file, ``before``
+        None: the median), as :func:`~testbench.recording.ingest.timing`."""
         if self.uniform_dt is not None:
             return self.uniform_dt
-        t = self.recording.time_ns
-        d = np.diff(t[max(lo - 1, 0) : hi]) / 1e9
-        return np.concatenate([[self.report.dt_median_s], d]) if lo == 0 else d
+        if before is None:
+            return np.concatenate([[self.report.dt_median_s], np.diff(t_ns) / 1e9])
+        return np.diff(np.concatenate([[before], t_ns])) / 1e9
 
     def chunks(self, size: int) -> Iterator[tuple[Recording, float | NDArray[np.float64]]]:
         """Pass 2: the samples as chunks of ``size`` (the last shorter) with their ``dt``."""
@@ -131,13 +138,19 @@ class CsvStream:
             raise IngestError(f"{self.path}: the file changed while it was read; run again")
         body = self.report.body_frame
         g_scale, a_scale = UNITS["gyro"][self.units["gyro"]], UNITS["accel"][self.units["accel"]]
-        gyro: list[NDArray[np.float64]] = []
-        accel: list[NDArray[np.float64]] = []
+        time_col = self.mapping["time"]
+        held_parts: tuple[list[NDArray[Any]], ...] = ([], [], [])  # time stamps, gyro, accelerometer
         held = done = 0
+        crc = 0
+        before: int | None = None
         n = len(self.recording)
         with open_text(self.path) as fh:
             _, blocks = csv_blocks(self.path, fh, self.opts.delimiter, CSV_BLOCK_ROWS)
             for block in blocks:
+                t_block = time_ns_block(
+                    self.path, block.columns[time_col], self.units["time"], self.header[time_col], block.lines
+                )
+                crc = zlib.crc32(np.ascontiguousarray(t_block, dtype="<i8").tobytes(), crc)
                 g, a = (
                     np.column_stack(
                         [
@@ -154,38 +167,38 @@ class CsvStream:
                     * scale
                     for roles, scale in ((GYRO_ROLES, g_scale), (ACCEL_ROLES, a_scale))
                 )
-                gyro.append(body_to_ours(g, body))
-                accel.append(body_to_ours(a, body))
+                held_parts[0].append(t_block)
+                held_parts[1].append(body_to_ours(g, body))
+                held_parts[2].append(body_to_ours(a, body))
                 held += len(g)
                 if done + held > n:
                     break
+                if done + held == n and crc != self.stamps_crc:
+                    break  # the stamps are not pass 1's: refused below, before the last chunk
                 while held >= size or (held and done + held == n):
                     m = min(size, held)
-                    yield self._chunk(done, gyro, accel, m)
+                    t_ns, gyro, accel = (_take_front(parts, m) for parts in held_parts)
+                    rec = _untruthed(t_ns, gyro, accel, self.recording.metadata)
+                    yield rec, self.dt(t_ns, before)
+                    before = int(t_ns[-1])
                     done, held = done + m, held - m
-        if done != n or held:
+        if done != n or held or crc != self.stamps_crc:
             raise IngestError(f"{self.path}: the file changed while it was read; run again")
 
-    def _chunk(
-        self, lo: int, gyro: list[NDArray[np.float64]], accel: list[NDArray[np.float64]], m: int
-    ) -> tuple[Recording, float | NDArray[np.float64]]:
-        """The next ``m`` samples, taken off the front of the held blocks."""
-        out = []
-        for parts in (gyro, accel):
-            got, need = [], m
-            while need:
-                head = parts[0]
-                if len(head) <= need:
-                    got.append(parts.pop(0))
-                    need -= len(head)
-                else:
-                    got.append(head[:need])
-                    parts[0] = head[need:]
-                    need = 0
-            out.append(got[0] if len(got) == 1 else np.concatenate(got))
-        hi = lo + m
-        rec = _untruthed(self.recording.time_ns[lo:hi], out[0], out[1], self.recording.metadata)
-        return rec, self.dt(lo, hi)
+
+def _take_front(parts: list[NDArray[Any]], m: int) -> NDArray[Any]:
+    """The next ``m`` rows, taken off the front of the held blocks ``parts`` (consumed)."""
+    got, need = [], m
+    while need:
+        head = parts[0]
+        if len(head) <= need:
+            got.append(parts.pop(0))
+            need -= len(head)
+        else:
+            got.append(head[:need])
+            parts[0] = head[need:]
+            need = 0
+    return got[0] if len(got) == 1 else np.concatenate(got)
 
 
 def open_csv_stream(
@@ -332,7 +345,8 @@ def _scan(
     if not increasing:  # refused (with regularise_time's message), or sorted by --fix-time: whole
         regularise_time(p, t_ns, fix_time, report, "the header time")
         return None, "--fix-time sorted or dropped samples"
-    dt = timing(t_ns, report)
+    dt_array = timing(t_ns, report)
+    uniform = float(dt_array) if np.ndim(dt_array) == 0 else None
     report.reference = "none"  # a CSV without quaternion columns has none
     metadata = {
         "experiment": p.stem,
@@ -344,6 +358,8 @@ def _scan(
         "reference": report.reference,
         "truth": TRUTH_NONE,
     }
-    skeleton = _untruthed(t_ns, absent(n, 3), absent(n, 3), metadata)
-    uniform = float(dt) if np.ndim(dt) == 0 else None
-    return CsvStream(p, opts, report, skeleton, mapping, header, units, uniform, stamp), None
+    crc = zlib.crc32(np.ascontiguousarray(t_ns, dtype="<i8").tobytes())
+    first_stamp = np.broadcast_to(t_ns[:1], (n,))  # not the stamps (CsvStream): none held
+    del t_ns, dt_array
+    skeleton = _untruthed(first_stamp, absent(n, 3), absent(n, 3), metadata)
+    return CsvStream(p, opts, report, skeleton, mapping, header, units, uniform, stamp, crc), None
