@@ -303,3 +303,50 @@ def test_one_target_under_two_spellings_is_one_lock(world, capsys):
             argv = ["run", world.config(), "--out", spelling]
             run_case(world, capsys, argv, None, 2, "another testbench command")
     _no_locks(world)
+
+
+def test_a_failed_command_leaves_no_empty_directory_it_made(tmp_path):
+    """claim_output removes the target and the missing parents it would create when the command fails
+    and they are still empty; a directory that existed, one with content, or a success is kept."""
+    made = tmp_path / "new" / "deeper" / "out"
+    with pytest.raises(RuntimeError), claim_output(made):
+        made.mkdir(parents=True)
+        raise RuntimeError("half-way")
+    assert not (tmp_path / "new").exists()
+    kept = tmp_path / "kept"
+    kept.mkdir()
+    with pytest.raises(RuntimeError), claim_output(kept):
+        raise RuntimeError("half-way")
+    assert kept.is_dir()
+    partial = tmp_path / "partial"
+    with pytest.raises(KeyboardInterrupt), claim_output(partial):
+        partial.mkdir()
+        (partial / "complete.mcap").write_bytes(b"x")
+        raise KeyboardInterrupt
+    assert (partial / "complete.mcap").is_file()
+    ok = tmp_path / "ok"
+    with claim_output(ok):
+        ok.mkdir()
+    assert ok.is_dir()
+
+
+def test_process_of_a_csv_changed_between_passes_leaves_nothing(tmp_path, monkeypatch, capsys):
+    """A CSV rewritten while ``process`` streams it: exit 2, one line, and no output directory."""
+    from testbench.recording import ingest_csv_stream
+
+    csv = tmp_path / "c.csv"
+    rows = ["time,gx,gy,gz,ax,ay,az"] + [f"{k / 100:.2f},0,0,0,0,0,9.81" for k in range(400)]
+    csv.write_text("\n".join(rows) + "\n", encoding="utf-8")
+    real = ingest_csv_stream.CsvStream.chunks
+
+    def rewritten(self, size):
+        with csv.open("a", encoding="utf-8") as fh:
+            fh.write("4.00,0,0,0,0,0,9.81\n")
+        return real(self, size)
+
+    monkeypatch.setattr(ingest_csv_stream.CsvStream, "chunks", rewritten)
+    out = tmp_path / "made" / "out"
+    assert main(["process", str(csv), "--body", "flu", "--estimators", "cf", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "changed while it was read" in err[0]
+    assert not (tmp_path / "made").exists()

@@ -271,6 +271,10 @@ def claim_output(target: str | os.PathLike[str]) -> Iterator[None]:
     ``--out`` cannot both succeed; the kernel drops it when the process ends, however it ends, so a
     lock file left by a killed process is simply taken over. The file is removed on the way out. A
     directory where no lock file can be created (read-only, a name too long) goes without one.
+
+    When the block raises, the directories the command made for the target (it and its missing
+    parents, as they were absent before) are removed if they are still empty: a command refused or
+    failed half-way (a CSV that changed while it was read) leaves nothing behind.
     """
     p = Path(target)
     try:
@@ -293,8 +297,20 @@ def claim_output(target: str | os.PathLike[str]) -> Iterator[None]:
         # no lock file can be made there (read-only, a name too long, a file as a directory): the
         # command's own checks and writes then fail with their own message, or succeed alone
         fd = None
+    missing = []  # the target and its missing parents, deepest first: the command would create them
+    q = p
+    while not os.path.lexists(q) and q != q.parent:
+        missing.append(q)
+        q = q.parent
     try:
         yield
+    except BaseException:
+        for d in missing:  # a failed command leaves no empty directory it made (no partial output)
+            try:
+                os.rmdir(d)
+            except OSError:
+                break  # not empty (an interrupted run keeps what is complete), or not a directory
+        raise
     finally:
         if fd is not None and lock is not None:
             try:
