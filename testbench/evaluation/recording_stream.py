@@ -106,6 +106,34 @@ class Moments:
         return np.sqrt(self.sumsq / self.n) if self.n else np.full(self.width, np.nan)
 
 
+class Decimated:
+    """Every ``step``-th row of named arrays, filled in place into arrays made once for ``rows`` rows.
+
+    One allocation per field for the whole run: a list of small per-chunk copies (the old way) left
+    a few long-lived blocks behind every chunk, scattered through the C heap, which then could not
+    give its pages back -- about 8 bytes of resident memory per sample on a long recording.
+    """
+
+    def __init__(self, rows: int) -> None:
+        self.rows = rows
+        self.filled = 0
+        self.arrays: dict[str, NDArray[Any]] = {}
+
+    def append(self, part: dict[str, NDArray[Any]]) -> None:
+        """Add the rows of ``part`` (every field the same number of rows, the same fields each time)."""
+        m = len(next(iter(part.values()))) if part else 0
+        for k, v in part.items():
+            v = np.asarray(v)
+            if k not in self.arrays:
+                self.arrays[k] = np.empty((self.rows, *v.shape[1:]), dtype=v.dtype)
+            self.arrays[k][self.filled : self.filled + m] = v
+        self.filled += m
+
+    def result(self) -> dict[str, NDArray[Any]]:
+        """The rows added so far (the arrays themselves when full)."""
+        return {k: v if self.filled == self.rows else v[: self.filled] for k, v in self.arrays.items()}
+
+
 @dataclass
 class _Track:
     """The running state of one estimator."""
@@ -129,7 +157,7 @@ class _Track:
     heading_offset: float | None = None  # the reference's turn about the vertical (rad)
     settle: list[float | None] = field(default_factory=lambda: [None, None, None])
     pending: list[bool] = field(default_factory=lambda: [False, False, False])
-    decimated: list[dict[str, NDArray[Any]]] = field(default_factory=list)
+    decimated: Decimated = field(default_factory=lambda: Decimated(0))
     # the largest |b_i| after the warm-up (the bias check), NaN once a non-finite bias is seen
     bias_peak: FloatArray = field(default_factory=lambda: np.zeros(3))
 
@@ -164,7 +192,7 @@ class RecordingScorer:
         self.warmup_ns = int(round(warmup_s * 1e9))
         self.step = max(1, math.ceil(self.n_samples / max_points))
         self.first_scored_ns: int | None = None
-        self.decimated_rec: list[dict[str, NDArray[Any]]] = []  # every step-th row of the input
+        self.decimated_rec = Decimated(self._kept_rows())  # every step-th row of the input
         self.tracks: dict[str, _Track] = {}
         self._pending: list[RunResult] = []
         self._pending_n = 0
@@ -172,6 +200,10 @@ class RecordingScorer:
         self.first_scored: int | None = None
         self.scored = 0
         self.imu = {"gyro_rad_s": Moments(3), "accel_m_s2": Moments(3), "accel_norm_m_s2": Moments(1)}
+
+    def _kept_rows(self) -> int:
+        """Rows of each figure series: the samples ``k`` with ``k % step == 0``."""
+        return -(-self.n_samples // self.step)
 
     # -- the sink protocol ----------------------------------------------------------------------------
 
@@ -215,9 +247,7 @@ class RecordingScorer:
         for p, a, b in taken:
             sel = np.arange(pos, pos + b - a)
             sel = sel[sel % self.step == 0] - pos + a
-            self.decimated_rec.append(
-                {k: np.array(getattr(p.recording, k)[sel]) for k in Recording.ARRAY_FIELDS}
-            )
+            self.decimated_rec.append({k: getattr(p.recording, k)[sel] for k in Recording.ARRAY_FIELDS})
             pos += b - a
         rec = {
             k: np.concatenate([getattr(p.recording, k)[a:b] for p, a, b in taken])
@@ -228,6 +258,7 @@ class RecordingScorer:
         for name, track in first.estimates.items():
             if name not in self.tracks:
                 self.tracks[name] = _Track(name, track.filter, track.gyro_source)
+                self.tracks[name].decimated = Decimated(self._kept_rows())
             out[name] = {
                 key: np.concatenate([getattr(p.estimates[name], key)[a:b] for p, a, b in taken])
                 for key in ("quaternion", "bias", "kp", "alpha", "motion_class", "flags")
@@ -398,13 +429,13 @@ class RecordingScorer:
         mask the figures draw."""
         sl = slice(None, None, self.step)
         small = Recording(
-            **{k: np.concatenate([b[k] for b in self.decimated_rec]) for k in Recording.ARRAY_FIELDS},
+            **self.decimated_rec.result(),
             metadata=self.metadata,
             truth=self.truth,
         )
         estimates = {}
         for name, tr in self.tracks.items():
-            d = {k: np.concatenate([b[k] for b in tr.decimated]) for k in tr.decimated[0]}
+            d = tr.decimated.result()
             estimates[name] = EstimateTrack(name=name, filter=tr.filter, gyro_source=tr.gyro_source, **d)
         ref = None
         if self.ref is not None:
