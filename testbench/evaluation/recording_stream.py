@@ -85,16 +85,21 @@ class Moments:
         m = len(x)
         if m == 0:
             return
-        mean_b = np.mean(x, axis=0)
-        m2_b = np.sum((x - mean_b) ** 2, axis=0)
+        # column by column on a contiguous copy: NumPy's pairwise sums run along each column (a
+        # reduction over axis 0 of an (m, 3) array adds the rows one after another, 4x slower)
+        xt = np.ascontiguousarray(np.asarray(x).T)
+        mean_b = np.mean(xt, axis=1)
+        d = xt - mean_b[:, None]
+        m2_b = np.sum(d * d, axis=1)
         n = self.n + m
         delta = mean_b - self.mean
         self.mean = self.mean + delta * (m / n)
         self.m2 = self.m2 + m2_b + delta * delta * (self.n * m / n)
-        self.sumsq = self.sumsq + np.sum(x * x, axis=0)
-        self.max_abs = np.maximum(self.max_abs, np.max(np.abs(x), axis=0))
-        self.low = np.minimum(self.low, np.min(x, axis=0))
-        self.high = np.maximum(self.high, np.max(x, axis=0))
+        self.sumsq = self.sumsq + np.sum(xt * xt, axis=1)
+        low, high = np.min(xt, axis=1), np.max(xt, axis=1)
+        self.max_abs = np.maximum(self.max_abs, np.maximum(-low, high))  # max |x|, NaN kept
+        self.low = np.minimum(self.low, low)
+        self.high = np.maximum(self.high, high)
         self.n = n
 
     @property

@@ -26,7 +26,6 @@ from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.interpolate import CubicSpline
 
 from testbench.core.errors import ConfigError, ProfileError
 from testbench.core.validate import REQUIRED, number, string, take_keys
@@ -182,6 +181,8 @@ class Tabulated:
     angles: tuple[float, ...]
 
     def evaluate(self, t: FloatArray) -> Evaluation:
+        from scipy.interpolate import CubicSpline  # here: scipy.interpolate imports scipy.optimize
+
         t = np.asarray(t, dtype=np.float64)
         tt = np.asarray(self.times)
         spline = CubicSpline(tt, np.asarray(self.angles), bc_type="clamped")
