@@ -77,3 +77,15 @@ def kept_lines(chunk: list[str], start: int) -> list[tuple[int, str]]:
         for k, ln in enumerate(chunk, start)
         if ln[:1] not in _BLANK_OR_HASH or ((s := ln.lstrip()) and s[0] != "#")
     ]
+
+
+def unquoted_cells(cells: list[str]) -> list[str] | None:
+    """``cells`` without their quotes when each is unquoted or a whole quoted field with no quote
+    inside (``"0.5"``: what :mod:`csv` reads as ``0.5``); None when any is not (a stray or doubled
+    quote: :mod:`csv` decides, and names the line)."""
+    if '"' not in "".join(cells):
+        return cells
+    if not all(len(c) >= 2 and c[0] == '"' == c[-1] for c in cells):
+        return None
+    inner = [c[1:-1] for c in cells]
+    return None if '"' in "".join(inner) else inner

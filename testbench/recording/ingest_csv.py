@@ -45,7 +45,8 @@ import numpy as np
 
 from filters.conventions import STANDARD_GRAVITY
 from testbench.core.validate import is_number_text
-from testbench.recording.csv_numbers import fixed_point_ns, kept_lines
+from testbench.recording.csv_fast import ByteLines, block_ns, fast_block, fast_values, lines_of
+from testbench.recording.csv_numbers import kept_lines, unquoted_cells
 from testbench.recording.ingest import CsvOptions, IngestError, IngestReport, RawImu, RawPose
 from testbench.recording.ingest_csv_mag import mag_columns, mag_values
 
@@ -252,7 +253,7 @@ def split_columns(
             columns = [flat[i::width] for i in range(width)]
             if '"' not in joined:
                 return columns
-            unquoted = [_unquoted(c) for c in columns]
+            unquoted = [unquoted_cells(c) for c in columns]
             if all(c is not None for c in unquoted):
                 return unquoted  # type: ignore[return-value]
     rows = split_lines(path, lines, delim)
@@ -261,18 +262,6 @@ def split_columns(
         hint = " (truncated file?)" if last and k == len(rows) - 1 else ""
         raise IngestError(f"{path}: line {lines[k][0]} has {len(rows[k])} fields, the header {width}{hint}")
     return [list(c) for c in zip(*rows, strict=True)]
-
-
-def _unquoted(cells: list[str]) -> list[str] | None:
-    """``cells`` without their quotes when each is unquoted or a whole quoted field with no quote
-    inside (``"0.5"``: what :mod:`csv` reads as ``0.5``); None when any is not (a stray or doubled
-    quote: :mod:`csv` decides, and names the line)."""
-    if '"' not in "".join(cells):
-        return cells
-    if not all(len(c) >= 2 and c[0] == '"' == c[-1] for c in cells):
-        return None
-    inner = [c[1:-1] for c in cells]
-    return None if '"' in "".join(inner) else inner
 
 
 @dataclass
@@ -318,6 +307,7 @@ def csv_blocks(
         An empty file, a malformed record, a row of the wrong width.
     """
     source = iter(lines) if isinstance(lines, list) else map(str.rstrip, lines, itertools.repeat("\r\n"))
+    source = lines if isinstance(lines, ByteLines) else source  # read as bytes: csv_fast
     first: list[tuple[int, str]] = []
     start = 1
     while len(first) < SNIFF_LINES:
@@ -334,6 +324,8 @@ def csv_blocks(
     header = cells if has_header else [str(i) for i in range(len(cells))]
     head = CsvHead(header, has_header, delim, first[0][0] if has_header else 0)
     pending = first[1:] if has_header else first
+    if isinstance(source, ByteLines) and source.seek_line(head.line + 1):  # the rows again, as bytes
+        pending, start = [], head.line + 1
 
     def blocks() -> Iterator[CsvBlock]:
         nonlocal start
@@ -341,6 +333,10 @@ def csv_blocks(
         buffered = pending
         more = True
         while more or buffered:
+            if not buffered and (fast := fast_block(source, block_rows, width, delim, start)) is not None:
+                start, more = start + len(fast.lines), not source.eof  # type: ignore[union-attr]
+                yield fast  # type: ignore[misc]  # a clean block converted at once (csv_fast)
+                continue
             while more and len(buffered) < block_rows:
                 chunk = list(itertools.islice(source, block_rows))
                 more = len(chunk) == block_rows  # a short read: the end of the file
@@ -370,6 +366,8 @@ def parse_column(
         ``line N column 'NAME' (role): 'VALUE' is not a number`` (or ``is nan; drop or fill such
         rows``): the line, the column and the value (:func:`shown`).
     """
+    if (fast := fast_values(cells)) is not None:  # a clean block's column, converted (csv_fast)
+        return fast
     try:
         joined = "\x1f".join(cells)
         if not joined.isascii() or "_" in joined:
@@ -423,7 +421,7 @@ def read_csv(path: Path, opts: CsvOptions, report: IngestReport) -> tuple[RawImu
 
     Read and converted in blocks of :data:`CSV_BLOCK_ROWS` rows (:func:`csv_blocks`): what stays in
     memory is 8 bytes per used cell, not the text; a problem is named in the first block with one."""
-    with open_text(path) as fh:
+    with lines_of(open_text(path)) as fh:
         try:
             return _read_blocks(path, fh, opts, report)
         except UnicodeDecodeError:
@@ -638,7 +636,7 @@ def time_ns_block(
     path: Path, texts: list[str], unit: str, name: str, rows: list[tuple[int, str]]
 ) -> np.ndarray:
     scale = UNITS["time"][unit]
-    if (fast := fixed_point_ns(texts, scale)) is not None:  # a plain block at once (csv_numbers)
+    if (fast := block_ns(texts, scale)) is not None:  # a plain block at once (csv_fast, csv_numbers)
         return fast
     bad = next((k for k, t in enumerate(texts) if not _is_number(t) or not np.isfinite(float(t))), None)
     if bad is not None:

@@ -42,6 +42,7 @@ from numpy.typing import NDArray
 from filters.conventions import body_to_ours
 from testbench.core.samples import TRUTH_NONE, Recording
 from testbench.core.validate import ACCEL_LIMIT_M_S2, GYRO_LIMIT_RAD_S
+from testbench.recording.csv_fast import lines_of
 from testbench.recording.ingest import (
     SOURCE_RECORDING,
     CsvOptions,
@@ -135,7 +136,7 @@ class CsvStream:
         accel: list[NDArray[np.float64]] = []
         held = done = 0
         n = len(self.recording)
-        with open_text(self.path) as fh:
+        with lines_of(open_text(self.path)) as fh:
             _, blocks = csv_blocks(self.path, fh, self.opts.delimiter, CSV_BLOCK_ROWS)
             for block in blocks:
                 g, a = (
@@ -235,7 +236,7 @@ def open_csv_stream(
         reference_nav=reference_nav,
     )
     st = os.stat(p)
-    with open_text(p) as fh:
+    with lines_of(open_text(p)) as fh:
         try:
             return _scan(p, fh, opts, report, fix_time, (st.st_size, st.st_mtime_ns))
         except UnicodeDecodeError:
@@ -247,7 +248,9 @@ def _max_rows(p: Path) -> int:
     count = 1
     with p.open("rb") as fh:
         while chunk := fh.read(1 << 20):
-            count += chunk.count(b"\n") + chunk.count(b"\r") - chunk.count(b"\r\n")
+            count += chunk.count(b"\n")
+            if b"\r" in chunk:  # (one scan of a file without \r)
+                count += chunk.count(b"\r") - chunk.count(b"\r\n")
     return count
 
 
