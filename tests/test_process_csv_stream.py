@@ -224,6 +224,7 @@ def test_streamed_memory_grows_by_the_time_stamps_only(tmp_path, monkeypatch) ->
     small = _plain_csv(tmp_path / "small.csv", n=20_000, rate=1000.0)
     large = _plain_csv(tmp_path / "large.csv", n=200_000, rate=1000.0)
     rows = 180_000
+    _ingest_peak(small, True)  # once before: numba loads the CSV kernels (csv_fast) on their first call
     grow_streamed = _ingest_peak(large, True) - _ingest_peak(small, True)
     grow_whole = _ingest_peak(large, False) - _ingest_peak(small, False)
     assert grow_streamed < 20 * rows, grow_streamed / rows

@@ -55,7 +55,7 @@ ENABLED = True
 #: Delimiters the kernel takes (a sniffed ``,``/``;``/tab or a given ``|``): never a digit, ``.``, ``-``.
 FAST_DELIMITERS = (",", ";", "\t", "|")
 #: Bytes read from the file at a time.
-READ_BYTES = 4 << 20
+READ_BYTES = 1 << 20
 #: Bytes of text decoded at a time for the string path (cut at a line end).
 TEXT_BYTES = 8 << 10
 #: Most significant digits of a cell converted here (``m < 10**18``: exact in int64).
