@@ -214,6 +214,7 @@ class ByteLines:
         self._queue: list[str] = []  # decoded lines of _buf[_pos:_qend], _qi of them taken
         self._qi = 0
         self._qend = 0
+        self._first = 0  # file offset of the first line (3 after a BOM)
         self.fast = True
 
     def __enter__(self) -> ByteLines:
@@ -238,7 +239,7 @@ class ByteLines:
         self._base += dropped
         self._pos, self._qend = 0, self._qend - dropped
         if self._base == 0 and self._buf.startswith(_BOM):
-            self._pos = len(_BOM)
+            self._pos = self._first = len(_BOM)
         return dropped
 
     def __iter__(self) -> Iterator[str]:
@@ -283,8 +284,8 @@ class ByteLines:
     def seek_line(self, line: int) -> bool:
         """Go back to the start of line ``line`` (1-based) if the file's start is still read; False
         (nothing changed, the fast path off) otherwise."""
-        start = len(_BOM) if self._buf.startswith(_BOM) else 0
-        p = self._skip(start, line - 1) if ENABLED and self._base == 0 else None
+        first = self._first - self._base  # (in _buf, if the first line is still there)
+        p = self._skip(first, line - 1) if ENABLED and first >= 0 else None
         if p is None:
             self.fast = False
             return False
