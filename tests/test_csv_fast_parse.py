@@ -12,7 +12,8 @@ from __future__ import annotations
 import io
 import math
 import struct
-from decimal import Decimal
+from decimal import ROUND_CEILING, ROUND_FLOOR, Decimal, getcontext
+from fractions import Fraction
 from pathlib import Path
 
 import numpy as np
@@ -171,6 +172,59 @@ def test_15_to_17_significant_digits_as_printed() -> None:
                 assert _bits(value) == _bits(float(text)), text
 
 
+def _many(texts: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    """Each of ``texts`` converted as a cell: (values, taken)."""
+    vals, ok = np.empty(len(texts)), np.zeros(len(texts), dtype=np.bool_)
+    for k, text in enumerate(texts):
+        vals[k], ok[k] = _one(text)
+    return vals, ok
+
+
+def test_repr_of_doubles_over_the_whole_range_is_taken_and_exact() -> None:
+    """``repr`` (shortest round trip, up to 17 digits) of random doubles from 1e-300 to 1e300: nearly
+    all taken (Eisel-Lemire), every one taken equal to ``float``."""
+    rng = np.random.default_rng(11)
+    xs = rng.standard_normal(20_000) * 10.0 ** rng.integers(-300, 300, 20_000)
+    texts = [repr(float(x)) for x in xs]
+    vals, ok = _many(texts)
+    want = np.array([float(t) for t in texts])
+    np.testing.assert_array_equal(vals[ok].view(np.uint64), want[ok].view(np.uint64))
+    assert ok.mean() > 0.99
+
+
+def test_eighteen_digits_around_halfway_points_are_exact_or_handed_back() -> None:
+    """The exact midpoint of two neighbouring doubles cut to 18 digits, down and up: the closest
+    an 18-digit cell gets to a halfway case. Taken ones equal ``float``; most are taken."""
+    getcontext().prec = 60
+    rng = np.random.default_rng(12)
+    xs = np.abs(rng.standard_normal(5000)) * 10.0 ** rng.integers(-300, 300, 5000)
+    texts = []
+    for x in xs.tolist():
+        mid = (Decimal(x) + Decimal(float(np.nextafter(x, np.inf)))) / 2
+        e = mid.adjusted()
+        for rounding in (ROUND_FLOOR, ROUND_CEILING):
+            texts.append(f"{int(mid.scaleb(17 - e).to_integral_value(rounding=rounding))}e{e - 17}")
+    vals, ok = _many(texts)
+    want = np.array([float(t) for t in texts])
+    np.testing.assert_array_equal(vals[ok].view(np.uint64), want[ok].view(np.uint64))
+    assert ok.mean() > 0.95
+
+
+def test_the_power_table_is_ten_to_the_e_rounded_down() -> None:
+    """Independently of its construction: ``x * 2**k <= 10**e < (x + 1) * 2**k`` for a 128-bit ``x``."""
+    for e in (-348, -343, -300, -1, 0, 1, 27, 28, 55, 300, 347):
+        hi, lo = (int(v) for v in csv_fast.POW10_128[e + 348])
+        x = (hi << 64) | lo
+        assert 1 << 127 <= x < 1 << 128
+        ten = Fraction(10) ** e
+        k = ten.numerator.bit_length() - ten.denominator.bit_length() - 128
+        while ten / Fraction(2) ** k >= 1 << 128:
+            k += 1
+        while ten / Fraction(2) ** k < 1 << 127:
+            k -= 1
+        assert x == math.floor(ten / Fraction(2) ** k), e  # 10**e = (x + f) * 2**k, 0 <= f < 1
+
+
 def test_halfway_products_round_to_even_as_float() -> None:
     """Cells ``t * 10**q`` whose value is exactly halfway between two doubles: ``O * 2**q`` with
     ``O = 5**q * t`` odd and of 54 bits (``t <= 2**53``: taken). The product rounds to even, as
@@ -197,7 +251,7 @@ def test_halfway_products_round_to_even_as_float() -> None:
 
 
 def test_columns_with_one_inexact_cell_are_handed_back_and_the_others_kept() -> None:
-    cells = ["1.5", "0.12345678901234567", "2", "3.25", "4", "5"]
+    cells = ["1.5", "0.1234567890123456789", "2", "3.25", "4", "5"]  # 19 digits: not taken
     vals, exact, _, _, (r, _, status, _) = _convert(cells, width=2)
     assert status == 0 and r == 3
     assert exact.tolist() == [True, False]
@@ -329,6 +383,7 @@ def _variants(tmp: Path) -> dict[str, Path]:
     spaced = list(rows)
     spaced[1200] = spaced[1200].replace(",", ", ")
     repr_rows = _rows(n, 2, fmt="%.17g")
+    long_rows = _rows(n, 2, fmt="%.20f")
     varying = [r if k % 3 else r.replace("0,", "00,", 1) for k, r in enumerate(rows)]
     ms = [f"{k},{r.split(',', 1)[1]}" for k, r in enumerate(rows)]
     exp_time = [f"{k}e-3,{r.split(',', 1)[1]}" for k, r in enumerate(rows)]
@@ -344,6 +399,7 @@ def _variants(tmp: Path) -> dict[str, Path]:
         "mixed_blocks": _write(tmp / "mixed.csv", "\n".join([HEADER, *mixed]) + "\n\n\n"),
         "spaced_row": _write(tmp / "spaced.csv", "\n".join([HEADER, *spaced]) + "\n"),
         "repr_floats": _write(tmp / "repr.csv", "\n".join([HEADER, *repr_rows]) + "\n"),
+        "long_digits": _write(tmp / "digits.csv", "\n".join([HEADER, *long_rows]) + "\n"),
         "time_varying_decimals": _write(tmp / "vary.csv", "\n".join([HEADER, *varying]) + "\n"),
         "time_ms_integers": _write(tmp / "ms.csv", "\n".join(["time_ms," + HEADER[5:], *ms]) + "\n"),
         "time_exponents": _write(tmp / "exp.csv", "\n".join([HEADER, *exp_time]) + "\n"),
@@ -408,9 +464,15 @@ def test_readers_give_the_same_bytes_with_and_without_the_fast_path(tmp_path, sm
 
 def test_clean_files_take_the_fast_path(tmp_path, small_blocks) -> None:
     """Not vacuous: a clean file's blocks are all converted at once, every column in the exact range
-    taken (the time column too); a repr-float file's value columns are handed to numpy."""
+    taken (the time column too; ``%.17g`` floats by Eisel-Lemire); 20-decimal columns go to numpy."""
     paths = _variants(tmp_path)
-    for name, fast_columns in (("plain", 7), ("crlf", 7), ("bom_no_final_newline", 7), ("repr_floats", 1)):
+    for name, fast_columns in (
+        ("plain", 7),
+        ("crlf", 7),
+        ("bom_no_final_newline", 7),
+        ("repr_floats", 7),
+        ("long_digits", 1),
+    ):
         with csv_fast.lines_of(ingest_csv.open_text(paths[name])) as fh:
             _, blocks = ingest_csv.csv_blocks(paths[name], fh, None, 256)
             got = list(blocks)

@@ -13,14 +13,16 @@ string path, which alone names the line, column and value of a bad cell. The dec
   which the string path reads). A block with any other line is handed back whole (``None``) and
   read as text from its first line; block boundaries (every :data:`~ingest_csv.CSV_BLOCK_ROWS` kept
   rows) are those of the text path, so the first bad cell named is the same one.
-- **Exact floats only** (Clinger's fast path): a cell of ``m * 10**q`` (``m`` its digits as an
-  integer) with ``m <= 2**53`` and ``|q| <= 22`` is ``m * 10.0**q`` or ``m / 10.0**-q``: both
-  operands exact, one correctly rounded IEEE operation, so it is what ``float(text)`` (and numpy)
-  gives, bit for bit; ``q > 22`` is taken when ``m * 10**(q - 22)`` is still ``<= 2**53``; zero is
-  ``+-0.0`` at any exponent. A column with any other cell (more than 18 significant digits, ``17``
-  significant digits as ``repr`` writes them, huge exponents) is not converted here: its cells are
-  materialized as text and go through :func:`~ingest_csv.parse_column`'s numpy conversion, while
-  the other columns of the block stay fast.
+- **Exact floats only**, in two tiers. Clinger's fast path: a cell of ``m * 10**q`` (``m`` its
+  digits as an integer) with ``m <= 2**53`` and ``|q| <= 22`` is ``m * 10.0**q`` or
+  ``m / 10.0**-q``: both operands exact, one correctly rounded IEEE operation, so it is what
+  ``float(text)`` (and numpy) gives, bit for bit; ``q > 22`` is taken while ``m * 10**(q - 22)`` is
+  still ``<= 2**53``; zero is ``+-0.0`` at any exponent. Any other cell of at most
+  :data:`MAX_DIGITS` significant digits (``repr``'s 17, for one) goes to :func:`eisel_lemire`, which
+  is correctly rounded where it answers and declines a product too close to a halfway point, a
+  subnormal or an infinite result. A column holding a cell neither decides (or of more digits, or a
+  huge exponent) is not converted here: its cells are made as text and go through
+  :func:`~ingest_csv.parse_column`'s numpy conversion, while the block's other columns stay fast.
 - **Time stamps exact**: ``m * 10**(q + z)`` in int64 (``z``: the unit's power of ten, ``10**z`` ns)
   when ``q + z >= 0`` and the product fits (what ``Decimal(text) * scale`` gives, without rounding);
   else the column's text goes to :func:`~ingest_csv.time_ns_block` (its fixed-point, integer and
@@ -39,6 +41,7 @@ Outputs are bit for bit those of the text reader (tests/test_csv_fast_parse.py).
 
 from __future__ import annotations
 
+import math
 import re
 from collections.abc import Iterator, Sequence
 from types import TracebackType
@@ -70,14 +73,120 @@ _NO_EXPONENT = -(2**30)  # q of a cell with too many digits or a huge exponent: 
 _CLEAN, _NOT_CLEAN = 0, 1
 
 
+#: Powers of ten in the Eisel-Lemire table (beyond: zero, a subnormal or an overflow, not taken).
+_EL_MIN, _EL_MAX = -348, 347
+
+
+def _powers() -> NDArray[np.uint64]:
+    """``10**e`` for ``e`` in ``_EL_MIN .. _EL_MAX`` as 128-bit mantissas (high, low 64 bits),
+    rounded down: ``10**e ~ x * 2**k`` with ``2**127 <= x < 2**128`` (exact integer arithmetic)."""
+    out = np.empty((_EL_MAX - _EL_MIN + 1, 2), dtype=np.uint64)
+    for e in range(_EL_MIN, _EL_MAX + 1):
+        if e >= 0:
+            p = 10**e
+            b = p.bit_length()
+            x = p >> (b - 128) if b > 128 else p << (128 - b)
+        else:
+            d = 10 ** (-e)
+            x = (1 << (127 + d.bit_length())) // d
+        assert 1 << 127 <= x < 1 << 128
+        out[e - _EL_MIN] = (x >> 64, x & ((1 << 64) - 1))
+    return out
+
+
+POW10_128 = _powers()
+_U32 = np.uint64(32)
+_M32 = np.uint64(0xFFFFFFFF)
+_U1 = np.uint64(1)
+_U0 = np.uint64(0)
+_U9 = np.uint64(9)
+_U63 = np.uint64(63)
+_U3 = np.uint64(3)
+_M9 = np.uint64(0x1FF)
+_MAXU = np.uint64(0xFFFFFFFFFFFFFFFF)
+
+
+@njit(cache=True, nogil=True)
+def mul64(a, b):  # type: ignore[no-untyped-def]  # pragma: no cover (compiled)
+    """The 128-bit product of two uint64 as (high, low) uint64."""
+    a_lo, a_hi = a & _M32, a >> _U32
+    b_lo, b_hi = b & _M32, b >> _U32
+    p0, p1, p2, p3 = a_lo * b_lo, a_lo * b_hi, a_hi * b_lo, a_hi * b_hi
+    mid = (p0 >> _U32) + (p1 & _M32) + (p2 & _M32)
+    lo = (mid << _U32) | (p0 & _M32)
+    hi = p3 + (p1 >> _U32) + (p2 >> _U32) + (mid >> _U32)
+    return hi, lo
+
+
+@njit(cache=True, nogil=True)
+def eisel_lemire(m, q):  # type: ignore[no-untyped-def]  # pragma: no cover (compiled)
+    """``m * 10**q`` (``m``: uint64 > 0) correctly rounded, and True; or (nan, False) where the
+    algorithm cannot decide (a product too close to a halfway point, a subnormal or infinite
+    result, ``q`` outside the table). The Eisel-Lemire algorithm (D. Lemire, "Number parsing at a
+    gigabyte per second", Software: Practice and Experience 51(8), 2021), as Go's
+    ``strconv.eiselLemire64``: the 128-bit product of the normalized ``m`` and ``10**q``'s mantissa
+    decides the 54 leading bits unless its low bits leave a halfway case open."""
+    if q < _EL_MIN or q > _EL_MAX:
+        return np.nan, False
+    x = m
+    clz = 0
+    if x <= np.uint64(0x00000000FFFFFFFF):
+        clz += 32
+        x <<= np.uint64(32)
+    if x <= np.uint64(0x0000FFFFFFFFFFFF):
+        clz += 16
+        x <<= np.uint64(16)
+    if x <= np.uint64(0x00FFFFFFFFFFFFFF):
+        clz += 8
+        x <<= np.uint64(8)
+    if x <= np.uint64(0x0FFFFFFFFFFFFFFF):
+        clz += 4
+        x <<= np.uint64(4)
+    if x <= np.uint64(0x3FFFFFFFFFFFFFFF):
+        clz += 2
+        x <<= np.uint64(2)
+    if x <= np.uint64(0x7FFFFFFFFFFFFFFF):
+        clz += 1
+        x <<= np.uint64(1)
+    exp2 = ((217706 * q) >> 16) + 64 + 1023 - clz
+    hi5 = POW10_128[q - _EL_MIN, 0]
+    lo5 = POW10_128[q - _EL_MIN, 1]
+    x_hi, x_lo = mul64(x, hi5)
+    if (x_hi & _M9) == _M9 and x_lo + x < x:
+        y_hi, y_lo = mul64(x, lo5)
+        m_hi, m_lo = x_hi, x_lo + y_hi
+        if m_lo < x_lo:
+            m_hi += _U1
+        if (m_hi & _M9) == _M9 and m_lo == _MAXU and y_lo + x < x:
+            return np.nan, False
+        x_hi, x_lo = m_hi, m_lo
+    msb = x_hi >> _U63
+    mant = x_hi >> (msb + _U9)
+    exp2 -= 1 - np.int64(msb)
+    if x_lo == _U0 and (x_hi & _M9) == _U0 and (mant & _U3) == _U1:
+        return np.nan, False
+    mant += mant & _U1
+    mant >>= _U1
+    if (mant >> np.uint64(53)) > _U0:
+        mant >>= _U1
+        exp2 += 1
+    if exp2 <= 0 or exp2 >= 0x7FF:
+        return np.nan, False
+    return math.ldexp(float(mant), exp2 - 1075), True
+
+
 @njit(cache=True, nogil=True)
 def exact_float(m: int, q: int, neg: bool) -> tuple[float, bool]:  # pragma: no cover (compiled)
-    """``(-1)**neg * m * 10**q`` correctly rounded, and True; or (nan, False) when the exact fast path
-    (module docstring) does not cover it."""
+    """``(-1)**neg * m * 10**q`` correctly rounded, and True; or (nan, False) when neither Clinger's
+    exact fast path nor :func:`eisel_lemire` decides it (module docstring)."""
     if m == 0:
         v = 0.0
-    elif m > _TWO53 or q == _NO_EXPONENT:
+    elif q == _NO_EXPONENT:
         return np.nan, False
+    elif m > _TWO53:
+        v, ok = eisel_lemire(np.uint64(m), q)
+        if not ok:
+            return np.nan, False
     elif 0 <= q <= 22:
         v = float(m) * _POW10[q]
     elif -22 <= q < 0:
@@ -85,7 +194,9 @@ def exact_float(m: int, q: int, neg: bool) -> tuple[float, bool]:  # pragma: no 
     elif 22 < q <= 22 + 15 and m <= _TWO53 // _INT_POW10[q - 22]:
         v = float(m * _INT_POW10[q - 22]) * _POW10[22]
     else:
-        return np.nan, False
+        v, ok = eisel_lemire(np.uint64(m), q)
+        if not ok:
+            return np.nan, False
     return (-v if neg else v), True
 
 
