@@ -7,8 +7,9 @@ the largest single stage of ``make reproduce``. :class:`MessageAdder` does exact
 ``Writer.add_message`` does for a chunked writer -- the same statistics, the same chunk-builder
 state (start and end times, the per-channel message index, the message count), the same record
 bytes (opcode 0x05, length, channel id, sequence 0, log time, publish time, data) and the same
-chunk boundaries (the chunk is finalised by the writer's own method as soon as its uncompressed
-size exceeds the chunk size).
+chunk boundaries (the chunk is finalised as soon as its uncompressed size exceeds the chunk size:
+by :class:`~testbench.recording.chunk_pipeline.ChunkPipeline`, the writer's own ``__finalize_chunk``
+with the zstd compression on a worker thread, same bytes; ``pipeline=False``: the writer's method).
 
 Two ways in: :meth:`MessageAdder.add` (one message: one ``struct.pack`` and two buffer writes) and
 :meth:`MessageAdder.add_block` (a whole sequence of messages, what one ``McapRunWriter.write_run``
@@ -37,6 +38,7 @@ from mcap.records import MessageIndex
 from mcap.writer import Writer
 from numpy.typing import ArrayLike, NDArray
 
+from testbench.recording.chunk_pipeline import ChunkPipeline
 from testbench.recording.ros2_cdr import split_bytes
 
 #: Opcode, record length, channel id, sequence, log time, publish time (MCAP Message record).
@@ -107,10 +109,21 @@ def _first_seen(cids: NDArray[np.int64]) -> tuple[list[int], list[NDArray[np.int
 class MessageAdder:
     """``add(channel_id, time_ns, data)`` = ``writer.add_message(channel_id, log_time=time_ns,
     data=data, publish_time=time_ns)``, byte for byte; :meth:`add_block` = ``add`` for each message
-    of a sequence."""
+    of a sequence.
 
-    def __init__(self, writer: Writer) -> None:
+    Parameters
+    ----------
+    writer : mcap.writer.Writer
+        The writer (chunked; else every message goes through ``add_message``).
+    pipeline : bool
+        Finalise full chunks through a :class:`~testbench.recording.chunk_pipeline.ChunkPipeline`
+        (compression on a worker thread; the writer's writing methods then drain it first). Call
+        :meth:`close` when the file is abandoned without ``finish`` (``finish`` stops the worker).
+    """
+
+    def __init__(self, writer: Writer, *, pipeline: bool = True) -> None:
         self.writer = writer
+        self.pipeline: ChunkPipeline | None = None
         try:
             self._stats = writer._Writer__statistics  # type: ignore[attr-defined]
             self._chunk = writer._Writer__chunk_builder  # type: ignore[attr-defined]
@@ -119,6 +132,14 @@ class MessageAdder:
             self.fast = self._chunk is not None and hasattr(self._chunk.record_writer, "_buffer")
         except AttributeError:
             self.fast = False
+        if self.fast and pipeline:
+            self.pipeline = ChunkPipeline(writer)
+            self._finalize = self.pipeline.finalize
+
+    def close(self) -> None:
+        """Stop the compression worker, dropping chunks in flight (the file is being abandoned)."""
+        if self.pipeline is not None:
+            self.pipeline.close()
 
     def add(self, channel_id: int, time_ns: int, data: bytes) -> None:
         """Add one message with log and publish time ``time_ns``."""

@@ -164,7 +164,8 @@ class McapRunWriter:
             library = self.library or f"testbench {versions['testbench']}; mcap-python {versions['mcap']}"
             self._writer.start(profile=ros2_msgs.PROFILE, library=library)
             self._writer.add_metadata(ch.FRAMES_METADATA, self._out.frames.metadata())
-            self._adder = MessageAdder(self._writer)  # add_message's bytes, cheaper
+            # add_message's bytes, cheaper; full chunks compressed on a worker thread (ChunkPipeline)
+            self._adder = MessageAdder(self._writer)
         except BaseException:
             self.abort()
             raise
@@ -203,6 +204,9 @@ class McapRunWriter:
 
     def abort(self) -> None:
         """Discard the file being written: close and delete the temporary file; the target is untouched."""
+        adder = getattr(self, "_adder", None)
+        if adder is not None:  # its compression worker, with the chunks in flight
+            adder.close()
         self._writer = None
         self._closed = True
         discard_temp(self._tmp, self._file)
