@@ -11,6 +11,7 @@ import pytest
 from mcap.data_stream import RecordBuilder
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
+from numpy.typing import NDArray
 
 from testbench.recording import message_adder, messages, writer
 from testbench.recording.scene import scene_update
@@ -243,20 +244,149 @@ def test_add_block_falls_back_to_add_message() -> None:
     assert s_fast.getvalue() == s_plain.getvalue()
 
 
-def test_emit_uses_the_block_path(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    """write_run goes through add_block's fast path (else the file tests compare add_message with itself)."""
+def test_emit_uses_the_rows_path(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """write_run goes through add_rows's fast path (else the file tests compare add_message with
+    itself), never through add_block."""
     calls: list[int] = []
-    original = message_adder.MessageAdder.add_block
+    original = message_adder.MessageAdder.add_rows
+
+    def add_rows(self, cids, times, columns):  # type: ignore[no-untyped-def]
+        assert self.fast
+        calls.append(len(times) * len(columns))
+        original(self, cids, times, columns)
 
     def add_block(self, cids, times, datas):  # type: ignore[no-untyped-def]
-        assert self.fast
-        calls.append(len(datas))
-        original(self, cids, times, datas)
+        raise AssertionError("write_run wrote a list of bytes")
 
+    monkeypatch.setattr(message_adder.MessageAdder, "add_rows", add_rows)
     monkeypatch.setattr(message_adder.MessageAdder, "add_block", add_block)
     rec = make_recording()
     writer.write_run_file(tmp_path / "x.mcap", make_run(rec), make_frames(), None, block=100)
     assert len(calls) == 3 and sum(calls) > 3 * 100 * 10
+
+
+def _rows(rng: np.random.Generator, n: int, t0: int) -> tuple[list[int], NDArray[np.int64], list[Any]]:
+    """``n`` samples of four columns (payloads of 0, 7, 25 and 100 bytes) on channels 2, 1, 3, 4;
+    times non-decreasing with ties, from ``t0``."""
+    times = t0 + np.cumsum(rng.integers(0, 3, n)) * 1000
+    columns = [rng.integers(0, 256, (n, size), dtype=np.uint8) for size in (0, 7, 25, 100)]
+    return [2, 1, 3, 4], times.astype(np.int64), columns
+
+
+def _as_block(
+    rows: tuple[list[int], NDArray[np.int64], list[Any]],
+) -> tuple[list[int], list[int], list[bytes]]:
+    """The messages of add_rows' arguments, in its order (sample by sample, column by column)."""
+    ids, times, columns = rows
+    cids, ts, datas = [], [], []
+    for i, t in enumerate(times.tolist()):
+        for cid, col in zip(ids, columns, strict=True):
+            cids.append(cid)
+            ts.append(t)
+            datas.append(col[i].tobytes())
+    return cids, ts, datas
+
+
+@pytest.mark.parametrize(
+    ("chunk_size", "passes"),
+    [(1, None), (100, None), (997, None), (997, 9), (40_000, None), (40_000, 50), (10**7, None)],
+)
+def test_add_rows_has_the_bytes_and_state_of_add_message(
+    chunk_size: int, passes: int | None, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """add_rows after and before single adds and blocks, with a flush and a library add_message
+    between: after each step the state of add_message of the same messages; the same file."""
+    if passes is not None:
+        monkeypatch.setattr(message_adder, "_PASS", passes)
+    rng = np.random.default_rng(chunk_size + 1)
+    first = _rows(rng, 300, 10**9)
+    t = int(first[1][-1])
+    single = ([3, 4], [t, t + 1], [b"xy", b""])
+    second = _rows(rng, 200, t + 1)
+    block = _block(rng, 40, int(second[1][-1]))
+    third = _rows(rng, 150, block[1][-1])
+    steps = [("rows", first), ("add", single), ("rows", second), ("block", block), ("rows", third)]
+    steps += [("flush", ()), ("library", ([2], [10**10], [b"lib"])), ("rows", _rows(rng, 5, 10**10))]
+    states = {}
+    files = {}
+    for fast in (True, False):
+        w, stream = _writer(chunk_size)
+        adder = message_adder.MessageAdder(w)
+        got = []
+        for kind, args in steps:
+            if kind == "flush":
+                w.flush()
+            elif kind == "rows" and fast:
+                adder.add_rows(*args)
+            elif kind == "block" and fast:
+                adder.add_block(*args)
+            elif kind == "add" and fast:
+                for cid, t, data in zip(*args, strict=True):
+                    adder.add(cid, t, data)
+            else:
+                for cid, t, data in zip(*(_as_block(args) if kind == "rows" else args), strict=True):
+                    w.add_message(cid, log_time=t, data=data, publish_time=t)
+            if adder.pipeline is not None:
+                adder.pipeline.drain()  # the chunk count and state are those of the library at once
+            got.append(_state(w))
+        w.finish()
+        states[fast], files[fast] = got, stream.getvalue()
+    for k, (a, b) in enumerate(zip(states[True], states[False], strict=True)):
+        assert a == b, f"state after step {k} ({steps[k][0]})"
+    assert files[True] == files[False]
+    if chunk_size == 1:
+        assert states[False][-1][4] > 4 * (300 + 200 + 150)  # every message its own chunk
+    reader = make_reader(io.BytesIO(files[True]), validate_crcs=True)
+    got = [(c.id, m.log_time, bytes(m.data)) for _, c, m in reader.iter_messages(log_time_order=False)]
+    want = []
+    for kind, args in steps:
+        if args:
+            cids, ts, datas = _as_block(args) if kind == "rows" else args
+            want += list(zip(cids, ts, datas, strict=True))
+    assert got == want and len(want) == 4 * (300 + 200 + 150 + 5) + 40 * 3 + 6 + 3
+
+
+@pytest.mark.parametrize("chunk_size", [1, 300, 10**6])
+def test_add_rows_with_a_channel_in_two_columns(chunk_size: int) -> None:
+    """Columns that share a channel (ids not distinct: the general grouping, not the cycle)."""
+    rng = np.random.default_rng(11)
+    ids, times, columns = _rows(rng, 80, 5)
+    rows = ([1, 3, 1, 2], times, columns)
+    files = []
+    for fast in (True, False):
+        w, stream = _writer(chunk_size)
+        if fast:
+            message_adder.MessageAdder(w).add_rows(*rows)
+        else:
+            for cid, t, data in zip(*_as_block(rows), strict=True):
+                w.add_message(cid, log_time=t, data=data, publish_time=t)
+        w.finish()
+        files.append(stream.getvalue())
+    assert files[0] == files[1]
+
+
+def test_add_rows_rejects_bad_columns_and_falls_back() -> None:
+    w, _ = _writer(1000)
+    adder = message_adder.MessageAdder(w)
+    with pytest.raises(ValueError, match="add_rows"):
+        adder.add_rows([1, 2], [0, 1], [np.zeros((2, 3), np.uint8)])
+    with pytest.raises(ValueError, match="add_rows"):
+        adder.add_rows([1], [0, 1], [np.zeros((3, 3), np.uint8)])
+    with pytest.raises(ValueError, match="add_rows"):
+        adder.add_rows([1], [0, 1], [np.zeros((2, 3), np.int16)])
+    with pytest.raises(ValueError, match="uint16"):
+        adder.add_rows([70_000], [0], [np.zeros((1, 3), np.uint8)])
+    rows = _rows(np.random.default_rng(3), 120, 0)
+    w_fast, s_fast = _writer(500)
+    w_plain, s_plain = _writer(500)
+    slow = message_adder.MessageAdder(w_fast)
+    slow.fast = False
+    slow.add_rows(*rows)
+    for cid, t, data in zip(*_as_block(rows), strict=True):
+        w_plain.add_message(cid, log_time=t, data=data, publish_time=t)
+    w_fast.finish()
+    w_plain.finish()
+    assert s_fast.getvalue() == s_plain.getvalue()
 
 
 @pytest.mark.parametrize("chunk_size", [None, 700])

@@ -11,13 +11,15 @@ chunk boundaries (the chunk is finalised as soon as its uncompressed size exceed
 by :class:`~testbench.recording.chunk_pipeline.ChunkPipeline`, the writer's own ``__finalize_chunk``
 with the zstd compression on a worker thread, same bytes; ``pipeline=False``: the writer's method).
 
-Two ways in: :meth:`MessageAdder.add` (one message: one ``struct.pack`` and two buffer writes) and
-:meth:`MessageAdder.add_block` (a whole sequence of messages, what one ``McapRunWriter.write_run``
-call writes: the record headers packed by numpy in one structured array, the records joined with
-``b"".join``, the chunk boundaries found from the cumulative record sizes, one buffer write per
-chunk segment, the statistics and message indexes updated per segment from arrays). Each chunk's
-message index is packed in one call (from the arrays of the blocks and the pairs of single adds,
-in message order).
+Three ways in: :meth:`MessageAdder.add` (one message: one ``struct.pack`` and two buffer writes),
+:meth:`MessageAdder.add_rows` (samples of fixed-size messages, one per column: what one
+``McapRunWriter.write_run`` call writes between two ``/scene`` messages; each sample's records
+built as a row of one numpy uint8 array, no bytes object per message) and
+:meth:`MessageAdder.add_block` (any sequence of messages: the record headers packed by numpy in one
+structured array, the records joined with ``b"".join``). Both block paths find the chunk boundaries
+from the cumulative record sizes, write one buffer per chunk segment and update the statistics and
+message indexes per segment from arrays. Each chunk's message index is packed in one call (from the
+arrays of the blocks and the pairs of single adds, in message order).
 
 It reaches into the writer's private state (``mcap`` 1.x: ``_Writer__statistics``,
 ``_Writer__chunk_builder``, ``_Writer__chunk_size``, ``_Writer__finalize_chunk``). Where any of it
@@ -104,6 +106,17 @@ def _first_seen(cids: NDArray[np.int64]) -> tuple[list[int], list[NDArray[np.int
     seen = np.argsort([group[0] for group in groups], kind="stable")  # by first occurrence
     ids = grouped[np.concatenate([[0], starts])]
     return ids[seen].tolist(), [groups[k] for k in seen.tolist()]
+
+
+Groups = tuple[list[int], list[Any]]  # channel ids in first-seen order, and their positions
+
+
+def _periodic(ids: list[int], start: int, m: int) -> Groups:
+    """:func:`_first_seen` of ``m`` messages whose channels cycle through the distinct ``ids``, the
+    first message being number ``start`` of the cycle: the positions as slices, no sort."""
+    p = len(ids)
+    heads = range(min(p, m))
+    return [ids[(start + j) % p] for j in heads], [slice(j, m, p) for j in heads]
 
 
 class MessageAdder:
@@ -215,9 +228,98 @@ class MessageAdder:
         parts: list[bytes] = [b""] * (2 * n)
         parts[0::2] = split_bytes(packed, step)
         parts[1::2] = datas
-        records = memoryview(b"".join(parts))
+        self._add_records(cids, times, sizes, memoryview(b"".join(parts)))
+
+    def add_rows(
+        self, channel_ids: ArrayLike, times_ns: ArrayLike, columns: Sequence[NDArray[np.uint8]]
+    ) -> None:
+        """Add ``n`` samples of one message per column: sample ``i``'s messages are ``columns[s][i]``
+        (the rows of an ``(n, size_s)`` uint8 array, e.g. :meth:`Layout.encode_rows
+        <testbench.recording.ros2_cdr.Layout.encode_rows>`) on ``channel_ids[s]``, in column order,
+        all at log and publish time ``times_ns[i]``: :meth:`add_block` of those messages, the same
+        bytes and state.
+
+        Every message of a column has the same size, so the records of a sample (31-byte header and
+        data per column) have the same layout: they are built for the whole pass as the rows of one
+        uint8 array (headers and data copied in column by column), with no bytes object per
+        message; the chunk boundaries and index offsets follow from the fixed record sizes, as
+        :meth:`add_block` finds them from the cumulative ones.
+
+        Raises
+        ------
+        ValueError
+            If the columns are not ``(n, size)`` uint8 arrays for ``n`` times, or the ids and times
+            are out of range (as :meth:`add_block`).
+        """
+        ids = np.asarray(channel_ids, dtype=np.int64)
+        times = np.asarray(times_ns, dtype=np.int64)
+        n = len(times)
+        if ids.shape != (len(columns),) or times.ndim != 1:
+            raise ValueError(
+                f"add_rows: {ids.shape} channel ids and {times.shape} times for {len(columns)} columns"
+            )
+        for col in columns:
+            if col.dtype != np.uint8 or col.ndim != 2 or len(col) != n:
+                raise ValueError(f"add_rows: a column of {col.shape} {col.dtype} for {n} times")
+        if n == 0 or not len(columns):
+            return
+        if ids.min() < 0 or ids.max() > 0xFFFF or times.min() < 0:
+            raise ValueError("add_rows: channel ids must be uint16 and times non-negative")
+        if not self.fast:
+            for i, t in enumerate(times.tolist()):
+                for cid, col in zip(ids.tolist(), columns, strict=True):
+                    self.writer.add_message(cid, log_time=t, data=col[i].tobytes(), publish_time=t)
+            return
+        width = len(columns)
+        step = max(1, _PASS // width)
+        for start in range(0, n, step):  # consecutive passes give the same bytes and state
+            stop = min(start + step, n)
+            self._add_rows_pass(ids, times[start:stop], [col[start:stop] for col in columns])
+
+    def _add_rows_pass(
+        self, ids: NDArray[np.int64], times: NDArray[np.int64], columns: list[NDArray[np.uint8]]
+    ) -> None:
+        """:meth:`add_rows` on the fast path, for one pass of samples."""
+        n, width = len(times), len(columns)
+        record = np.array([_HEAD.size + col.shape[1] for col in columns], dtype=np.int64)
+        at = np.concatenate([[0], np.cumsum(record)[:-1]])  # each column's record in a sample's
+        head = np.empty((n, width), dtype=_HEAD_DTYPE)
+        head["opcode"] = _MESSAGE_OPCODE
+        head["length"] = record - (_HEAD.size - _FIXED)
+        head["channel"] = ids
+        head["sequence"] = 0
+        head["log"] = times[:, None]
+        head["pub"] = times[:, None]
+        heads = head.view(np.uint8).reshape(n, width * _HEAD.size)
+        rows = np.empty((n, int(record.sum())), dtype=np.uint8)
+        for s, col in enumerate(columns):
+            a = int(at[s])
+            rows[:, a : a + _HEAD.size] = heads[:, s * _HEAD.size : (s + 1) * _HEAD.size]
+            rows[:, a + _HEAD.size : a + int(record[s])] = col
+        cycle = ids.tolist() if len(set(ids.tolist())) == width else None
+        self._add_records(
+            np.tile(ids, n), np.repeat(times, width), np.tile(record, n), memoryview(rows).cast("B"), cycle
+        )
+
+    def _add_records(
+        self,
+        cids: NDArray[np.int64],
+        times: NDArray[np.int64],
+        sizes: NDArray[np.int64],
+        records: memoryview,
+        cycle: list[int] | None = None,
+    ) -> None:
+        """The messages whose records (header and data, ``sizes[k]`` bytes each) are ``records``,
+        one after the other: the statistics, the chunk segments and their indexes, the chunk ends.
+        ``cycle``: the messages' channels are these distinct ids over and over (:func:`_periodic`);
+        None: any."""
+        n = len(cids)
         ends = np.cumsum(sizes)  # end of message k's record in ``records``
-        self._count(cids, times)
+
+        def groups(first: int, stop: int) -> Groups:
+            return _periodic(cycle, first, stop - first) if cycle else _first_seen(cids[first:stop])
+
+        self._count(times, groups(0, n))
         chunk: Any = self._chunk
         first = 0
         while first < n:
@@ -229,35 +331,35 @@ class MessageAdder:
             last = max(first, int(np.searchsorted(ends, self._chunk_size - base + done, side="right")))
             stop = min(last + 1, n)
             offsets = ends[first:stop] - sizes[first:stop] + (base - done)
-            self._index(chunk, cids[first:stop], times[first:stop], offsets)
+            self._index(chunk, times[first:stop], offsets, groups(first, stop))
             buf.write(records[done : int(ends[stop - 1])])
             if last < n:
                 self._finalize()
             first = stop
 
-    def _count(self, cids: NDArray[np.int64], times: NDArray[np.int64]) -> None:
+    def _count(self, times: NDArray[np.int64], groups: Groups) -> None:
         """The writer's statistics after ``add_message`` of each message (channel counts inserted in
-        the order the channels first occur)."""
+        the order the channels first occur; ``groups``: each channel's positions in ``times``)."""
         stats = self._stats
         lo, hi = int(times.min()), int(times.max())
         stats.message_start_time = lo if stats.message_count == 0 else min(lo, stats.message_start_time)
         stats.message_end_time = max(hi, stats.message_end_time)
         counts = stats.channel_message_counts
-        for cid, where in zip(*_first_seen(cids), strict=True):
-            counts[cid] += len(where)
-        stats.message_count += len(cids)
+        everything = range(len(times))
+        for cid, where in zip(*groups, strict=True):
+            counts[cid] += len(everything[where]) if isinstance(where, slice) else len(where)
+        stats.message_count += len(times)
 
     @staticmethod
-    def _index(
-        chunk: Any, cids: NDArray[np.int64], times: NDArray[np.int64], offsets: NDArray[np.int64]
-    ) -> None:
-        """The chunk builder's state after ``add_message`` of each message of one chunk segment."""
+    def _index(chunk: Any, times: NDArray[np.int64], offsets: NDArray[np.int64], groups: Groups) -> None:
+        """The chunk builder's state after ``add_message`` of each message of one chunk segment
+        (``groups``: each channel's positions in the segment)."""
         lo, hi = int(times.min()), int(times.max())
         chunk.message_start_time = lo if chunk.num_messages == 0 else min(chunk.message_start_time, lo)
         chunk.message_end_time = max(chunk.message_end_time, hi)
         pairs = np.stack([times, offsets], axis=1).astype(np.uint64)
         indices = chunk.message_indices
-        for cid, where in zip(*_first_seen(cids), strict=True):
+        for cid, where in zip(*groups, strict=True):
             index = indices.get(cid)
             if index is None:
                 index = indices[cid] = _PackedMessageIndex(cid)
@@ -265,7 +367,7 @@ class MessageAdder:
                 index.extend(pairs[where])
             else:  # the library's own (a message added with Writer.add_message)
                 index.records.extend(tuple(pair) for pair in pairs[where].tolist())
-        chunk.num_messages += len(cids)
+        chunk.num_messages += len(times)
 
 
 __all__ = ["MessageAdder"]

@@ -36,8 +36,9 @@ from testbench.core.results import RAW, RunResult
 from testbench.core.samples import JOINTS, TRUTH_NONE, TRUTH_REFERENCE, Recording
 from testbench.recording import channels as ch
 
-#: One slot: a topic and its encoded messages, one per sample of the slice.
-Slot = tuple[str, list[bytes]]
+#: One slot: a topic and its encoded messages, one per sample of the slice (a list of bytes, or with
+#: ``rows=True`` the rows of one ``(n, size)`` uint8 array).
+Slot = tuple[str, Any]
 
 _NAME = re.compile(r"[a-z0-9_]+")
 
@@ -63,8 +64,9 @@ def _header(stamp: tuple[NDArray[np.int64], NDArray[np.int64]], prefix: str = "h
     return {f"{prefix}stamp.sec": stamp[0], f"{prefix}stamp.nanosec": stamp[1]}
 
 
-def _encode(spec: ch.ChannelSpec, n: int, values: dict[str, Any], **fixed: Any) -> list[bytes]:
-    return spec.layout(**fixed).encode(n, values)
+def _encode(spec: ch.ChannelSpec, n: int, values: dict[str, Any], rows: bool, **fixed: Any) -> Any:
+    layout = spec.layout(**fixed)
+    return layout.encode_rows(n, values) if rows else layout.encode(n, values)
 
 
 #: One extra ``/tf`` transform per sample: (parent, child, translation (N, 3), quaternion (N, 4)).
@@ -129,6 +131,8 @@ def recording_slots(
     imu_variance: ImuVariance | None = None,
     out: OutFrames | None = None,
     mag_variance: MagVariance | None = None,
+    *,
+    rows: bool = False,
 ) -> list[Slot]:
     """The recording channels' messages of samples ``sl`` (times already checked by the writer);
     ``extra_tf`` are appended to each ``/tf`` message after the truth edges (already in the file's
@@ -139,7 +143,11 @@ def recording_slots(
     With a magnetometer (:attr:`Recording.mag` set) also ``/mag/raw`` (the measured field in the
     file's body frame, frame_id that of ``/imu/raw``; ``mag_variance`` the covariance diagonal, None:
     all 0) and, for simulated truth, ``/mag/truth`` (:attr:`Recording.magnetic_field`, covariance 0:
-    exact), both ``sensor_msgs/msg/MagneticField`` in tesla."""
+    exact), both ``sensor_msgs/msg/MagneticField`` in tesla.
+
+    ``rows``: each slot's messages as the rows of one ``(n, size)`` uint8 array
+    (:meth:`~testbench.recording.ros2_cdr.Layout.encode_rows`, the same bytes) instead of a list of
+    bytes."""
     out = out or OutFrames(None)
     if rec.has_truth and not out.ours:
         raise ValueError("a simulated recording is written in the testbench's own frames")
@@ -178,11 +186,11 @@ def recording_slots(
         tf_values |= _xyz(p + "transform.translation", pos) | _quat(p + "transform.rotation", fq)
     slots: list[Slot] = []
     if transforms:
-        slots.append((ch.TOPIC_TF, _encode(ch.TF, n, tf_values, transforms=transforms)))
+        slots.append((ch.TOPIC_TF, _encode(ch.TF, n, tf_values, rows, transforms=transforms)))
     imu = {"header": {"frame_id": out.frames.imu_frame_id}}
     raw = imu_values(stamp, out.vec(arrays["gyro"]), out.vec(arrays["accel"]), imu_variance)
     raw["orientation_covariance[0]"] = -1.0  # REP 145: no orientation estimate
-    slots.append((ch.TOPIC_IMU_RAW, _encode(ch.IMU_RAW, n, raw, **imu)))
+    slots.append((ch.TOPIC_IMU_RAW, _encode(ch.IMU_RAW, n, raw, rows, **imu)))
     if rec.mag is not None:
         mag = np.asarray(rec.mag[sl], dtype=np.float64)
         check_finite("mag", mag)
@@ -190,25 +198,25 @@ def recording_slots(
         if mag_variance is not None:
             for k in range(3):
                 values[f"magnetic_field_covariance[{4 * k}]"] = float(mag_variance[k])
-        slots.append((ch.TOPIC_MAG_RAW, _encode(ch.MAG_RAW, n, values, **imu)))
+        slots.append((ch.TOPIC_MAG_RAW, _encode(ch.MAG_RAW, n, values, rows, **imu)))
     world = {"header": {"frame_id": ch.WORLD_FRAME}}
     if not rec.has_truth:
         if rec.truth == TRUTH_REFERENCE:
             q_file = out.quat(q)
             att = _attitude(stamp, q_file, out.euler(q_file))
-            slots.append((ch.TOPIC_ATTITUDE_REFERENCE, _encode(ch.ATTITUDE_REFERENCE, n, att, **world)))
+            slots.append((ch.TOPIC_ATTITUDE_REFERENCE, _encode(ch.ATTITUDE_REFERENCE, n, att, rows, **world)))
         return slots
     truth = _header(stamp) | _quat("orientation", q)
     truth |= _xyz("angular_velocity", arrays["body_rate"]) | _xyz(
         "linear_acceleration", arrays["specific_force"]
     )
-    slots.append((ch.TOPIC_IMU_TRUTH, _encode(ch.IMU_TRUTH, n, truth, **imu)))
+    slots.append((ch.TOPIC_IMU_TRUTH, _encode(ch.IMU_TRUTH, n, truth, rows, **imu)))
     if rec.magnetic_field is not None:
         field = np.asarray(rec.magnetic_field[sl], dtype=np.float64)
         check_finite("magnetic_field", field)
         values = _header(stamp) | _xyz("magnetic_field", field)
-        slots.append((ch.TOPIC_MAG_TRUTH, _encode(ch.MAG_TRUTH, n, values, **imu)))
-    slots.append((ch.TOPIC_ATTITUDE_TRUTH, _encode(ch.ATTITUDE_TRUTH, n, _attitude(stamp, q), **world)))
+        slots.append((ch.TOPIC_MAG_TRUTH, _encode(ch.MAG_TRUTH, n, values, rows, **imu)))
+    slots.append((ch.TOPIC_ATTITUDE_TRUTH, _encode(ch.ATTITUDE_TRUTH, n, _attitude(stamp, q), rows, **world)))
     joints = _header(stamp)
     for j, name in enumerate(JOINTS):
         for key, arr in (("angle", ja), ("rate", jr), ("reference", jref)):
@@ -216,7 +224,7 @@ def recording_slots(
             joints[f"{name}.{key}_{unit_rad}"] = arr[:, j]
             joints[f"{name}.{key}_{unit_deg}"] = np.degrees(arr[:, j])
     base = frames[0].child if frames else ch.WORLD_FRAME
-    slots.append((ch.TOPIC_JOINTS, _encode(ch.JOINTS, n, joints, header={"frame_id": base})))
+    slots.append((ch.TOPIC_JOINTS, _encode(ch.JOINTS, n, joints, rows, header={"frame_id": base})))
     return slots
 
 
@@ -266,10 +274,13 @@ def run_slots(
     imu_variance: ImuVariance | None = None,
     out: OutFrames | None = None,
     mag_variance: MagVariance | None = None,
+    *,
+    rows: bool = False,
 ) -> tuple[list[Slot], list[tuple[int, str, bytes]]]:
     """All messages of samples ``sl`` of a run, and the ``/scene`` messages due in the slice.
 
-    ``out``: the file's frames (None: ours); ``mag_variance``: as :func:`recording_slots` takes it. A
+    ``out``: the file's frames (None: ours); ``mag_variance`` and ``rows``: as :func:`recording_slots`
+    takes them. A
     recording from elsewhere also gets ``/imu/<estimator>/data`` per estimator (after
     ``/filter/<estimator>/state``): the input's ``frame_id``, gyro and accel with ``/imu/raw``'s
     covariance diagonals, ``orientation`` = the estimate in the file's frames and
@@ -314,13 +325,13 @@ def run_slots(
         est_tf.append((ch.WORLD_FRAME, ch.estimate_frame_id(name), imu_pos, q))
         if foreign:
             values = imu_values(stamp, gyro_in, accel_in, imu_variance) | _quat("orientation", q)
-            imu_est.append((ch.IMU_EST.topic_for(name), _encode(ch.IMU_EST, n, values, **body_frame)))
+            imu_est.append((ch.IMU_EST.topic_for(name), _encode(ch.IMU_EST, n, values, rows, **body_frame)))
         values = _header(stamp) | _quat("quaternion", q)
         for k, a in enumerate(("roll", "pitch", "heading")):
             values[f"{a}_deg"] = np.degrees(euler[:, k])
             values[f"{a}_error_deg"] = err[:, k]
         world = {"header": {"frame_id": ch.WORLD_FRAME}}
-        att.append((ch.attitude_topic(name), _encode(ch.ATTITUDE_EST, n, values, **world)))
+        att.append((ch.attitude_topic(name), _encode(ch.ATTITUDE_EST, n, values, rows, **world)))
         values = _header(stamp) | _xyz("gyro_bias", out.vec(np.asarray(track.bias[sl], dtype=np.float64)))
         values |= {
             "kp": np.asarray(track.kp[sl], dtype=np.float64),
@@ -333,7 +344,7 @@ def run_slots(
             "filter": track.filter,
             "gyro_source": track.gyro_source,
         }
-        state.append((ch.filter_state_topic(name), _encode(ch.FILTER, n, values, **fixed)))
+        state.append((ch.filter_state_topic(name), _encode(ch.FILTER, n, values, rows, **fixed)))
     gyro = [
         (
             ch.gyro_topic(k),
@@ -341,12 +352,13 @@ def run_slots(
                 ch.GYRO,
                 n,
                 _header(stamp) | _xyz("vector", out.vec(np.asarray(w[sl], dtype=np.float64))),
+                rows,
                 header={"frame_id": out.frames.imu_frame_id},
             ),
         )
         for k, w in run.denoised.items()
     ]
-    slots = recording_slots(rec, frames, sl, est_tf, imu_variance, out, mag_variance)
+    slots = recording_slots(rec, frames, sl, est_tf, imu_variance, out, mag_variance, rows=rows)
     slots += gyro + att + state + imu_est
     extra: list[tuple[int, str, bytes]] = []
     if scene is not None:

@@ -135,12 +135,17 @@ class Layout:
         KeyError
             A path that is not a numeric leaf of the layout.
         """
+        return split_bytes(self.encode_rows(n, values).tobytes(), self.size)
+
+    def encode_rows(self, n: int, values: Mapping[str, NDArray[Any] | float]) -> NDArray[np.uint8]:
+        """The messages of :meth:`encode` as the rows of one ``(n, size)`` uint8 array (no bytes
+        object per message: what ``MessageAdder.add_rows`` writes)."""
         block = np.frombuffer(bytearray(self.template * n), dtype=self.dtype)
         for path, col in values.items():
             if path not in self.dtype.fields:
                 raise KeyError(f"{self.type_name} has no numeric field {path!r}")
             block[path] = col
-        return split_bytes(block.tobytes(), self.size)
+        return block.view(np.uint8).reshape(n, self.size)
 
     def decode(self, datas: Sequence[bytes]) -> NDArray[Any] | None:
         """The messages as one structured array, or None if one does not have this layout."""

@@ -450,7 +450,13 @@ class McapRunWriter:
         sl = slice(start, stop)
         t_ns = self._slice_times(rec, sl)
         slots = recording_slots(
-            rec, frames, sl, imu_variance=self.imu_variance, out=self._out, mag_variance=self.mag_variance
+            rec,
+            frames,
+            sl,
+            imu_variance=self.imu_variance,
+            out=self._out,
+            mag_variance=self.mag_variance,
+            rows=True,
         )
         return self._emit(t_ns, slots, [])
 
@@ -523,7 +529,7 @@ class McapRunWriter:
         self.register_run_channels(run, scene=scene is not None)
         t_ns = self._slice_times(run.recording, sl)
         slots, extra = run_slots(
-            run, frames, sl, scene, scene_period_s, self.imu_variance, self._out, self.mag_variance
+            run, frames, sl, scene, scene_period_s, self.imu_variance, self._out, self.mag_variance, rows=True
         )
         return self._emit(t_ns, slots, extra)
 
@@ -543,7 +549,11 @@ class McapRunWriter:
         topic_extra: Sequence[tuple[int, str, bytes]],
     ) -> int:
         """Write sample ``i`` of every slot at ``t_ns[i]``; each ``(time, topic, data)`` of
-        ``extra`` (sorted by time) goes before the first sample at or after its time."""
+        ``extra`` (sorted by time) goes before the first sample at or after its time.
+
+        Slots of ``(n, size)`` uint8 rows (``rows=True`` of the slot functions) go to
+        :meth:`MessageAdder.add_rows` between the extras, lists of bytes to
+        :meth:`MessageAdder.add_block`: the same bytes either way."""
         self._require_open()
         n = len(t_ns)
         if n == 0:
@@ -552,6 +562,41 @@ class McapRunWriter:
         extra = [(t, self._channel_id(topic), data) for t, topic, data in topic_extra]
         if extra:
             self._check_time(int(extra[0][0]), "write")
+        if all(isinstance(msgs, np.ndarray) for _, msgs in slots):
+            self._emit_rows(t_ns, slots, extra)
+        else:
+            self._emit_block(t_ns, slots, extra)
+        count = n * len(slots) + len(extra)
+        self._last_time = int(t_ns[-1])
+        self._messages += count
+        return count
+
+    def _emit_rows(
+        self,
+        t_ns: NDArray[np.int64],
+        slots: list[tuple[int, NDArray[np.uint8]]],
+        extra: list[tuple[int, int, bytes]],
+    ) -> None:
+        """:meth:`_emit` of slots of rows: the samples between two extras in one ``add_rows``."""
+        ids = np.array([cid for cid, _ in slots], dtype=np.int64)
+        columns = [rows for _, rows in slots]
+        first = 0
+        if extra:
+            for b, (t, cid, data) in zip(_extra_positions(t_ns, extra).tolist(), extra, strict=True):
+                if b > first:
+                    self._adder.add_rows(ids, t_ns[first:b], [col[first:b] for col in columns])
+                self._adder.add(cid, int(t), data)
+                first = b
+        self._adder.add_rows(ids, t_ns[first:], [col[first:] for col in columns])
+
+    def _emit_block(
+        self,
+        t_ns: NDArray[np.int64],
+        slots: list[tuple[int, Sequence[bytes]]],
+        extra: list[tuple[int, int, bytes]],
+    ) -> None:
+        """:meth:`_emit` of slots of bytes lists: every message in one ``add_block``."""
+        n = len(t_ns)
         width = len(slots)
         cids = np.tile(np.array([cid for cid, _ in slots], dtype=np.int64), n)
         times = np.repeat(t_ns, width)
@@ -559,22 +604,23 @@ class McapRunWriter:
         for s, (_, msgs) in enumerate(slots):
             datas[s::width] = msgs  # sample i's message of slot s at i * width + s
         if extra:
-            # extra k goes before the first sample at or after its time (and after extra k - 1)
-            before = np.maximum.accumulate(
-                np.searchsorted(t_ns, np.array([t for t, _, _ in extra], dtype=np.int64), side="left")
-            )
-            if before[-1] >= n:
-                raise ValueError("extra messages after the last sample of the slice")  # pragma: no cover
-            at = before * width
+            at = _extra_positions(t_ns, extra) * width
             cids = np.insert(cids, at, [cid for _, cid, _ in extra])
             times = np.insert(times, at, [t for t, _, _ in extra])
             for p, (_, _, data) in zip((at + np.arange(len(extra))).tolist(), extra, strict=True):
                 datas.insert(p, data)
         self._adder.add_block(cids, times, datas)
-        count = n * len(slots) + len(extra)
-        self._last_time = int(t_ns[-1])
-        self._messages += count
-        return count
+
+
+def _extra_positions(t_ns: NDArray[np.int64], extra: Sequence[tuple[int, int, bytes]]) -> NDArray[np.intp]:
+    """The sample each extra message goes before: the first at or after its time (and not before the
+    previous extra's)."""
+    before = np.maximum.accumulate(
+        np.searchsorted(t_ns, np.array([t for t, _, _ in extra], dtype=np.int64), side="left")
+    )
+    if before[-1] >= len(t_ns):
+        raise ValueError("extra messages after the last sample of the slice")  # pragma: no cover
+    return before
 
 
 def write_recording_file(
