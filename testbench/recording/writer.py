@@ -10,7 +10,8 @@ exception, so a target file is always a complete MCAP (zstd chunks, data / chunk
 into the recording channels, :meth:`McapRunWriter.write_run` a slice of a
 :class:`~testbench.core.results.RunResult` into those plus the estimation channels (the mapping:
 :mod:`testbench.recording.messages`; the channels: :mod:`testbench.recording.channels`). Memory is
-bounded by the slice: the mcap Writer holds one chunk, the rest goes to the file as it is written.
+bounded by the slice: the mcap Writer holds one chunk and up to ``chunk_pipeline.DEPTH`` ended ones
+being compressed on a worker thread (docs/mcap-write-speed.md); the rest goes to the file.
 
 All messages have ``log_time = publish_time`` = the sample time in integer ns, in log-time order.
 Every message is in the frames of the writer's ``frames`` (:class:`~testbench.recording.channels.FileFrames`;
