@@ -48,15 +48,12 @@ from testbench.core.errors import TestbenchError
 from testbench.core.samples import TRUTH_NONE, TRUTH_REFERENCE, Recording
 from testbench.core.validate import ACCEL_LIMIT_M_S2, GYRO_LIMIT_RAD_S
 from testbench.recording import channels as ch
+from testbench.recording.intervals import GAP_FACTOR, GAPS_LISTED, timing  # noqa: F401 (re-exported)
 
 FloatArray = NDArray[np.float64]
 
 #: ``time=``: header stamps or log (receive) times.
 TIME_SOURCES = ("header", "log")
-#: An interval above this multiple of the median interval is a gap.
-GAP_FACTOR = 1.5
-#: How many gap positions :class:`IngestReport` lists (``gap_at_s``) and its note names.
-GAPS_LISTED = 10
 #: Run metadata value ``source`` of a recording that came from elsewhere.
 SOURCE_RECORDING = ch.SOURCE_RECORDING
 
@@ -321,45 +318,6 @@ def regularise_time(
         if report.duplicates_dropped:
             report.notes.append(f"{report.duplicates_dropped} samples repeated a time stamp and were dropped")
     return order
-
-
-def timing(t_ns: NDArray[np.int64], report: IngestReport) -> float | FloatArray:
-    """Fill the report's rate, jitter and gap fields; return the estimators' ``dt``.
-
-    A recording is *uniform* when every interval is within 1 % of the median: the estimators then
-    get the scalar ``median / 1e9`` (bit for bit ``1 / rate`` for an integer-ns interval, as the
-    simulation pipeline uses). Otherwise each sample gets its own interval (the first sample the
-    median), so jitter and gaps are integrated as they happened.
-    """
-    d = np.diff(t_ns)
-    med = float(np.median(d))
-    report.samples = len(t_ns)
-    report.start_s = float(t_ns[0]) * 1e-9
-    report.duration_s = float(t_ns[-1] - t_ns[0]) * 1e-9
-    report.dt_median_s = med / 1e9
-    report.rate_hz = 1e9 / med
-    report.dt_jitter_s = float(np.std(d)) / 1e9
-    gaps = d > GAP_FACTOR * med
-    report.gaps = int(np.count_nonzero(gaps))
-    report.gap_max_s = float(d[gaps].max()) / 1e9 if report.gaps else 0.0
-    report.gap_total_s = float((d[gaps] - med).sum()) / 1e9 if report.gaps else 0.0
-    report.uniform = bool(np.all(np.abs(d - med) <= 0.01 * med))
-    if report.gaps:
-        at = np.flatnonzero(gaps)
-        report.gap_at_s = [float(t_ns[k] - t_ns[0]) * 1e-9 for k in at[:GAPS_LISTED]]
-        longest = int(np.argmax(d))
-        report.gap_longest_at_s = float(t_ns[longest] - t_ns[0]) * 1e-9
-        first = ", ".join(f"{x:.6g}" for x in report.gap_at_s)
-        report.notes.append(
-            f"{report.gaps} gaps (intervals above {GAP_FACTOR:g}x the median {med / 1e9:.6g} s), "
-            f"longest {report.gap_max_s:.6g} s after sample {longest} (t = {report.gap_longest_at_s:.6g} s), "
-            f"{report.gap_total_s:.6g} s missing in all; "
-            f"{'first ' if report.gaps > GAPS_LISTED else ''}at t = {first} s; bridged: each "
-            "estimator integrates the step as it is (docs/real_clocks.md)"
-        )
-    if report.uniform:
-        return med / 1e9
-    return np.concatenate([[med / 1e9], d / 1e9])
 
 
 def fixed_rate(path: Path, raw: RawImu, rate_hz: float, time: str, report: IngestReport) -> RawImu:

@@ -49,6 +49,7 @@ from testbench.recording.csv_fast import ByteLines, block_ns, fast_block, fast_v
 from testbench.recording.csv_numbers import kept_lines, unquoted_cells
 from testbench.recording.ingest import CsvOptions, IngestError, IngestReport, RawImu, RawPose
 from testbench.recording.ingest_csv_mag import mag_columns, mag_values
+from testbench.recording.intervals import IntervalStats
 
 #: What a CSV header name or cell may look like to be quoted in an error message (a column name or a
 #: number); anything else -- e.g. the first line of a file that is not a CSV at all -- is described,
@@ -682,13 +683,13 @@ def _check_rate_against_column(path: Path, rate_hz: float, t: np.ndarray, unit: 
         )
 
 
-def check_rate(path: Path, t_ns: np.ndarray, name: str, unit: str) -> None:
-    d = np.diff(t_ns)
-    if not np.all(d > 0):  # (no copy of a sorted clock's intervals: a streamed CSV's memory)
-        d = d[d > 0]
-    if len(d) == 0:
+def check_rate(path: Path, t_ns: np.ndarray | IntervalStats, name: str, unit: str) -> None:
+    """The time column's unit check: the median positive interval gives 0.1 .. 100,000 samples/s."""
+    stats = t_ns if isinstance(t_ns, IntervalStats) else IntervalStats.of(t_ns)
+    med = stats.median(positive=True)
+    if not med == med:  # no positive interval: nothing to judge
         return
-    rate = 1e9 / float(np.median(d, overwrite_input=True))
+    rate = 1e9 / med
     if not 0.1 <= rate <= 100_000.0:
         raise IngestError(
             f"{path}: column {shown(name)} (time) read in {unit} gives {rate:.4g} samples/s; "

@@ -55,8 +55,6 @@ from testbench.recording.ingest import (
     check_plausible_rows,
     default_body,
     input_format,
-    regularise_time,
-    timing,
 )
 from testbench.recording.ingest_csv import (
     CSV_BLOCK_ROWS,
@@ -71,6 +69,7 @@ from testbench.recording.ingest_csv import (
     time_ns_block,
 )
 from testbench.recording.ingest_csv_mag import mag_columns
+from testbench.recording.intervals import IntervalStats, timing_report
 
 GYRO_ROLES = ("gx", "gy", "gz")
 ACCEL_ROLES = ("ax", "ay", "az")
@@ -267,11 +266,22 @@ def _max_rows(p: Path) -> int:
     return count
 
 
+def _stamp_blocks(
+    p: Path, delimiter: str | None, column: int, unit: str, name: str
+) -> Iterator[NDArray[np.int64]]:
+    """The time stamps of the file, block by block, read again (the gaps' positions)."""
+    with lines_of(open_text(p)) as fh:
+        _, blocks = csv_blocks(p, fh, delimiter, CSV_BLOCK_ROWS)
+        for block in blocks:
+            yield time_ns_block(p, block.columns[column], unit, name, block.lines)
+
+
 def _scan(
     p: Path, fh: object, opts: CsvOptions, report: IngestReport, fix_time: bool, stamp: tuple[int, int]
 ) -> tuple[CsvStream | None, str | None]:
     """Pass 1: :func:`testbench.recording.ingest_csv.read_csv` and
-    :func:`~testbench.recording.ingest.build_recording`, step by step, holding the time stamps only."""
+    :func:`~testbench.recording.ingest.build_recording`, step by step, holding ``|a|`` only (the unit
+    check's median) and the clock's distinct intervals."""
     head, blocks = csv_blocks(p, fh, opts.delimiter, CSV_BLOCK_ROWS)  # type: ignore[arg-type]
     header, has_header, delim = head.header, head.has_header, head.delimiter
     report.details["columns"] = header
@@ -288,10 +298,10 @@ def _scan(
     if "time" not in mapping:
         return None, None
     g_scale, a_scale = UNITS["gyro"][units["gyro"]], UNITS["accel"][units["accel"]]
-    cap = _max_rows(p)  # the two per-row arrays filled in place: no list of blocks joined
-    times = np.empty(cap, dtype=np.int64)
+    cap = _max_rows(p)  # |a| filled in place: no list of blocks joined
     norms = np.empty(cap, dtype=np.float64)
-    increasing = True  # every time stamp after the one before (regularise_time's no-op case)
+    clock = IntervalStats()  # the intervals' distinct values: no stamps held (intervals module)
+    crc = 0  # of the stamps' int64 bytes, checked again in pass 2
     peaks: list[NDArray[np.float64]] = []
     # the first block failing each row check of build_recording, with its first row
     checks = {
@@ -312,8 +322,8 @@ def _scan(
         t_block = time_ns_block(p, block.columns[i], units["time"], header[i], block.lines)
         if n + m > cap:  # more rows than newlines: the file grew
             raise IngestError(f"{p}: the file changed while it was read; run again")
-        times[n : n + m] = t_block
-        increasing = increasing and bool(np.all(np.diff(times[max(n - 1, 0) : n + m]) > 0))
+        clock.feed(t_block)
+        crc = zlib.crc32(np.ascontiguousarray(t_block, dtype="<i8").tobytes(), crc)
         g = np.column_stack(cols[:3]) * g_scale
         a = np.column_stack(cols[3:]) * a_scale
         norms[n : n + m] = np.linalg.norm(a, axis=1)
@@ -328,11 +338,9 @@ def _scan(
     med = float(np.median(norms[:n], overwrite_input=True))  # the same value as without overwriting
     del norms
     check_units(p, med, np.max(peaks, axis=0), units, header, mapping)
-    t_ns = times[:n]
-    del times
     name = header[mapping["time"]]
     report.details["time"] = f"column {name!r} in {units['time']}"
-    check_rate(p, t_ns, name, units["time"])
+    check_rate(p, clock, name, units["time"])
     for key, what in (("gyro finite", "the gyro"), ("accel finite", "the accelerometer")):
         if key in first:
             check_finite_rows(p, what, first[key][1], "row", offset=first[key][0], total=n)
@@ -343,13 +351,14 @@ def _scan(
         if key in first:
             lo, arr = first[key]
             check_plausible_rows(p, what, arr, limit, unit, "row", offset=lo, total=n)
-    if np.any(t_ns < 0):
+    if clock.lowest is not None and clock.lowest < 0:
         return None, None
-    if not increasing:  # refused (with regularise_time's message), or sorted by --fix-time: whole
-        regularise_time(p, t_ns, fix_time, report, "the header time")
-        return None, "--fix-time sorted or dropped samples"
-    dt_array = timing(t_ns, report)
-    uniform = float(dt_array) if np.ndim(dt_array) == 0 else None
+    if not clock.increasing:  # refused (regularise_time's message) or sorted by --fix-time: whole
+        return None, "--fix-time sorted or dropped samples" if fix_time else None
+    i = mapping["time"]
+    uniform = timing_report(
+        clock, report, lambda: _stamp_blocks(p, opts.delimiter, i, units["time"], header[i])
+    )
     report.reference = "none"  # a CSV without quaternion columns has none
     metadata = {
         "experiment": p.stem,
@@ -361,8 +370,7 @@ def _scan(
         "reference": report.reference,
         "truth": TRUTH_NONE,
     }
-    crc = zlib.crc32(np.ascontiguousarray(t_ns, dtype="<i8").tobytes())
-    first_stamp = np.broadcast_to(t_ns[:1], (n,))  # not the stamps (CsvStream): none held
-    del t_ns, dt_array
+    assert clock.first is not None
+    first_stamp = np.broadcast_to(np.int64(clock.first), (n,))  # not the stamps (CsvStream): none held
     skeleton = _untruthed(first_stamp, absent(n, 3), absent(n, 3), metadata)
     return CsvStream(p, opts, report, skeleton, mapping, header, units, uniform, stamp, crc), None
