@@ -275,3 +275,27 @@ def test_depth_must_be_positive() -> None:
     w, _ = _new_writer(100)
     with pytest.raises(ValueError, match="depth"):
         chunk_pipeline.ChunkPipeline(w, depth=0)
+
+
+def test_packed_chunk_index_writes_the_same_record() -> None:
+    """The chunk indexes kept to the end as their record bytes: what ChunkIndex.write writes."""
+    from mcap.data_stream import RecordBuilder
+    from mcap.records import ChunkIndex
+
+    from testbench.recording.chunk_pipeline import PackedRecord
+
+    index = ChunkIndex(
+        message_start_time=5,
+        message_end_time=9_000_000_000,
+        chunk_start_offset=123,
+        chunk_length=4567,
+        message_index_offsets={1: 10, 7: 20, 65535: 2**40},
+        message_index_length=99,
+        compression="zstd",
+        compressed_size=1000,
+        uncompressed_size=1 << 20,
+    )
+    a, b = RecordBuilder(), RecordBuilder()
+    index.write(a)
+    PackedRecord.of(index).write(b)
+    assert a.end() == b.end()

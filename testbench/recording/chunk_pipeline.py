@@ -53,6 +53,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from mcap import writer as mcap_writer
+from mcap.data_stream import RecordBuilder
 from mcap.records import Chunk, ChunkIndex, MessageIndex
 from mcap.writer import CompressionType, IndexType, Writer
 
@@ -251,7 +252,36 @@ class ChunkPipeline:
                 index.write(records)
         chunk_index.message_index_length = records.count
         self._flush()
-        self._chunk_indices.append(chunk_index)
+        self._chunk_indices.append(PackedRecord.of(chunk_index))
 
 
-__all__ = ["DEPTH", "WRITING_METHODS", "ZSTD_LEVEL", "ChunkPipeline", "EndedChunk", "compress_chunk"]
+class PackedRecord:
+    """A summary record kept as its bytes until the writer's ``finish`` writes it: a ``ChunkIndex``
+    object with its dict of message-index offsets is about 1.4 kB, its record about 170 bytes, and the
+    writer holds one per chunk to the end (about 2.4 bytes per sample of a ``process`` run, 0.4 as
+    bytes). ``write`` puts the very bytes ``ChunkIndex.write`` produced."""
+
+    __slots__ = ("data",)
+
+    def __init__(self, data: bytes) -> None:
+        self.data = data
+
+    @classmethod
+    def of(cls, record: Any) -> PackedRecord:
+        builder = RecordBuilder()
+        record.write(builder)
+        return cls(builder.end())
+
+    def write(self, stream: RecordBuilder) -> None:
+        stream.write(self.data)
+
+
+__all__ = [
+    "DEPTH",
+    "WRITING_METHODS",
+    "ZSTD_LEVEL",
+    "ChunkPipeline",
+    "EndedChunk",
+    "PackedRecord",
+    "compress_chunk",
+]
