@@ -237,8 +237,9 @@ def _ingest_peak(csv: Path, streamed: bool) -> int:
 
 
 def test_streamed_memory_grows_by_the_time_stamps_only(tmp_path, monkeypatch) -> None:
-    """Between 20 k and 200 k rows the streamed read's peak grows by < 20 B per row (the time
-    stamps, 8 B, and the unit check's |a|, 8 B, freed before pass 2); the whole file's by > 48.
+    """Between 20 k and 200 k rows the streamed read's peak grows by < 20 B per row on a clock whose
+    every interval differs (ns stamps with +-20 % uniform jitter: the clock's distinct intervals, 16 B
+    each, are all there is); the whole file's by > 48.
 
     Blocks of 2048 rows in both readers: the text of a block (about 1.2 kB a row as Python strings)
     is the same fixed cost at both lengths (at 16,384 rows a 20 k file would hold less of it)."""
@@ -255,3 +256,32 @@ def test_streamed_memory_grows_by_the_time_stamps_only(tmp_path, monkeypatch) ->
     grow_whole = _ingest_peak(large, False) - _ingest_peak(small, False)
     assert grow_streamed < 20 * rows, grow_streamed / rows
     assert grow_whole > 48 * rows, grow_whole / rows
+
+
+def test_streamed_memory_is_flat_on_a_quantised_clock(tmp_path, monkeypatch) -> None:
+    """A logger's clock (stamps in us, +-20 us of jitter, a gap): between 100 k and 400 k rows the
+    streamed read's peak grows by < 2 B per row -- nothing per sample is held, in either pass (below
+    about 100 k rows the reader's fixed buffers are not yet full, so the sizes start there)."""
+    import testbench.recording.ingest_csv as ingest_csv
+    import testbench.recording.ingest_csv_stream as stream_mod
+
+    monkeypatch.setattr(ingest_csv, "CSV_BLOCK_ROWS", 2048)
+    monkeypatch.setattr(stream_mod, "CSV_BLOCK_ROWS", 2048)
+
+    def logger_csv(path: Path, n: int) -> Path:
+        rng = np.random.default_rng(n)
+        d = 1000 + rng.integers(-20, 21, n - 1)
+        d[n // 2] = 9000
+        t_us = np.concatenate([[0], np.cumsum(d)])
+        body = np.column_stack([t_us / 1e6, rng.normal(0, 0.01, (n, 3)), rng.normal(0, 0.05, (n, 3))])
+        body[:, 6] += 9.81
+        with path.open("w", encoding="utf-8") as fh:
+            fh.write("time,gx,gy,gz,ax,ay,az\n")
+            np.savetxt(fh, body, delimiter=",", fmt=["%.6f"] + ["%.6f"] * 6)
+        return path
+
+    small = logger_csv(tmp_path / "small.csv", 100_000)
+    large = logger_csv(tmp_path / "large.csv", 400_000)
+    _ingest_peak(small, True)  # numba loads the CSV kernels on their first call
+    grow = _ingest_peak(large, True) - _ingest_peak(small, True)
+    assert grow < 2 * 300_000, grow / 300_000  # 8 B a row if the stamps or |a| were held

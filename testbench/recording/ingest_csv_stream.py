@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from filters.conventions import body_to_ours
+from filters.conventions import STANDARD_GRAVITY, body_to_ours
 from testbench.core.samples import TRUTH_NONE, Recording
 from testbench.core.validate import ACCEL_LIMIT_M_S2, GYRO_LIMIT_RAD_S
 from testbench.recording.csv_fast import lines_of
@@ -70,6 +70,7 @@ from testbench.recording.ingest_csv import (
 )
 from testbench.recording.ingest_csv_mag import mag_columns
 from testbench.recording.intervals import IntervalStats, timing_report
+from testbench.recording.median_check import RangeCheck, exact_median
 
 GYRO_ROLES = ("gx", "gy", "gz")
 ACCEL_ROLES = ("ax", "ay", "az")
@@ -276,6 +277,20 @@ def _stamp_blocks(
             yield time_ns_block(p, block.columns[column], unit, name, block.lines)
 
 
+def _norm_blocks(
+    p: Path, delimiter: str | None, columns: list[int], header: list[str], scale: float
+) -> Iterator[NDArray[np.float64]]:
+    """``|a|`` of the file, block by block, read again (the refused median's value)."""
+    with lines_of(open_text(p)) as fh:
+        _, blocks = csv_blocks(p, fh, delimiter, CSV_BLOCK_ROWS)
+        for block in blocks:
+            cols = [
+                parse_column(p, block.columns[i], block.lines, header[i], r)
+                for i, r in zip(columns, ACCEL_ROLES, strict=True)
+            ]
+            yield np.linalg.norm(np.column_stack(cols) * scale, axis=1)
+
+
 def _scan(
     p: Path, fh: object, opts: CsvOptions, report: IngestReport, fix_time: bool, stamp: tuple[int, int]
 ) -> tuple[CsvStream | None, str | None]:
@@ -298,8 +313,12 @@ def _scan(
     if "time" not in mapping:
         return None, None
     g_scale, a_scale = UNITS["gyro"][units["gyro"]], UNITS["accel"][units["accel"]]
-    cap = _max_rows(p)  # |a| filled in place: no list of blocks joined
-    norms = np.empty(cap, dtype=np.float64)
+    cap = _max_rows(p)  # an upper bound of the rows (the file grew if there are more)
+    # the unit check's median |a| decided from counts (median_check): no |a| held
+    if units["accel"] == "g":
+        accel_range = RangeCheck(lambda x: x / STANDARD_GRAVITY, 5.0, 15.0)
+    else:
+        accel_range = RangeCheck(lambda x: x, 0.5, 2.0)
     clock = IntervalStats()  # the intervals' distinct values: no stamps held (intervals module)
     crc = 0  # of the stamps' int64 bytes, checked again in pass 2
     peaks: list[NDArray[np.float64]] = []
@@ -326,7 +345,7 @@ def _scan(
         crc = zlib.crc32(np.ascontiguousarray(t_block, dtype="<i8").tobytes(), crc)
         g = np.column_stack(cols[:3]) * g_scale
         a = np.column_stack(cols[3:]) * a_scale
-        norms[n : n + m] = np.linalg.norm(a, axis=1)
+        accel_range.feed(np.linalg.norm(a, axis=1))
         peaks.append(np.abs(g).max(axis=0))
         for key, test in checks.items():
             if key not in first and test(g, a):
@@ -335,8 +354,9 @@ def _scan(
     if n < 2:
         return None, None  # refused by the whole-file reader
     report.messages = n
-    med = float(np.median(norms[:n], overwrite_input=True))  # the same value as without overwriting
-    del norms
+    # NumPy's median |a| when it is in the refused range (the message names it), else NaN: no refusal
+    again_accel = (p, opts.delimiter, [mapping[r] for r in ACCEL_ROLES], header, a_scale)
+    med = exact_median(lambda: _norm_blocks(*again_accel), n) if accel_range.holds() else float("nan")
     check_units(p, med, np.max(peaks, axis=0), units, header, mapping)
     name = header[mapping["time"]]
     report.details["time"] = f"column {name!r} in {units['time']}"
