@@ -65,6 +65,8 @@ tuned: $(BIN)/testbench
 ## The test suite (quick tier; a few minutes on 2 cores).
 test: $(BIN)/testbench js
 	$(BIN)/python -m pytest -q -m "not slow"
+	# the CSV readers' refusals again with the streamed pass 1 first: the same message or the same report
+	PYTHONPATH=tests $(BIN)/python -m pytest -q -p csv_stream_check tests/test_ingest_csv.py tests/test_hostile_values.py tests/test_ingest.py
 
 ## The long tier (CI runs it too).
 test-slow: $(BIN)/testbench js

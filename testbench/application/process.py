@@ -281,7 +281,7 @@ def process_file(
     ``MagneticField`` topic or ``"none"`` (default: the only one; written as ``/mag/raw``).
 
     A plain CSV is read in two passes (``stream``, :mod:`testbench.recording.ingest_csv_stream`):
-    only its time stamps are held, the samples read again as they stream; the same output bytes.
+    nothing per sample is held, the samples read again as they stream; the same output bytes.
     Any other input is read whole (a CSV's reason noted in the ingest report); ``stream=False``
     reads every input whole.
     """

@@ -6,16 +6,26 @@ accelerometer columns, nothing else used -- :func:`open_csv_stream` reads the fi
 
 - **Pass 1** (here, before any output) parses every used column block by block with the very
   functions of :mod:`testbench.recording.ingest_csv` (so every refusal is raised with today's
-  message, in today's order) and keeps only the time stamps (int64, 8 bytes a sample: the median
-  interval, the gaps and the uniform test need them all), ``|a|`` for the unit check's median (8
-  bytes a sample, freed after it), the gyro's peak per block, and for each of the four row checks of
-  :func:`~testbench.recording.ingest.build_recording` (finite gyro, finite accelerometer, plausible
-  gyro, plausible accelerometer) the first block that fails it.
+  message, in today's order) and holds nothing per sample: the clock as its distinct intervals
+  (:class:`~testbench.recording.intervals.IntervalStats`: the median, jitter, gaps and uniform test
+  of :func:`~testbench.recording.intervals.timing`, the same numbers as the whole-file path's), the
+  unit check's median ``|a|`` as counts on either side of its bounds
+  (:class:`~testbench.recording.median_check.RangeCheck`; its value, for the refusal message, by
+  radix selection over the file read again), the CRC-32 of the stamps, the gyro's peak per block,
+  and for each of the four row checks of :func:`~testbench.recording.ingest.build_recording`
+  (finite gyro, finite accelerometer, plausible gyro, plausible accelerometer) the first block that
+  fails it. A clock with gaps is read once more for the gaps' positions (the first ten and the
+  longest, for the ingest report).
 - **Pass 2** (:meth:`CsvStream.chunks`, as the estimates stream) re-reads the file, converts each
   block exactly as the whole-file reader does (the same unit factors, then
-  :func:`filters.conventions.body_to_ours`) and yields chunks; the per-sample interval of a
-  non-uniform clock is computed per chunk from the time stamps (the same values as
-  :func:`~testbench.recording.ingest.timing`'s array).
+  :func:`filters.conventions.body_to_ours`) and yields chunks with their stamps (checked against
+  pass 1's CRC: a rewritten stamp is refused); the per-sample interval of a non-uniform clock is
+  computed per chunk (the same values as :func:`~testbench.recording.intervals.timing`'s array).
+
+Memory is therefore independent of the file's length: the clock's distinct intervals (16 bytes each:
+a logger's clock quantised to us or ms has tens of them; only a clock whose every interval differs,
+random stamps, holds one per sample), a block of rows and the chain's fixed buffers
+(docs/performance.md, tests/test_process_csv_stream.py).
 
 Every other input falls back to the whole-file path: any ROS bag or testbench MCAP, a CSV with a
 quaternion reference column set, magnetometer columns (their median ``|B|`` and saturation checks
