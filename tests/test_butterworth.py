@@ -36,6 +36,7 @@ def test_matches_scipy(order: int, cutoff: float, fs: float) -> None:
     with warnings.catch_warnings():  # scipy warns of ill-conditioned numerators at low cut-offs
         warnings.simplefilter("ignore")
         ref = signal.butter(order, cutoff, btype="low", fs=fs, output="sos")
+        ref_poles = signal.sos2zpk(ref)[1]
     ours = butter_lowpass_sos(order, cutoff, fs)
     assert ours.shape == ref.shape
     np.testing.assert_allclose(ours, ref, rtol=COEFF_RTOL, atol=0.0)
@@ -45,7 +46,7 @@ def test_matches_scipy(order: int, cutoff: float, fs: float) -> None:
         sos_impulse_response(ref, 2000), signal.sosfilt(ref, impulse), rtol=0.0, atol=RESPONSE_ATOL
     )
     np.testing.assert_allclose(
-        np.sort_complex(sos_poles(ref)), np.sort_complex(signal.sos2zpk(ref)[1]), rtol=1e-12, atol=1e-15
+        np.sort_complex(sos_poles(ref)), np.sort_complex(ref_poles), rtol=1e-12, atol=1e-15
     )
 
 
