@@ -54,8 +54,12 @@ from testbench.recording.ingest import Reference
 
 FloatArray = NDArray[np.float64]
 
-#: Samples per scoring block (the unit of every sum; fixed, so chunking never changes a bit).
-SCORE_BLOCK = 1 << 16
+#: Samples per scoring block (the unit of every sum; fixed, so chunking never changes a bit). The
+#: block's estimates of every estimator are held and joined before they are reduced: at 65,536 that
+#: was about 45 MB for the default chains (``process`` without ``--estimators``: 313 MiB peak at a
+#: million samples); at 8,192, 268 MiB. The sums' last bits depend on it (pairwise within a block,
+#: Chan's update across blocks), not their accuracy.
+SCORE_BLOCK = 1 << 13
 
 
 @dataclass
