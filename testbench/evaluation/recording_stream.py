@@ -150,6 +150,7 @@ class _Track:
     name: str
     filter: str
     gyro_source: str
+    decimated: Decimated  # every step-th row of its estimates, for the figures
     euler: Moments = field(default_factory=lambda: Moments(3))
     euler_all: Moments = field(default_factory=lambda: Moments(3))  # when nothing is scored
     error: Moments = field(default_factory=lambda: Moments(3))
@@ -166,7 +167,6 @@ class _Track:
     heading_offset: float | None = None  # the reference's turn about the vertical (rad)
     settle: list[float | None] = field(default_factory=lambda: [None, None, None])
     pending: list[bool] = field(default_factory=lambda: [False, False, False])
-    decimated: Decimated = field(default_factory=lambda: Decimated(0))
     # the largest |b_i| after the warm-up (the bias check), NaN once a non-finite bias is seen
     bias_peak: FloatArray = field(default_factory=lambda: np.zeros(3))
 
@@ -266,8 +266,8 @@ class RecordingScorer:
         first = taken[0][0]
         for name, track in first.estimates.items():
             if name not in self.tracks:
-                self.tracks[name] = _Track(name, track.filter, track.gyro_source)
-                self.tracks[name].decimated = Decimated(self._kept_rows())
+                rows = Decimated(self._kept_rows())
+                self.tracks[name] = _Track(name, track.filter, track.gyro_source, rows)
             out[name] = {
                 key: np.concatenate([getattr(p.estimates[name], key)[a:b] for p, a, b in taken])
                 for key in ("quaternion", "bias", "kp", "alpha", "motion_class", "flags")

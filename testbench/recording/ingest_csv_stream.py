@@ -69,6 +69,7 @@ from testbench.recording.ingest import (
 from testbench.recording.ingest_csv import (
     CSV_BLOCK_ROWS,
     UNITS,
+    CsvBlock,
     check_rate,
     check_units,
     column_unit,
@@ -155,46 +156,50 @@ class CsvStream:
         crc = 0
         before: int | None = None
         n = len(self.recording)
-        with lines_of(open_text(self.path)) as fh:
-            _, blocks = csv_blocks(self.path, fh, self.opts.delimiter, CSV_BLOCK_ROWS)
-            for block in blocks:
-                t_block = time_ns_block(
-                    self.path, block.columns[time_col], self.units["time"], self.header[time_col], block.lines
-                )
-                crc = zlib.crc32(np.ascontiguousarray(t_block, dtype="<i8").tobytes(), crc)
-                g, a = (
-                    np.column_stack(
-                        [
-                            parse_column(
-                                self.path,
-                                block.columns[self.mapping[r]],
-                                block.lines,
-                                self.header[self.mapping[r]],
-                                r,
-                            )
-                            for r in roles
-                        ]
-                    )
-                    * scale
-                    for roles, scale in ((GYRO_ROLES, g_scale), (ACCEL_ROLES, a_scale))
-                )
-                held_parts[0].append(t_block)
-                held_parts[1].append(body_to_ours(g, body))
-                held_parts[2].append(body_to_ours(a, body))
-                held += len(g)
-                if done + held > n:
-                    break
-                if done + held == n and crc != self.stamps_crc:
-                    break  # the stamps are not pass 1's: refused below, before the last chunk
-                while held >= size or (held and done + held == n):
-                    m = min(size, held)
-                    t_ns, gyro, accel = (_take_front(parts, m) for parts in held_parts)
-                    rec = _untruthed(t_ns, gyro, accel, self.recording.metadata)
-                    yield rec, self.dt(t_ns, before)
-                    before = int(t_ns[-1])
-                    done, held = done + m, held - m
+        for block in _reread(self.path, self.opts.delimiter):
+            t_block = time_ns_block(
+                self.path, block.columns[time_col], self.units["time"], self.header[time_col], block.lines
+            )
+            crc = _stamps_crc(t_block, crc)
+            g = _triad(self.path, block, self.mapping, self.header, GYRO_ROLES, g_scale)
+            a = _triad(self.path, block, self.mapping, self.header, ACCEL_ROLES, a_scale)
+            held_parts[0].append(t_block)
+            held_parts[1].append(body_to_ours(g, body))
+            held_parts[2].append(body_to_ours(a, body))
+            held += len(g)
+            if done + held > n:
+                break
+            if done + held == n and crc != self.stamps_crc:
+                break  # the stamps are not pass 1's: refused below, before the last chunk
+            while held >= size or (held and done + held == n):
+                m = min(size, held)
+                t_ns, gyro, accel = (_take_front(parts, m) for parts in held_parts)
+                rec = _untruthed(t_ns, gyro, accel, self.recording.metadata)
+                yield rec, self.dt(t_ns, before)
+                before = int(t_ns[-1])
+                done, held = done + m, held - m
         if done != n or held or crc != self.stamps_crc:
             raise IngestError(f"{self.path}: the file changed while it was read; run again")
+
+
+def _reread(p: Path, delimiter: str | None) -> Iterator[CsvBlock]:
+    """The file's row blocks, read again from the start (pass 2, and pass 1's second looks)."""
+    with lines_of(open_text(p)) as fh:
+        _, blocks = csv_blocks(p, fh, delimiter, CSV_BLOCK_ROWS)
+        yield from blocks
+
+
+def _triad(
+    p: Path, block: CsvBlock, mapping: dict[str, int], header: list[str], roles: tuple[str, ...], scale: float
+) -> NDArray[np.float64]:
+    """The block's three columns ``roles`` (gyro or accelerometer) as an (m, 3) array in SI units."""
+    cols = [parse_column(p, block.columns[mapping[r]], block.lines, header[mapping[r]], r) for r in roles]
+    return np.column_stack(cols) * scale
+
+
+def _stamps_crc(t_ns: NDArray[np.int64], crc: int) -> int:
+    """The running CRC-32 of the stamps' int64 (little-endian) bytes, block by block."""
+    return zlib.crc32(np.ascontiguousarray(t_ns, dtype="<i8").tobytes(), crc)
 
 
 def _take_front(parts: list[NDArray[Any]], m: int) -> NDArray[Any]:
@@ -277,30 +282,6 @@ def _max_rows(p: Path) -> int:
     return count
 
 
-def _stamp_blocks(
-    p: Path, delimiter: str | None, column: int, unit: str, name: str
-) -> Iterator[NDArray[np.int64]]:
-    """The time stamps of the file, block by block, read again (the gaps' positions)."""
-    with lines_of(open_text(p)) as fh:
-        _, blocks = csv_blocks(p, fh, delimiter, CSV_BLOCK_ROWS)
-        for block in blocks:
-            yield time_ns_block(p, block.columns[column], unit, name, block.lines)
-
-
-def _norm_blocks(
-    p: Path, delimiter: str | None, columns: list[int], header: list[str], scale: float
-) -> Iterator[NDArray[np.float64]]:
-    """``|a|`` of the file, block by block, read again (the refused median's value)."""
-    with lines_of(open_text(p)) as fh:
-        _, blocks = csv_blocks(p, fh, delimiter, CSV_BLOCK_ROWS)
-        for block in blocks:
-            cols = [
-                parse_column(p, block.columns[i], block.lines, header[i], r)
-                for i, r in zip(columns, ACCEL_ROLES, strict=True)
-            ]
-            yield np.linalg.norm(np.column_stack(cols) * scale, axis=1)
-
-
 def _scan(
     p: Path, fh: object, opts: CsvOptions, report: IngestReport, fix_time: bool, stamp: tuple[int, int]
 ) -> tuple[CsvStream | None, str | None]:
@@ -342,19 +323,15 @@ def _scan(
     first: dict[str, tuple[int, NDArray[np.float64]]] = {}
     n = 0
     for block in blocks:
-        cols = [
-            parse_column(p, block.columns[mapping[r]], block.lines, header[mapping[r]], r)
-            for r in (*GYRO_ROLES, *ACCEL_ROLES)
-        ]
+        g = _triad(p, block, mapping, header, GYRO_ROLES, g_scale)
+        a = _triad(p, block, mapping, header, ACCEL_ROLES, a_scale)
         i = mapping["time"]
         m = len(block.lines)
         t_block = time_ns_block(p, block.columns[i], units["time"], header[i], block.lines)
         if n + m > cap:  # more rows than newlines: the file grew
             raise IngestError(f"{p}: the file changed while it was read; run again")
         clock.feed(t_block)
-        crc = zlib.crc32(np.ascontiguousarray(t_block, dtype="<i8").tobytes(), crc)
-        g = np.column_stack(cols[:3]) * g_scale
-        a = np.column_stack(cols[3:]) * a_scale
+        crc = _stamps_crc(t_block, crc)
         accel_range.feed(np.linalg.norm(a, axis=1))
         peaks.append(np.abs(g).max(axis=0))
         for key, test in checks.items():
@@ -364,9 +341,13 @@ def _scan(
     if n < 2:
         return None, None  # refused by the whole-file reader
     report.messages = n
+
     # NumPy's median |a| when it is in the refused range (the message names it), else NaN: no refusal
-    again_accel = (p, opts.delimiter, [mapping[r] for r in ACCEL_ROLES], header, a_scale)
-    med = exact_median(lambda: _norm_blocks(*again_accel), n) if accel_range.holds() else float("nan")
+    def norms() -> Iterator[NDArray[np.float64]]:  # |a| read again: the refused median's value
+        for b in _reread(p, opts.delimiter):
+            yield np.linalg.norm(_triad(p, b, mapping, header, ACCEL_ROLES, a_scale), axis=1)
+
+    med = exact_median(norms, n) if accel_range.holds() else float("nan")
     check_units(p, med, np.max(peaks, axis=0), units, header, mapping)
     name = header[mapping["time"]]
     report.details["time"] = f"column {name!r} in {units['time']}"
@@ -386,9 +367,9 @@ def _scan(
     if not clock.increasing:  # refused (regularise_time's message) or sorted by --fix-time: whole
         return None, "--fix-time sorted or dropped samples" if fix_time else None
     i = mapping["time"]
-    uniform = timing_report(
-        clock, report, lambda: _stamp_blocks(p, opts.delimiter, i, units["time"], header[i])
-    )
+    again = _reread(p, opts.delimiter)  # lazy: read only for the gaps' positions
+    stamps = (time_ns_block(p, b.columns[i], units["time"], header[i], b.lines) for b in again)
+    uniform = timing_report(clock, report, stamps)
     report.reference = "none"  # a CSV without quaternion columns has none
     metadata = {
         "experiment": p.stem,

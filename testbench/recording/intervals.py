@@ -21,13 +21,13 @@ Definitions (the report's fields; ``N`` intervals, ``med`` their median):
 - gaps: intervals above :data:`GAP_FACTOR` x ``med``; their count, largest, and total beyond the
   median from the counts; their positions (the first :data:`GAPS_LISTED`, and the first longest
   interval) from the stamps, which the caller gives as a block iterator
-  (:meth:`IntervalStats.gap_positions`);
+  (:meth:`IntervalStats.gap_stamps`);
 - uniform: every interval within 1 % of ``med`` (its smallest and largest are).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Iterable
 from typing import Any
 
 import numpy as np
@@ -143,32 +143,28 @@ class IntervalStats:
         dev = values.astype(np.float64) - mean
         return float(np.sqrt(np.sum(counts * (dev * dev)) / n))
 
-    def gap_positions(self, med: float, stamps: Iterable[NDArray[np.int64]]) -> list[int]:
-        """Indices ``k`` (of ``t[k]``) of the first :data:`GAPS_LISTED` gaps, from the stamps again."""
+    def gap_stamps(self, med: float, stamps: Iterable[NDArray[np.int64]]) -> list[int]:
+        """The stamps ``t[k]`` before the first :data:`GAPS_LISTED` gaps (``t[k+1] - t[k]`` above
+        :data:`GAP_FACTOR` x ``med``), from the stamps again."""
         threshold = GAP_FACTOR * med
         out: list[int] = []
         prev: int | None = None
-        done = 0
         for t in stamps:
             t = np.asarray(t, dtype=np.int64)
             joined = t if prev is None else np.concatenate([[prev], t])
             at = np.flatnonzero(np.diff(joined) > threshold)
-            base = done - (1 if prev is not None else 0)
-            out += [int(base + k) for k in at[: GAPS_LISTED - len(out)]]
+            out += joined[at[: GAPS_LISTED - len(out)]].tolist()
             if len(out) >= GAPS_LISTED or len(t) == 0:
                 break
-            done += len(t)
             prev = int(t[-1])
         return out
 
 
-def timing_report(
-    stats: IntervalStats, report: Any, stamps: Callable[[], Iterator[NDArray[np.int64]]]
-) -> float | None:
+def timing_report(stats: IntervalStats, report: Any, stamps: Iterable[NDArray[np.int64]]) -> float | None:
     """Fill ``report``'s rate, jitter and gap fields from ``stats``; return the uniform ``dt`` (s),
     or None when each sample needs its own interval.
 
-    ``stamps``: a fresh iterator of the stamps in blocks, asked for only when there are gaps (their
+    ``stamps``: the stamps in blocks (a lazy iterator: read only when there are gaps, for their
     positions); each gap's time is ``t_k - t_0``.
     """
     assert stats.first is not None and stats.last is not None
@@ -187,9 +183,8 @@ def timing_report(
     # every |d - med| <= 1 % of med: the largest deviation is at the smallest or the largest interval
     report.uniform = bool(max(abs(float(values[0]) - med), abs(float(values[-1]) - med)) <= 0.01 * med)
     if report.gaps:
-        at = stats.gap_positions(med, stamps())
         first_stamp: int = stats.first
-        report.gap_at_s = [float(s - first_stamp) * 1e-9 for s in _stamps_at(at, stamps())]
+        report.gap_at_s = [float(s - first_stamp) * 1e-9 for s in stats.gap_stamps(med, stamps)]
         longest = int(stats.longest_at or 0)
         report.gap_longest_at_s = float(int(stats.longest_stamp or 0) - first_stamp) * 1e-9
         first = ", ".join(f"{x:.6g}" for x in report.gap_at_s)
@@ -203,22 +198,6 @@ def timing_report(
     return med / 1e9 if report.uniform else None
 
 
-def _stamps_at(indices: list[int], stamps: Iterator[NDArray[np.int64]]) -> list[int]:
-    """The stamps ``t[k]`` at ``indices`` (sorted), read from the blocks."""
-    out: list[int] = []
-    done = 0
-    want = iter(indices)
-    k = next(want, None)
-    for t in stamps:
-        while k is not None and k < done + len(t):
-            out.append(int(t[k - done]))
-            k = next(want, None)
-        if k is None:
-            break
-        done += len(t)
-    return out
-
-
 def timing(t_ns: NDArray[np.int64], report: Any) -> float | NDArray[np.float64]:
     """Fill the report's rate, jitter and gap fields; return the estimators' ``dt``.
 
@@ -229,7 +208,7 @@ def timing(t_ns: NDArray[np.int64], report: Any) -> float | NDArray[np.float64]:
     """
     t = np.asarray(t_ns, dtype=np.int64)
     stats = IntervalStats.of(t)
-    uniform = timing_report(stats, report, lambda: iter([t]))
+    uniform = timing_report(stats, report, [t])
     if uniform is not None:
         return uniform
     return np.concatenate([[report.dt_median_s], np.diff(t) / 1e9])

@@ -64,7 +64,6 @@ class RangeCheck:
     """``lo < f(median) < hi`` for a monotone ``f`` (``f(x) = x`` or ``x / g``), fed block by block."""
 
     def __init__(self, f: Callable[[FloatArray], FloatArray], lo: float, hi: float) -> None:
-        self.f, self.lo, self.hi = f, lo, hi
         self.above_lo = MonotoneCount(lambda x: f(x) > lo)
         self.at_or_above_hi = MonotoneCount(lambda x: f(x) >= hi)
         self.n = 0

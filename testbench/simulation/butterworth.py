@@ -59,11 +59,12 @@ def _pair(poles: list[complex], order: int) -> list[list[float]]:
     to the unit circle, with its conjugate (or the nearest remaining real pole), and the two nearest
     remaining zeros."""
     zeros = [-1.0] * order
-    pending = [complex(p) for p in poles if p.imag >= 0.0 or abs(p.imag) <= 1e-14 * abs(p)]
+    # one of each conjugate pair; the real pole's rounding residue of imaginary part dropped
+    pending = [complex(p.real, 0.0) if abs(p.imag) <= 1e-14 * abs(p) else complex(p) for p in poles]
+    pending = [p for p in pending if p.imag >= 0.0]
     if order % 2:
         zeros.append(0.0)
         pending.append(0j)
-    pending = [complex(p.real, 0.0) if abs(p.imag) <= 1e-14 * abs(p) else p for p in pending]
     sections: list[list[float]] = []
     while pending:
         p1 = min(pending, key=lambda p: abs(1.0 - abs(p)))
