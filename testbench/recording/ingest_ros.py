@@ -13,7 +13,9 @@ says so. The IMU topic is ``sensor_msgs/msg/Imu``; reference candidates are the 
 from __future__ import annotations
 
 import struct
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -81,6 +83,27 @@ def _select(path: Path, types: dict[str, str], topic: str | None, report: Ingest
     return chosen
 
 
+def imu_row(msg: Any) -> tuple[float, ...]:
+    """An Imu message's 13 numbers: gyro (3), accelerometer (3), orientation ``w, x, y, z``, and
+    ``covariance[0]`` of the orientation, angular velocity and linear acceleration."""
+    w, a, o = msg.angular_velocity, msg.linear_acceleration, msg.orientation
+    cov0 = float(msg.orientation_covariance[0])
+    wcov0 = float(msg.angular_velocity_covariance[0])
+    acov0 = float(msg.linear_acceleration_covariance[0])
+    return (w.x, w.y, w.z, a.x, a.y, a.z, o.w, o.x, o.y, o.z, cov0, wcov0, acov0)
+
+
+def pose_row(msgtype: str, msg: Any) -> tuple[float, float, float, float]:
+    """A reference message's quaternion ``w, x, y, z`` (``msgtype`` one of :data:`POSE_TYPES`)."""
+    q = POSE_TYPES[msgtype](msg)
+    return (q.w, q.x, q.y, q.z)
+
+
+def stamp_ns(msg: Any) -> int:
+    """A message's ``header.stamp`` in integer ns."""
+    return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+
+
 class _Collect:
     """Accumulates decoded messages of the IMU topic and of every pose topic."""
 
@@ -98,22 +121,17 @@ class _Collect:
 
     def add(self, topic: str, msg: Any, log_ns: int) -> None:
         if topic == self.imu_topic:
-            w, a, o = msg.angular_velocity, msg.linear_acceleration, msg.orientation
-            cov0 = float(msg.orientation_covariance[0])
-            wcov0 = float(msg.angular_velocity_covariance[0])
-            acov0 = float(msg.linear_acceleration_covariance[0])
-            self.rows.append((w.x, w.y, w.z, a.x, a.y, a.z, o.w, o.x, o.y, o.z, cov0, wcov0, acov0))
+            self.rows.append(imu_row(msg))
             frame = str(msg.header.frame_id)
             self.frames[frame] = self.frames.get(frame, 0) + 1
-            self.stamps.append(int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec))
+            self.stamps.append(stamp_ns(msg))
             self.logs.append(int(log_ns))
         elif self.mag is not None and topic == self.mag.topic:
             self.mag.add(msg, log_ns)
         elif topic in self.poses:
-            q = POSE_TYPES[self.pose_topics[topic]](msg)
             rows, stamps, logs = self.poses[topic]
-            rows.append((q.w, q.x, q.y, q.z))
-            stamps.append(int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec))
+            rows.append(pose_row(self.pose_topics[topic], msg))
+            stamps.append(stamp_ns(msg))
             logs.append(int(log_ns))
 
     def result(self, report: IngestReport) -> tuple[RawImu, list[RawPose]]:
@@ -177,14 +195,46 @@ class _Collect:
         return raw, poses
 
 
+@dataclass
+class Bag:
+    """An open bag (:func:`open_bag`): the topics chosen and their messages in the reader's order."""
+
+    imu_topic: str
+    pose_topics: dict[str, str]
+    mag: MagCollect | None
+    #: ``(topic, decoded message, log time in ns)``, each message of the topics read, once.
+    messages: Iterator[tuple[str, Any, int]]
+    #: ``mcap-ros2-support`` or ``rosbags`` (the ingest report's ``decoder``).
+    decoder: str
+
+
 def read_ros(
     path: Path, fmt: str, topic: str | None, report: IngestReport, mag: str | None = None
 ) -> tuple[RawImu, list[RawPose]]:
     """Read the IMU topic, every pose topic and the magnetometer topic (``mag``: ``--mag``, see
     :func:`testbench.recording.ingest_mag.select_mag`) of a ROS bag (``fmt`` from :func:`detect_format`)."""
+    with open_bag(path, fmt, topic, report, mag) as bag:
+        collect = _Collect(bag.imu_topic, bag.pose_topics, bag.mag)
+        for name, msg, log_ns in bag.messages:
+            collect.add(name, msg, log_ns)
+    report.details["decoder"] = bag.decoder
+    return collect.result(report)
+
+
+@contextmanager
+def open_bag(
+    path: Path, fmt: str, topic: str | None, report: IngestReport, mag: str | None = None
+) -> Iterator[Bag]:
+    """A ROS bag opened, its IMU topic chosen (``topic``, checked; it fills ``report.topic``), its pose
+    topics and magnetometer topic found; :attr:`Bag.messages` iterates their messages once. Every
+    reader's error is an :class:`IngestError` (:func:`read_ros`, and each pass of a streamed bag:
+    :mod:`testbench.recording.ingest_ros_stream`)."""
     if fmt == "mcap-ros2":
-        return _read_mcap(path, topic, report, mag)
-    return _read_rosbags(path, fmt, topic, report, mag)
+        with _open_mcap(path, topic, report, mag) as bag:
+            yield bag
+    else:
+        with _open_rosbags(path, fmt, topic, report, mag) as bag:
+            yield bag
 
 
 def _mag_collect(
@@ -194,9 +244,8 @@ def _mag_collect(
     return None if chosen is None else MagCollect(chosen, explicit=mag is not None)
 
 
-def _read_mcap(
-    path: Path, topic: str | None, report: IngestReport, mag: str | None = None
-) -> tuple[RawImu, list[RawPose]]:
+@contextmanager
+def _open_mcap(path: Path, topic: str | None, report: IngestReport, mag: str | None = None) -> Iterator[Bag]:
     from mcap.exceptions import McapError
     from mcap.reader import make_reader
 
@@ -238,17 +287,18 @@ def _read_mcap(
             cid = next(k for k, c in summary.channels.items() if c.topic == mags.topic)
             if summary.channels[cid].message_encoding != "cdr":
                 raise IngestError(f"{path}: magnetometer topic {mags.topic} is not encoded as ROS 2 CDR")
-        collect = _Collect(chosen, pose_topics, mags)
         wanted = [chosen, *pose_topics, *([mags.topic] if mags is not None else [])]
-        try:
-            for _schema, channel, message, msg in reader.iter_decoded_messages(topics=wanted):
-                collect.add(channel.topic, msg, message.log_time)
-        except (McapError, EOFError, ValueError, KeyError, IndexError, struct.error) as exc:
-            raise IngestError(  # struct.error: a CDR payload cut short (the decoder reads past its end)
-                f"{path}: truncated or damaged MCAP file ({type(exc).__name__}: {exc})"
-            ) from None
-    report.details["decoder"] = "mcap-ros2-support"
-    return collect.result(report)
+
+        def messages() -> Iterator[tuple[str, Any, int]]:
+            try:
+                for _schema, channel, message, msg in reader.iter_decoded_messages(topics=wanted):
+                    yield channel.topic, msg, message.log_time
+            except (McapError, EOFError, ValueError, KeyError, IndexError, struct.error) as exc:
+                raise IngestError(  # struct.error: a CDR payload cut short (the decoder reads past its end)
+                    f"{path}: truncated or damaged MCAP file ({type(exc).__name__}: {exc})"
+                ) from None
+
+        yield Bag(chosen, pose_topics, mags, messages(), "mcap-ros2-support")
 
 
 def _rosbags_paths(path: Path, fmt: str) -> list[Path]:
@@ -257,9 +307,10 @@ def _rosbags_paths(path: Path, fmt: str) -> list[Path]:
     return [path]
 
 
-def _read_rosbags(
+@contextmanager
+def _open_rosbags(
     path: Path, fmt: str, topic: str | None, report: IngestReport, mag: str | None = None
-) -> tuple[RawImu, list[RawPose]]:
+) -> Iterator[Bag]:
     try:
         from rosbags.highlevel import AnyReader, AnyReaderError
     except ImportError:
@@ -270,19 +321,20 @@ def _read_rosbags(
             chosen = _select(path, types, topic, report)
             pose_topics = {t: ty for t, ty in types.items() if ty in POSE_TYPES}
             mags = _mag_collect(path, types, mag, report)
-            collect = _Collect(chosen, pose_topics, mags)
             topics = (chosen, *pose_topics, *([mags.topic] if mags is not None else []))
             wanted: Iterable[Any] = [c for c in reader.connections if c.topic in topics]
-            for conn, log_ns, data in reader.messages(connections=wanted):
-                collect.add(conn.topic, reader.deserialize(data, conn.msgtype), log_ns)
+
+            def messages() -> Iterator[tuple[str, Any, int]]:
+                for conn, log_ns, data in reader.messages(connections=wanted):
+                    yield conn.topic, reader.deserialize(data, conn.msgtype), log_ns
+
+            yield Bag(chosen, pose_topics, mags, messages(), "rosbags")
     except IngestError:
         raise
     except AnyReaderError as exc:
         raise IngestError(f"{path}: cannot read the bag ({exc})") from None
     except Exception as exc:  # a damaged database or bag: rosbags raises several kinds
         raise IngestError(f"{path}: truncated or damaged bag ({type(exc).__name__}: {exc})") from None
-    report.details["decoder"] = "rosbags"
-    return collect.result(report)
 
 
 def foreign_recording(path: Path) -> bool:
