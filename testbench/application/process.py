@@ -72,7 +72,8 @@ from testbench.evaluation.recording_report import (
 from testbench.evaluation.recording_stream import RecordingScorer
 from testbench.recording.channels import IMU_FRAME, FileFrames
 from testbench.recording.ingest import CsvOptions, IngestReport, Reference, load_recording
-from testbench.recording.ingest_csv_stream import open_csv_stream
+from testbench.recording.ingest_csv_stream import CsvStream, open_csv_stream
+from testbench.recording.ingest_ros_stream import RosStream, open_ros_stream
 from testbench.simulation.seeds import rng_for
 
 #: Run metadata ``versions`` of a processed file.
@@ -281,9 +282,10 @@ def process_file(
     ``MagneticField`` topic or ``"none"`` (default: the only one; written as ``/mag/raw``).
 
     A plain CSV is read in two passes (``stream``, :mod:`testbench.recording.ingest_csv_stream`):
-    nothing per sample is held, the samples read again as they stream; the same output bytes.
-    Any other input is read whole (a CSV's reason noted in the ingest report); ``stream=False``
-    reads every input whole.
+    nothing per sample is held, the samples read again as they stream; the same output bytes. So is
+    a ROS bag without a reference or magnetometer (:mod:`testbench.recording.ingest_ros_stream`).
+    Any other input is read whole (a CSV's or bag's reason noted in the ingest report);
+    ``stream=False`` reads every input whole.
     """
     path, out_dir = Path(path), Path(out_dir)
     timings = Timings()
@@ -297,7 +299,10 @@ def process_file(
             fix_time=fix_time,
             mag=mag,
         )
+        streamed: CsvStream | RosStream | None
         streamed, why = open_csv_stream(path, **options) if stream else (None, None)
+        if stream and streamed is None and why is None:  # not a CSV streamed: a ROS bag?
+            streamed, why = open_ros_stream(path, topic, **options)
         if streamed is None:
             rec, ref, ingest = load_recording(path, topic, **options)
             if why is not None:

@@ -461,6 +461,23 @@ def _placeholder(q: FloatArray | None) -> bool:
     return q is not None and len(q) > 1 and bool(np.all(q == q[0]))
 
 
+def placeholder_note(topic: str | None, n: int, choice: str | None) -> str:
+    """The note on an Imu orientation that is a placeholder (:func:`_placeholder`) in all ``n`` messages:
+    not used (``choice`` None, the default) or used as asked (``--reference imu``)."""
+    what = (
+        f"{topic} orientation is the same quaternion in all {n} messages "
+        "(a driver's placeholder, not a measured attitude)"
+    )
+    if choice is None:
+        return f"no reference used: {what}; --reference imu uses it anyway"
+    return f"reference: {what}, used as asked (--reference imu)"
+
+
+def several_poses_note(topics: list[str]) -> str:
+    """The note when no reference is chosen among several pose topics."""
+    return "no reference used: several pose topics (" + ", ".join(topics) + "); choose one with --reference"
+
+
 def _reference(
     path: Path,
     raw: RawImu,
@@ -484,15 +501,9 @@ def _reference(
     if choice is None or choice == "imu":
         if has_orientation and _placeholder(raw.orientation):
             assert raw.orientation is not None
-            what = (
-                f"{report.topic} orientation is the same quaternion in all {len(raw.orientation)} messages "
-                "(a driver's placeholder, not a measured attitude)"
-            )
+            report.notes.append(placeholder_note(report.topic, len(raw.orientation), choice))
             if choice is None:  # not scored against by default; --reference imu uses it, said so
-                report.notes.append(f"no reference used: {what}; --reference imu uses it anyway")
                 has_orientation = False
-            else:
-                report.notes.append(f"reference: {what}, used as asked (--reference imu)")
         if has_orientation:
             assert raw.orientation is not None
             q = attitude_to_ours(raw.orientation[order], report.body_frame, report.reference_nav)
@@ -505,11 +516,7 @@ def _reference(
             )
         if len(poses) != 1:
             if poses:
-                report.notes.append(
-                    "no reference used: several pose topics ("
-                    + ", ".join(p.topic for p in poses)
-                    + "); choose one with --reference"
-                )
+                report.notes.append(several_poses_note([p.topic for p in poses]))
             report.reference = "none"
             return None
         pose = poses[0]

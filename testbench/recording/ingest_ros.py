@@ -104,6 +104,22 @@ def stamp_ns(msg: Any) -> int:
     return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
 
 
+def orientation_notes(unusable: int, any_valid: bool, n: int) -> list[str]:
+    """The ingest report's note on ``unusable`` of ``n`` Imu orientations marked as present
+    (``orientation_covariance[0]`` not -1) but NaN or not a unit quaternion (none when there are none)."""
+    if unusable and any_valid:
+        return [
+            f"{unusable} of {n} Imu orientations are NaN or not a unit quaternion although "
+            "orientation_covariance[0] is not -1: they are not used as a reference"
+        ]
+    if unusable:
+        return [
+            f"the Imu orientations are NaN or not a unit quaternion in all {n} messages "
+            "(orientation_covariance[0] is not -1): no reference from them"
+        ]
+    return []
+
+
 class _Collect:
     """Accumulates decoded messages of the IMU topic and of every pose topic."""
 
@@ -160,16 +176,7 @@ class _Collect:
         norm = np.linalg.norm(q, axis=1)
         valid = marked & (norm > 0.5)
         unusable = int(np.count_nonzero(marked & ~(norm > 0.5)))
-        if unusable and np.any(valid):
-            report.notes.append(
-                f"{unusable} of {len(arr)} Imu orientations are NaN or not a unit quaternion although "
-                "orientation_covariance[0] is not -1: they are not used as a reference"
-            )
-        elif unusable:
-            report.notes.append(
-                f"the Imu orientations are NaN or not a unit quaternion in all {len(arr)} messages "
-                "(orientation_covariance[0] is not -1): no reference from them"
-            )
+        report.notes += orientation_notes(unusable, bool(np.any(valid)), len(arr))
         raw = RawImu(
             gyro=arr[:, 0:3],
             accel=arr[:, 3:6],

@@ -1,0 +1,425 @@
+"""A ROS bag read in two passes for ``testbench process`` (issue 24, item 4: bounded memory).
+
+:func:`testbench.recording.ingest.load_recording` holds a bag's every IMU message (13 numbers, two
+stamps and more as Python objects while it is read: about a kilobyte a message) before the
+estimates stream. :func:`open_ros_stream` reads the bag twice instead, through the very iteration of
+the whole-file reader (:func:`testbench.recording.ingest_ros.open_bag`: the same topics chosen, the
+same messages in the same order, every reader error the same :class:`IngestError`; an MCAP's CRCs
+checked):
+
+- **Pass 1** (before any output) decodes the messages block by block (:data:`BLOCK_MESSAGES` IMU
+  messages at a time) and holds nothing per sample. What the whole-file reader decides from the
+  whole recording is decided from accumulated statistics: the clock as its distinct intervals
+  (:class:`~testbench.recording.intervals.IntervalStats`: the median, jitter, gaps and uniform test,
+  the same numbers), the CRC-32 of the stamps, the counts behind the Imu orientation notes, whether
+  every orientation is one quaternion repeated (the placeholder rule of
+  :func:`~testbench.recording.ingest.placeholder_note`), the ``frame_id`` counts, and for each of
+  the four row checks of :func:`~testbench.recording.ingest.build_recording` (finite gyro, finite
+  accelerometer, plausible gyro, plausible accelerometer) the first block failing it, whose message
+  is then raised as the whole-file reader raises it. A clock with gaps is read once more, stamps
+  only, for the gaps' positions.
+- **Pass 2** (:meth:`RosStream.chunks`, as the estimates stream) iterates the bag again and yields
+  chunks made exactly as the whole-file reader makes its arrays (the same rows,
+  :func:`filters.conventions.body_to_ours`), with each sample's interval when the clock is not
+  uniform; the stamps are checked against pass 1's CRC and the file's size and modification time
+  against pass 1's (a changed bag is refused).
+
+Memory is therefore independent of the bag's length: the clock's distinct intervals (16 bytes each;
+a quantised clock has few, only random stamps one per sample), the ``frame_id`` counts (one entry
+per distinct ``frame_id``), a block of decoded messages and the chain's fixed buffers
+(docs/performance.md, tests/test_process_ros_stream.py).
+
+What is streamed: ROS 2 MCAP, ROS 2 sqlite3 (a ``.db3`` or its bag directory) and ROS 1 bags whose
+reference is none (no orientation in the Imu messages, ``--reference none``, several pose topics and
+none chosen). Everything else falls back to the whole-file path, its reason returned (``process``
+notes it in the ingest report): a reference (the Imu orientation or a pose topic), a magnetometer
+topic (its checks are over the whole topic, :mod:`testbench.recording.ingest_mag`), ``--rate``,
+``--fix-time`` that actually sorts or drops samples. A bag the whole-file reader refuses on the
+whole recording (a covariance marking data absent, several ``frame_id``, fewer than 2 messages, a
+negative or unsorted stamp without ``--fix-time``, ``--reference imu`` without orientations) falls
+back too, without a reason, so the whole-file reader raises its own message.
+
+Outputs are bit for bit those of the whole-file path (tests/test_process_ros_stream.py).
+"""
+
+from __future__ import annotations
+
+import os
+import zlib
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from filters.conventions import body_to_ours
+from testbench.core.samples import TRUTH_NONE, Recording
+from testbench.core.validate import ACCEL_LIMIT_M_S2, GYRO_LIMIT_RAD_S
+from testbench.recording.ingest import (
+    SOURCE_RECORDING,
+    CsvOptions,
+    IngestError,
+    IngestReport,
+    absent,
+    check_finite_rows,
+    check_plausible_rows,
+    default_body,
+    input_format,
+    placeholder_note,
+    several_poses_note,
+)
+from testbench.recording.ingest_ros import (
+    imu_row,
+    is_testbench_mcap,
+    open_bag,
+    orientation_notes,
+    stamp_ns,
+)
+from testbench.recording.intervals import IntervalStats, timing_report
+
+#: IMU messages decoded into one block of arrays (pass 1 and the gaps' pass).
+BLOCK_MESSAGES = 1 << 13
+#: The input kinds streamed (:func:`~testbench.recording.ingest.detect_format`; an MCAP not written by
+#: testbench is ``mcap-ros2``).
+STREAMED_FORMATS = ("mcap-ros2", "sqlite", "rosbag2-dir", "ros1")
+
+
+@dataclass
+class _Block:
+    """A block of the IMU topic's messages: their 13 numbers (:func:`imu_row`), header stamps and
+    log times, in the reader's order."""
+
+    rows: list[tuple[float, ...]] = field(default_factory=list)
+    header: list[int] = field(default_factory=list)
+    log: list[int] = field(default_factory=list)
+
+    def add(self, msg: Any, log_ns: int) -> None:
+        self.rows.append(imu_row(msg))
+        self.header.append(stamp_ns(msg))
+        self.log.append(int(log_ns))
+
+    def __len__(self) -> int:
+        return len(self.rows)
+
+    def arrays(self, time: str) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+        """The rows as the whole-file reader's ``(m, 13)`` array, and the ``time`` stamps."""
+        arr = np.asarray(self.rows, dtype=np.float64).reshape(-1, 13)
+        t = np.asarray(self.header if time == "header" else self.log, dtype=np.int64)
+        return arr, t
+
+
+def _signature(p: Path) -> tuple[tuple[str, int, int], ...]:
+    """Size and modification time of the bag's file (of every file of a bag directory)."""
+    if p.is_dir():
+        files = sorted(f for f in p.iterdir() if f.is_file())
+    elif _in_bag_dir(p):
+        files = sorted(f for f in p.parent.iterdir() if f.is_file())
+    else:
+        files = [p]
+    return tuple((f.name, os.stat(f).st_size, os.stat(f).st_mtime_ns) for f in files)
+
+
+def _in_bag_dir(p: Path) -> bool:
+    return p.suffix == ".db3" and (p.parent / "metadata.yaml").is_file()
+
+
+def _stamps_crc(t_ns: NDArray[np.int64], crc: int) -> int:
+    """The running CRC-32 of the stamps' int64 (little-endian) bytes."""
+    return zlib.crc32(np.ascontiguousarray(t_ns, dtype="<i8").tobytes(), crc)
+
+
+@dataclass
+class RosStream:
+    """A checked ROS bag, read again chunk by chunk (module docstring).
+
+    ``recording`` is its skeleton, with no memory per sample (its length, first stamp broadcast,
+    metadata and broadcast NaN rows: what the sinks' headers and the scorer read); ``report`` the
+    ingest report, filled as the whole-file reader fills it.
+    """
+
+    path: Path
+    fmt: str
+    topic: str | None
+    time: str
+    report: IngestReport
+    recording: Recording
+    uniform_dt: float | None
+    signature: tuple[tuple[str, int, int], ...]
+    stamps_crc: int
+
+    def __len__(self) -> int:
+        return len(self.recording)
+
+    def dt(self, t_ns: NDArray[np.int64], before: int | None) -> float | NDArray[np.float64]:
+        """The estimators' ``dt`` of the samples stamped ``t_ns``: the scalar of a uniform clock, else
+        each sample's interval from the one ``before`` it (the first sample: the median), as
+        :func:`~testbench.recording.intervals.timing`."""
+        if self.uniform_dt is not None:
+            return self.uniform_dt
+        if before is None:
+            return np.concatenate([[self.report.dt_median_s], np.diff(t_ns) / 1e9])
+        return np.diff(np.concatenate([[before], t_ns])) / 1e9
+
+    def _chunk(self, block: _Block) -> tuple[Recording, NDArray[np.int64]]:
+        arr, t = block.arrays(self.time)
+        body = self.report.body_frame
+        m = len(t)
+        rec = Recording(
+            time_ns=t,
+            quaternion=absent(m, 4),
+            body_rate=absent(m, 3),
+            specific_force=absent(m, 3),
+            joint_angle=absent(m, 2),
+            joint_rate=absent(m, 2),
+            joint_reference=absent(m, 2),
+            gyro=body_to_ours(arr[:, 0:3], body),
+            accel=body_to_ours(arr[:, 3:6], body),
+            metadata=self.recording.metadata,
+            truth=TRUTH_NONE,
+        )
+        return rec, t
+
+    def chunks(self, size: int) -> Iterator[tuple[Recording, float | NDArray[np.float64]]]:
+        """Pass 2: the samples as chunks of ``size`` (the last shorter) with their ``dt``."""
+        changed = IngestError(f"{self.path}: the file changed while it was read; run again")
+        if _signature(self.path) != self.signature:
+            raise changed
+        n = len(self.recording)
+        done, crc, before = 0, 0, None
+        last: tuple[Recording, NDArray[np.int64]] | None = None
+        scratch = IngestReport(path=str(self.path), format=self.fmt)
+        with open_bag(self.path, self.fmt, self.topic, scratch, "none") as bag:
+            block = _Block()
+            for name, msg, log_ns in bag.messages:
+                if name != bag.imu_topic:
+                    continue
+                block.add(msg, log_ns)
+                if len(block) < size:
+                    continue
+                if last is not None:  # held one chunk back: the last is yielded after the CRC check
+                    yield last[0], self.dt(last[1], before)
+                    before = int(last[1][-1])
+                last, block = self._chunk(block), _Block()
+                crc = _stamps_crc(last[1], crc)
+                done += size
+                if done > n:
+                    raise changed
+        if len(block):
+            if last is not None:
+                yield last[0], self.dt(last[1], before)
+                before = int(last[1][-1])
+            last = self._chunk(block)
+            crc = _stamps_crc(last[1], crc)
+            done += len(block)
+        if done != n or crc != self.stamps_crc or last is None:
+            raise changed
+        yield last[0], self.dt(last[1], before)
+
+
+def open_ros_stream(
+    path: str | Path,
+    topic: str | None = None,
+    *,
+    time: str = "header",
+    reference: str | None = None,
+    csv: CsvOptions | None = None,
+    body_frame: str | None = None,
+    reference_nav: str = "enu",
+    fix_time: bool = False,
+    mag: str | None = None,
+) -> tuple[RosStream | None, str | None]:
+    """Pass 1 of a ROS bag (module docstring); the arguments are :func:`load_recording`'s.
+
+    Returns
+    -------
+    stream : RosStream or None
+        None: read the input whole (:func:`~testbench.recording.ingest.load_recording`).
+    why : str or None
+        Why a bag is not streamed (None for a CSV or a testbench file, and for a bag the whole-file
+        reader will refuse).
+
+    Raises
+    ------
+    IngestError
+        What the whole-file reader raises for the bag, with its message, in its order.
+    """
+    p = Path(path)
+    fmt = input_format(p, time, body_frame, reference_nav)
+    if fmt == "mcap":
+        if is_testbench_mcap(p):
+            return None, None
+        fmt = "mcap-ros2"
+    if fmt not in STREAMED_FORMATS:
+        return None, None
+    if csv is not None and csv.rate_hz is not None:
+        return None, "--rate"
+    report = IngestReport(
+        path=str(p),
+        format=fmt,
+        time_source=time,
+        body_frame=body_frame or default_body(fmt),
+        reference_nav=reference_nav,
+    )
+    if csv is not None and (csv.columns or csv.units):
+        report.notes.append("CSV options ignored: the input is a ROS bag")
+    signature = _signature(p)
+    with open_bag(p, fmt, topic, report, mag) as bag:
+        if bag.mag is not None:
+            return None, f"a magnetometer topic ({bag.mag.topic})"
+        poses = list(bag.pose_topics)
+        if reference not in (None, "none", "imu"):
+            return None, f"a reference topic ({reference})"
+        if reference is None and len(poses) == 1:
+            return None, f"a reference topic ({poses[0]})"
+        scan = _Scan(time)
+        block = _Block()
+        for name, msg, log_ns in bag.messages:
+            if name != bag.imu_topic:
+                continue
+            scan.frames[str(msg.header.frame_id)] = scan.frames.get(str(msg.header.frame_id), 0) + 1
+            block.add(msg, log_ns)
+            if len(block) == BLOCK_MESSAGES:
+                scan.feed(block)
+                block = _Block()
+        scan.feed(block)
+        decoder = bag.decoder
+    report.details["decoder"] = decoder
+    return scan.finish(p, fmt, topic, report, reference, poses, fix_time, signature)
+
+
+class _Scan:
+    """Pass 1's statistics of the IMU messages (module docstring), fed block by block."""
+
+    def __init__(self, time: str) -> None:
+        self.time = time
+        self.n = 0
+        self.absent = [0, 0]  # messages marking angular_velocity / linear_acceleration absent
+        self.frames: dict[str, int] = {}
+        self.unusable = 0  # orientations marked present but NaN or not unit
+        self.any_valid = False
+        self.all_valid = True
+        self.q0: NDArray[np.float64] | None = None
+        self.same = True  # every orientation bit for bit the first
+        self.clock = IntervalStats()
+        self.crc = 0
+        self.first: dict[str, tuple[int, NDArray[np.float64]]] = {}
+
+    def feed(self, block: _Block) -> None:
+        if not len(block):
+            return
+        arr, t = block.arrays(self.time)
+        self.absent[0] += int(np.count_nonzero(arr[:, 11] == -1.0))
+        self.absent[1] += int(np.count_nonzero(arr[:, 12] == -1.0))
+        q = arr[:, 6:10]
+        marked = arr[:, 10] != -1.0
+        unit = np.linalg.norm(q, axis=1) > 0.5
+        valid = marked & unit
+        self.unusable += int(np.count_nonzero(marked & ~unit))
+        self.any_valid = self.any_valid or bool(np.any(valid))
+        self.all_valid = self.all_valid and bool(np.all(valid))
+        if self.q0 is None:
+            self.q0 = q[0].copy()
+        self.same = self.same and bool(np.all(q == self.q0))
+        gyro, accel = arr[:, 0:3], arr[:, 3:6]
+        for key, bad, values in (
+            ("gyro finite", not np.isfinite(gyro).all(), gyro),
+            ("accel finite", not np.isfinite(accel).all(), accel),
+            ("gyro plausible", bool((np.abs(gyro) > GYRO_LIMIT_RAD_S).any()), gyro),
+            ("accel plausible", bool((np.abs(accel) > ACCEL_LIMIT_M_S2).any()), accel),
+        ):
+            if bad and key not in self.first:
+                self.first[key] = (self.n, values.copy())
+        self.clock.feed(t)
+        self.crc = _stamps_crc(t, self.crc)
+        self.n += len(t)
+
+    def finish(
+        self,
+        p: Path,
+        fmt: str,
+        topic: str | None,
+        report: IngestReport,
+        reference: str | None,
+        poses: list[str],
+        fix_time: bool,
+        signature: tuple[tuple[str, int, int], ...],
+    ) -> tuple[RosStream | None, str | None]:
+        """The whole-file reader's checks and decisions, from the statistics, in its order."""
+        n = self.n
+        if any(self.absent) or len(self.frames) > 1 or n < 2:
+            return None, None  # refused by the whole-file reader, with its message
+        report.messages = n
+        if self.frames:
+            report.details["frame_id"] = next(iter(self.frames))
+        report.notes += orientation_notes(self.unusable, self.any_valid, n)
+        for key, what in (("gyro finite", "the gyro"), ("accel finite", "the accelerometer")):
+            if key in self.first:
+                check_finite_rows(p, what, self.first[key][1], "sample", offset=self.first[key][0], total=n)
+        for key, what, limit, unit in (
+            ("gyro plausible", "the gyro", GYRO_LIMIT_RAD_S, "rad/s"),
+            ("accel plausible", "the accelerometer", ACCEL_LIMIT_M_S2, "m/s^2"),
+        ):
+            if key in self.first:
+                lo, arr = self.first[key]
+                check_plausible_rows(p, what, arr, limit, unit, "sample", offset=lo, total=n)
+        clock = self.clock
+        if clock.lowest is not None and clock.lowest < 0:
+            return None, None
+        if not clock.increasing:  # refused (regularise_time's message) or sorted by --fix-time: whole
+            return None, "--fix-time sorted or dropped samples" if fix_time else None
+        uniform = timing_report(clock, report, _stamp_blocks(p, fmt, topic, self.time))
+        has_orientation = self.all_valid
+        if reference != "none" and has_orientation and self.same:
+            report.notes.append(placeholder_note(report.topic, n, reference))
+            if reference is None:
+                has_orientation = False
+        if reference == "imu" and not has_orientation:
+            return None, None  # refused: --reference imu without orientations
+        if reference != "none" and has_orientation:
+            return None, f"a reference ({report.topic} orientation)"
+        if reference is None and poses:
+            report.notes.append(several_poses_note(poses))
+        report.reference = "none"
+        metadata = {
+            "experiment": p.stem,
+            "source": SOURCE_RECORDING,
+            "input": str(p),
+            "input_format": report.format,
+            "topic": report.topic or "",
+            "time_source": report.time_source,
+            "reference": report.reference,
+            "truth": TRUTH_NONE,
+        }
+        assert clock.first is not None
+        first_stamp = np.broadcast_to(np.int64(clock.first), (n,))
+        skeleton = Recording(
+            time_ns=first_stamp,
+            quaternion=absent(n, 4),
+            body_rate=absent(n, 3),
+            specific_force=absent(n, 3),
+            joint_angle=absent(n, 2),
+            joint_rate=absent(n, 2),
+            joint_reference=absent(n, 2),
+            gyro=absent(n, 3),
+            accel=absent(n, 3),
+            metadata=metadata,
+            truth=TRUTH_NONE,
+        )
+        stream = RosStream(p, fmt, topic, self.time, report, skeleton, uniform, signature, self.crc)
+        return stream, None
+
+
+def _stamp_blocks(p: Path, fmt: str, topic: str | None, time: str) -> Iterator[NDArray[np.int64]]:
+    """The IMU stamps again, block by block (read only when the clock has gaps: their positions)."""
+    scratch = IngestReport(path=str(p), format=fmt)
+    with open_bag(p, fmt, topic, scratch, "none") as bag:
+        block = _Block()
+        for name, msg, log_ns in bag.messages:
+            if name == bag.imu_topic:
+                block.add(msg, log_ns)
+                if len(block) == BLOCK_MESSAGES:
+                    yield block.arrays(time)[1]
+                    block = _Block()
+        yield block.arrays(time)[1]

@@ -1,0 +1,205 @@
+"""ROS bags streamed in two passes through ``testbench process`` (issue 24, item 4): the same output
+bytes as the whole-file path, the same refusals, the fall-backs noted, and memory that does not grow
+with the bag's length (testbench/recording/ingest_ros_stream.py)."""
+
+from __future__ import annotations
+
+import sys
+import tracemalloc
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent))
+from ingest_bags import write_ros2_mcap  # noqa: E402
+
+from testbench.application.process import process_file  # noqa: E402
+from testbench.evaluation import recording_stream  # noqa: E402
+from testbench.recording import ingest_ros_stream  # noqa: E402
+from testbench.recording.ingest import IngestError, load_recording  # noqa: E402
+from testbench.recording.ingest_ros_stream import open_ros_stream  # noqa: E402
+
+pytest.importorskip("mcap_ros2")
+
+G = 9.80665
+T0 = 1_700_000_000_000_000_000
+
+
+def _clock(n: int, rate: float, jitter: bool, seed: int) -> np.ndarray:
+    """Stamps (int64 ns) at ``rate``; a jittered clock with two gaps when ``jitter``."""
+    rng = np.random.default_rng(seed)
+    step = 1e9 / rate
+    d = np.full(n - 1, step)
+    if jitter:
+        d += rng.uniform(-0.2, 0.2, n - 1) * step
+        d[n // 3] = 7 * step
+        d[2 * n // 3] = 4 * step
+    return np.concatenate([[0], np.cumsum(np.round(d))]).astype(np.int64) + T0
+
+
+def _imu(n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Gyro and accelerometer (REP-103 axes) of a gentle wobble with noise."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) / 200.0
+    w = np.column_stack([0.2 * np.cos(1.3 * t), 0.15 * np.cos(0.9 * t), 0.1 * np.cos(0.4 * t)])
+    w += rng.normal(0, 0.01, (n, 3))
+    tilt = np.column_stack([0.1 * np.sin(0.9 * t), -0.15 * np.sin(1.3 * t), np.ones(n)])
+    f = G * tilt / np.linalg.norm(tilt, axis=1)[:, None] + rng.normal(0, 0.05, (n, 3))
+    return w, f
+
+
+def _bag(path: Path, n: int = 3000, jitter: bool = True, seed: int = 5, **kw) -> Path:
+    t_ns = _clock(n, 200.0, jitter, seed)
+    w, f = _imu(n, seed)
+    return write_ros2_mcap(path, t_ns, w, f, **kw)
+
+
+def _outputs(out: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(out)): p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file()}
+
+
+def _both(tmp_path: Path, bag: Path, streams: bool = True, **kw):
+    """Process ``bag`` streamed and whole; the two outputs' files and results. ``streams``: the first
+    run must not read the bag whole (``load_recording`` not called)."""
+    import testbench.application.process as process
+
+    whole = process.load_recording
+
+    def refuse(*a, **k):
+        raise AssertionError("read whole")
+
+    process.load_recording = refuse if streams else whole
+    try:
+        a = process_file(bag, tmp_path / "streamed", estimators=["cf", "acf"], **kw)
+    finally:
+        process.load_recording = whole
+    b = process_file(bag, tmp_path / "whole", estimators=["cf", "acf"], stream=False, **kw)
+    return a, b, _outputs(tmp_path / "streamed"), _outputs(tmp_path / "whole")
+
+
+@pytest.mark.parametrize("case", ["jittered", "uniform", "log_time", "frd"])
+def test_streamed_and_whole_bag_outputs_are_byte_identical(tmp_path, case, monkeypatch) -> None:
+    # small scoring and pass-1 blocks: many block boundaries in a 3000-message bag
+    monkeypatch.setattr(recording_stream, "SCORE_BLOCK", 512)
+    monkeypatch.setattr(ingest_ros_stream, "BLOCK_MESSAGES", 700)
+    kw: dict = {}
+    if case == "jittered":
+        bag = _bag(tmp_path / "jit.mcap")
+    elif case == "uniform":
+        bag = _bag(tmp_path / "uni.mcap", jitter=False)
+    elif case == "log_time":  # log times: a uniform receive clock, the stamps jittered
+        n = 3000
+        bag = _bag(tmp_path / "log.mcap", n=n, log_ns=_clock(n, 200.0, False, 1) + 3_000_000)
+        kw["time"] = "log"
+    else:
+        bag = _bag(tmp_path / "frd.mcap")
+        kw["body_frame"] = "frd"
+    a, b, fa, fb = _both(tmp_path, bag, chunk_samples=333, **kw)
+    assert a.ingest.format == "mcap-ros2"
+    assert not any("not streamed" in note for note in a.ingest.notes)
+    assert set(fa) == set(fb) and len(fa) >= 4  # the MCAP, metrics.json, report.md, figures
+    for name in fa:
+        assert fa[name] == fb[name], name
+    assert a.metrics == b.metrics
+    assert a.ingest.as_dict() == b.ingest.as_dict()
+    if case == "jittered":
+        assert not a.ingest.uniform and a.ingest.gaps == 2
+    if case in ("uniform", "log_time"):
+        assert a.ingest.uniform and a.ingest.gaps == 0
+
+
+def test_streamed_pass_holds_the_same_samples_as_the_whole_bag_reader(tmp_path, monkeypatch) -> None:
+    monkeypatch.setattr(ingest_ros_stream, "BLOCK_MESSAGES", 600)
+    bag = _bag(tmp_path / "s.mcap", n=2500)
+    rec, _, report = load_recording(bag)
+    stream, why = open_ros_stream(bag)
+    assert stream is not None and why is None
+    assert stream.report.as_dict() == report.as_dict()
+    assert stream.recording.time_ns.strides == (0,)  # no stamps held
+    parts = list(stream.chunks(999))
+    assert [len(p) for p, _ in parts] == [999, 999, 502]
+    for key in ("gyro", "accel", "time_ns"):
+        np.testing.assert_array_equal(np.concatenate([getattr(p, key) for p, _ in parts]), getattr(rec, key))
+    np.testing.assert_array_equal(np.concatenate([d for _, d in parts]), report.dt)
+    assert stream.recording.metadata == rec.metadata
+
+
+def test_refusals_are_the_whole_file_readers(tmp_path) -> None:
+    """A non-finite or implausible value is refused by pass 1 with the whole-file reader's message
+    (the sample named); a bag refused on the whole recording falls back so that reader refuses it."""
+    n = 2000
+    t_ns = _clock(n, 200.0, False, 2)
+    w, f = _imu(n, 2)
+    w[1500, 1] = np.nan
+    bad = write_ros2_mcap(tmp_path / "nan.mcap", t_ns, w, f)
+    with pytest.raises(IngestError) as whole:
+        load_recording(bad)
+    with pytest.raises(IngestError) as streamed:
+        open_ros_stream(bad)
+    assert str(streamed.value) == str(whole.value) and "sample 1500 (of 2000)" in str(whole.value)
+    w[1500, 1] = 0.0
+    f[1700, 2] = 1e6
+    bad = write_ros2_mcap(tmp_path / "big.mcap", t_ns, w, f)
+    with pytest.raises(IngestError) as whole:
+        load_recording(bad)
+    with pytest.raises(IngestError) as streamed:
+        open_ros_stream(bad)
+    assert str(streamed.value) == str(whole.value) and "sample 1700" in str(whole.value)
+    f[1700, 2] = G
+    t_bad = t_ns.copy()
+    t_bad[900] = t_bad[899]
+    rep = write_ros2_mcap(tmp_path / "rep.mcap", t_bad, w, f)
+    assert open_ros_stream(rep) == (None, None)  # the whole-file reader refuses it with its message
+    stream, why = open_ros_stream(rep, fix_time=True)
+    assert stream is None and why == "--fix-time sorted or dropped samples"
+
+
+def test_references_and_magnetometers_fall_back_with_a_note(tmp_path) -> None:
+    n = 1500
+    t_ns = _clock(n, 200.0, False, 3)
+    w, f = _imu(n, 3)
+    rng = np.random.default_rng(3)
+    q = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
+    q[:, 1:] = rng.normal(0, 1e-3, (n, 3))
+    q /= np.linalg.norm(q, axis=1)[:, None]
+    bag = write_ros2_mcap(tmp_path / "q.mcap", t_ns, w, f, quat=q)
+    a, b, fa, fb = _both(tmp_path, bag, streams=False, warmup_s=1.0)
+    assert fa["q.mcap"] == fb["q.mcap"]  # the note is the only difference: in the report
+    assert "read whole (not streamed in two passes): a reference (/imu/data orientation)" in a.ingest.notes
+    stream, why = open_ros_stream(bag, reference="none")  # no reference asked for: streamed
+    assert stream is not None and why is None
+    placeholder = write_ros2_mcap(tmp_path / "p.mcap", t_ns, w, f, quat=np.tile([1.0, 0, 0, 0], (n, 1)))
+    stream, why = open_ros_stream(placeholder)  # not used as a reference (noted): streamed
+    assert stream is not None and why is None
+    _, _, whole = load_recording(placeholder)
+    assert stream.report.as_dict() == whole.as_dict()
+    assert any("placeholder" in note for note in stream.report.notes)
+    stream, why = open_ros_stream(bag, csv=None, reference="imu")
+    assert stream is None and why == "a reference (/imu/data orientation)"
+    posed = write_ros2_mcap(tmp_path / "pose.mcap", t_ns, w, f, pose=(t_ns[::10], q[::10]))
+    stream, why = open_ros_stream(posed)
+    assert stream is None and why == "a reference topic (/pose)"
+
+
+def test_the_bag_changing_between_the_passes_is_refused(tmp_path) -> None:
+    bag = _bag(tmp_path / "c.mcap", n=1200)
+    stream, _ = open_ros_stream(bag)
+    assert stream is not None
+    _bag(tmp_path / "c.mcap", n=1200, seed=9)  # rewritten: other stamps
+    with pytest.raises(IngestError, match="changed while it was read"):
+        list(stream.chunks(256))
+
+
+def _ingest_peak(bag: Path) -> int:
+    """Python-allocated peak (tracemalloc) of pass 1 and pass 2 over ``bag`` in chunks."""
+    tracemalloc.start()
+    try:
+        stream, _ = open_ros_stream(bag)
+        assert stream is not None
+        total = 0.0
+        for piece, _dt in stream.chunks(2048):
+            total += float(piece.gyro[0, 0])
+        return tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
