@@ -203,3 +203,109 @@ def _ingest_peak(bag: Path) -> int:
         return tracemalloc.get_traced_memory()[1]
     finally:
         tracemalloc.stop()
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_first_stamps_give_the_gaps_the_stamps_give(seed) -> None:
+    """IntervalStats(first_stamps=True) finds the gaps' stamps without the stamps again: the same list
+    as reading them (many gaps, of few and of many distinct lengths, fed in uneven blocks), and reads
+    them again past FIRST_STAMPS_VALUES distinct intervals."""
+    from testbench.recording import intervals
+    from testbench.recording.intervals import IntervalStats
+
+    rng = np.random.default_rng(seed)
+    n = 50_000
+    d = 1000 + rng.integers(-20, 21, n - 1)
+    at = rng.choice(n - 1, 40, replace=False)
+    d[at] = rng.choice([3000, 5000, 2600 + seed], 40) if seed < 2 else rng.integers(1600, 90_000, 40)
+    t = np.concatenate([[T0], T0 + np.cumsum(d)]).astype(np.int64)
+    kept, plain = IntervalStats(first_stamps=True), IntervalStats()
+    cuts = np.sort(rng.choice(np.arange(1, n), 30, replace=False))
+    for part in np.split(t, cuts):
+        kept.feed(part)
+        plain.feed(part)
+    med = plain.median()
+    assert kept.median() == med
+    expected = plain.gap_stamps(med, [t])
+    assert len(expected) == intervals.GAPS_LISTED
+    assert kept.gap_stamps(med, []) == expected  # the stamps not read
+    t2 = np.cumsum(rng.integers(1, 10**9, 5000)).astype(np.int64)  # every interval distinct
+    many = IntervalStats(first_stamps=True)
+    many.feed(t2)
+    med = many.median()
+    assert many.gap_stamps(med, []) == []  # not kept: read from the stamps given
+    assert many.gap_stamps(med, [t2]) == IntervalStats.of(t2).gap_stamps(med, [t2]) != []
+
+
+def _fast_bag(path: Path, n: int, seed: int) -> Path:
+    """An IMU-only ROS 2 MCAP of ``n`` messages on a logger's clock (us stamps, +-20 us of jitter, a
+    gap), written with the mcap writer and the Imu CDR packed by ``struct`` (XCDR1 little-endian:
+    frame_id ``imu_link``, then the doubles from offset 24): fast enough for 400 k messages."""
+    import struct
+
+    from ingest_bags import IMU_MSGDEF
+    from mcap.writer import Writer
+
+    rng = np.random.default_rng(seed)
+    d = 1000 + rng.integers(-20, 21, n - 1)
+    d[n // 2] = 9000
+    t_ns = T0 + 1000 * np.concatenate([[0], np.cumsum(d)])
+    w = rng.normal(0, 0.01, (n, 3))
+    f = rng.normal(0, 0.05, (n, 3)) + [0.0, 0.0, 9.81]
+    cdr = struct.Struct("<4siII9s3x4d9d3d9d3d9d")
+    no_orientation = (-1.0,) + (0.0,) * 8
+    zeros = (0.0,) * 9
+    with path.open("wb") as fh:
+        writer = Writer(fh, chunk_size=1 << 16)
+        writer.start(profile="ros2", library="test")
+        schema = writer.register_schema("sensor_msgs/msg/Imu", "ros2msg", IMU_MSGDEF.encode())
+        channel = writer.register_channel("/imu/data", "cdr", schema)
+        for k in range(n):
+            t = int(t_ns[k])
+            data = cdr.pack(
+                b"\x00\x01\x00\x00", t // 10**9, t % 10**9, 9, b"imu_link\x00",
+                0.0, 0.0, 0.0, 1.0, *no_orientation, *w[k], *zeros, *f[k], *zeros,
+            )  # fmt: skip
+            writer.add_message(channel, log_time=t, data=data, publish_time=t)
+        writer.finish()
+    return path
+
+
+def test_the_fast_bag_is_the_bag_it_means(tmp_path) -> None:
+    bag = _fast_bag(tmp_path / "f.mcap", 50, 1)
+    rec, _, report = load_recording(bag)
+    rng = np.random.default_rng(1)
+    d = 1000 + rng.integers(-20, 21, 49)
+    d[25] = 9000
+    np.testing.assert_array_equal(rec.time_ns, T0 + 1000 * np.concatenate([[0], np.cumsum(d)]))
+    w = rng.normal(0, 0.01, (50, 3))
+    np.testing.assert_array_equal(rec.gyro[:, 1], w[:, 0])  # flu x forward = our y
+    assert report.details["frame_id"] == "imu_link" and report.gaps == 1
+
+
+def _chunks_of(bag: Path) -> int:
+    from mcap.reader import make_reader
+
+    with bag.open("rb") as fh:
+        summary = make_reader(fh).get_summary()
+    assert summary is not None
+    return len(summary.chunk_indexes)
+
+
+@pytest.mark.parametrize(
+    "sizes", [(20_000, 80_000), pytest.param((100_000, 400_000), marks=pytest.mark.slow)], ids=str
+)
+def test_streamed_memory_is_flat_on_a_quantised_clock(tmp_path, monkeypatch, sizes) -> None:
+    """A logger's clock (stamps in us, +-20 us of jitter, a gap): between the two sizes the two passes'
+    Python-allocated peak grows by < 2 B per message beyond the MCAP reader's own chunk index (its
+    summary, read whole: < 1 kB per chunk, here of 64 KiB; about 0.25 B a message in a bag of 1 MiB
+    chunks, ``ros2 bag record``'s kind) -- nothing per sample is held (8 B a message if the stamps
+    were; the whole-file reader holds about 1 kB). Blocks of 1024 messages: full at both sizes."""
+    monkeypatch.setattr(ingest_ros_stream, "BLOCK_MESSAGES", 1024)
+    lo, hi = sizes
+    small = _fast_bag(tmp_path / "small.mcap", lo, lo)
+    large = _fast_bag(tmp_path / "large.mcap", hi, hi)
+    _ingest_peak(_fast_bag(tmp_path / "warm.mcap", 5000, 1))  # the decoders and layout made once
+    grow = _ingest_peak(large) - _ingest_peak(small)
+    index = 1000 * (_chunks_of(large) - _chunks_of(small))
+    assert grow < 2 * (hi - lo) + index, (grow - index) / (hi - lo)

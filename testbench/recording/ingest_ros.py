@@ -213,6 +213,21 @@ class Bag:
     messages: Iterator[tuple[str, Any, int]]
     #: ``mcap-ros2-support`` or ``rosbags`` (the ingest report's ``decoder``).
     decoder: str
+    #: An MCAP's messages undecoded (its records' bytes, CRCs checked), for a reader that decodes
+    #: blocks itself (:mod:`testbench.recording.ingest_ros_stream`); None for a rosbags bag.
+    raw: RawMcap | None = None
+
+
+@dataclass
+class RawMcap:
+    """An open MCAP bag's messages as bytes, in the order of :attr:`Bag.messages`, and their decoder."""
+
+    #: ``(topic, CDR bytes, log time in ns)`` of the topics read; iterate instead of ``Bag.messages``.
+    messages: Iterator[tuple[str, bytes, int]]
+    #: Each topic's schema text (``ros2msg``, the bag's own definition).
+    schema_texts: dict[str, str]
+    #: ``decode(topic, data)``: as :attr:`Bag.messages` decodes it, errors the same IngestError.
+    decode: Callable[[str, bytes], Any]
 
 
 def read_ros(
@@ -296,16 +311,54 @@ def _open_mcap(path: Path, topic: str | None, report: IngestReport, mag: str | N
                 raise IngestError(f"{path}: magnetometer topic {mags.topic} is not encoded as ROS 2 CDR")
         wanted = [chosen, *pose_topics, *([mags.topic] if mags is not None else [])]
 
+        damaged = (McapError, EOFError, ValueError, KeyError, IndexError, struct.error)
+
         def messages() -> Iterator[tuple[str, Any, int]]:
             try:
                 for _schema, channel, message, msg in reader.iter_decoded_messages(topics=wanted):
                     yield channel.topic, msg, message.log_time
-            except (McapError, EOFError, ValueError, KeyError, IndexError, struct.error) as exc:
+            except damaged as exc:
                 raise IngestError(  # struct.error: a CDR payload cut short (the decoder reads past its end)
                     f"{path}: truncated or damaged MCAP file ({type(exc).__name__}: {exc})"
                 ) from None
 
-        yield Bag(chosen, pose_topics, mags, messages(), "mcap-ros2-support")
+        def raw() -> Iterator[tuple[str, bytes, int]]:
+            try:
+                for _schema, channel, message in reader.iter_messages(topics=wanted):
+                    yield channel.topic, message.data, message.log_time
+            except damaged as exc:
+                raise IngestError(
+                    f"{path}: truncated or damaged MCAP file ({type(exc).__name__}: {exc})"
+                ) from None
+
+        by_topic: dict[str, Any] = {}
+        for c in summary.channels.values():
+            by_topic.setdefault(c.topic, c)
+        one_each = len(by_topic) == len(summary.channels)  # else a topic's decoder is per channel
+        decoders: dict[str, Callable[[bytes], Any]] = {}
+
+        def decode(name: str, data: bytes) -> Any:  # as iter_decoded_messages: one decoder a channel
+            try:
+                if name not in decoders:
+                    channel = by_topic[name]
+                    made = DecoderFactory().decoder_for(
+                        channel.message_encoding, summary.schemas.get(channel.schema_id)
+                    )
+                    if made is None:
+                        raise McapError(f"no decoder for {channel.message_encoding} on {name}")
+                    decoders[name] = made
+                return decoders[name](data)
+            except damaged as exc:
+                raise IngestError(
+                    f"{path}: truncated or damaged MCAP file ({type(exc).__name__}: {exc})"
+                ) from None
+
+        texts = {}
+        for name in wanted:
+            schema = summary.schemas.get(by_topic[name].schema_id)
+            texts[name] = bytes(schema.data).decode("utf-8", "replace") if schema is not None else ""
+        fast = RawMcap(raw(), texts, decode) if one_each else None
+        yield Bag(chosen, pose_topics, mags, messages(), "mcap-ros2-support", fast)
 
 
 def _rosbags_paths(path: Path, fmt: str) -> list[Path]:

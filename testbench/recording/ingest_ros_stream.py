@@ -47,7 +47,7 @@ from __future__ import annotations
 import os
 import zlib
 from collections.abc import Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -71,6 +71,8 @@ from testbench.recording.ingest import (
     several_poses_note,
 )
 from testbench.recording.ingest_ros import (
+    IMU_TYPE,
+    Bag,
     imu_row,
     is_testbench_mcap,
     open_bag,
@@ -78,6 +80,8 @@ from testbench.recording.ingest_ros import (
     stamp_ns,
 )
 from testbench.recording.intervals import IntervalStats, timing_report
+from testbench.recording.ros2_cdr import Layout, to_dict
+from testbench.recording.ros2_msgs import Registry, split_merged
 
 #: IMU messages decoded into one block of arrays (pass 1 and the gaps' pass).
 BLOCK_MESSAGES = 1 << 13
@@ -86,28 +90,96 @@ BLOCK_MESSAGES = 1 << 13
 STREAMED_FORMATS = ("mcap-ros2", "sqlite", "rosbag2-dir", "ros1")
 
 
-@dataclass
 class _Block:
-    """A block of the IMU topic's messages: their 13 numbers (:func:`imu_row`), header stamps and
-    log times, in the reader's order."""
+    """A block of the IMU topic's messages in the reader's order: decoded (rosbags), or an MCAP's
+    CDR bytes (decoded together by :class:`_Decoder`), with their log times."""
 
-    rows: list[tuple[float, ...]] = field(default_factory=list)
-    header: list[int] = field(default_factory=list)
-    log: list[int] = field(default_factory=list)
+    def __init__(self) -> None:
+        self.items: list[Any] = []
+        self.log: list[int] = []
 
-    def add(self, msg: Any, log_ns: int) -> None:
-        self.rows.append(imu_row(msg))
-        self.header.append(stamp_ns(msg))
+    def add(self, item: Any, log_ns: int) -> None:
+        self.items.append(item)
         self.log.append(int(log_ns))
 
     def __len__(self) -> int:
-        return len(self.rows)
+        return len(self.items)
 
-    def arrays(self, time: str) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
-        """The rows as the whole-file reader's ``(m, 13)`` array, and the ``time`` stamps."""
-        arr = np.asarray(self.rows, dtype=np.float64).reshape(-1, 13)
-        t = np.asarray(self.header if time == "header" else self.log, dtype=np.int64)
-        return arr, t
+
+@dataclass
+class _Decoded:
+    """A block as the whole-file reader's arrays: the ``(m, 13)`` rows of :func:`imu_row`, the
+    ``time`` stamps and each ``frame_id``'s count."""
+
+    rows: NDArray[np.float64]
+    t: NDArray[np.int64]
+    frames: dict[str, int]
+
+
+#: The Imu fields of :func:`imu_row`'s 13 numbers, as :class:`~testbench.recording.ros2_cdr.Layout`
+#: paths.
+_ROW_PATHS = (
+    *(f"angular_velocity.{a}" for a in "xyz"),
+    *(f"linear_acceleration.{a}" for a in "xyz"),
+    *(f"orientation.{a}" for a in "wxyz"),
+    "orientation_covariance[0]",
+    "angular_velocity_covariance[0]",
+    "linear_acceleration_covariance[0]",
+)
+
+
+class _Decoder:
+    """The IMU topic's blocks decoded. A ROS 2 MCAP's by the fixed CDR layout of its own Imu
+    definition (:class:`~testbench.recording.ros2_cdr.Layout`, made from the first message as
+    mcap-ros2-support decodes it and checked against that decoding): the block's numbers read as one
+    numpy array, the same bits as the per-message decoder's. A block not of that layout (another
+    ``frame_id``, a big-endian payload) and every rosbags bag: message by message, as the whole-file
+    reader decodes them."""
+
+    def __init__(self, bag: Bag, time: str) -> None:
+        self.raw, self.topic, self.time = bag.raw, bag.imu_topic, time
+        self.layout: Layout | None = None
+        self.frame = ""  # the layout's frame_id (every message of a block it decodes has it)
+        self.tried = False
+
+    def _layout(self, data: bytes, msg: Any) -> Layout | None:
+        assert self.raw is not None
+        try:
+            text = self.raw.schema_texts[self.topic]
+            layout = Layout(Registry(split_merged(IMU_TYPE, text)), IMU_TYPE, to_dict(msg))
+            one = layout.decode([data])
+        except (ValueError, KeyError, TypeError):  # a definition the parser does not take
+            return None
+        if one is None or any(k not in one.dtype.fields for k in (*_ROW_PATHS, "header.stamp.sec")):
+            return None
+        same = np.array(imu_row(msg), dtype=np.float64).view(np.int64)
+        mine = np.array([one[k][0] for k in _ROW_PATHS], dtype=np.float64).view(np.int64)
+        stamp = int(one["header.stamp.sec"][0]) * 1_000_000_000 + int(one["header.stamp.nanosec"][0])
+        return layout if np.array_equal(same, mine) and stamp == stamp_ns(msg) else None
+
+    def decode(self, block: _Block) -> _Decoded:
+        items = block.items
+        log = np.asarray(block.log, dtype=np.int64)
+        if self.raw is not None and items:
+            if not self.tried:
+                self.tried = True
+                first = self.raw.decode(self.topic, items[0])
+                self.layout, self.frame = self._layout(items[0], first), str(first.header.frame_id)
+            arr = self.layout.decode(items) if self.layout is not None else None
+            if arr is not None:
+                rows = np.column_stack([arr[k].astype(np.float64) for k in _ROW_PATHS])
+                sec = arr["header.stamp.sec"].astype(np.int64)
+                header = sec * 1_000_000_000 + arr["header.stamp.nanosec"].astype(np.int64)
+                frames = {self.frame: len(items)}
+                return _Decoded(rows, header if self.time == "header" else log, frames)
+            items = [self.raw.decode(self.topic, d) for d in items]
+        frames: dict[str, int] = {}
+        for msg in items:
+            f = str(msg.header.frame_id)
+            frames[f] = frames.get(f, 0) + 1
+        rows = np.asarray([imu_row(m) for m in items], dtype=np.float64).reshape(-1, 13)
+        header = np.asarray([stamp_ns(m) for m in items], dtype=np.int64)
+        return _Decoded(rows, header if self.time == "header" else log, frames)
 
 
 def _signature(p: Path) -> tuple[tuple[str, int, int], ...]:
@@ -162,60 +234,66 @@ class RosStream:
             return np.concatenate([[self.report.dt_median_s], np.diff(t_ns) / 1e9])
         return np.diff(np.concatenate([[before], t_ns])) / 1e9
 
-    def _chunk(self, block: _Block) -> tuple[Recording, NDArray[np.int64]]:
-        arr, t = block.arrays(self.time)
+    def _chunk(self, block: _Decoded) -> Recording:
         body = self.report.body_frame
-        m = len(t)
-        rec = Recording(
-            time_ns=t,
+        m = len(block.t)
+        return Recording(
+            time_ns=block.t,
             quaternion=absent(m, 4),
             body_rate=absent(m, 3),
             specific_force=absent(m, 3),
             joint_angle=absent(m, 2),
             joint_rate=absent(m, 2),
             joint_reference=absent(m, 2),
-            gyro=body_to_ours(arr[:, 0:3], body),
-            accel=body_to_ours(arr[:, 3:6], body),
+            gyro=body_to_ours(block.rows[:, 0:3], body),
+            accel=body_to_ours(block.rows[:, 3:6], body),
             metadata=self.recording.metadata,
             truth=TRUTH_NONE,
         )
-        return rec, t
 
     def chunks(self, size: int) -> Iterator[tuple[Recording, float | NDArray[np.float64]]]:
-        """Pass 2: the samples as chunks of ``size`` (the last shorter) with their ``dt``."""
+        """Pass 2: the samples as chunks of ``size`` (the last shorter) with their ``dt``; the last
+        chunk is held back until the stamps are checked against pass 1's."""
         changed = IngestError(f"{self.path}: the file changed while it was read; run again")
         if _signature(self.path) != self.signature:
             raise changed
         n = len(self.recording)
         done, crc, before = 0, 0, None
-        last: tuple[Recording, NDArray[np.int64]] | None = None
+        last: Recording | None = None
         scratch = IngestReport(path=str(self.path), format=self.fmt)
         with open_bag(self.path, self.fmt, self.topic, scratch, "none") as bag:
-            block = _Block()
-            for name, msg, log_ns in bag.messages:
-                if name != bag.imu_topic:
-                    continue
-                block.add(msg, log_ns)
-                if len(block) < size:
-                    continue
-                if last is not None:  # held one chunk back: the last is yielded after the CRC check
-                    yield last[0], self.dt(last[1], before)
-                    before = int(last[1][-1])
-                last, block = self._chunk(block), _Block()
-                crc = _stamps_crc(last[1], crc)
-                done += size
+            for block in imu_blocks(bag, self.time, size, others=False):
+                if last is not None:
+                    yield last, self.dt(last.time_ns, before)
+                    before = int(last.time_ns[-1])
+                last = self._chunk(block)
+                crc = _stamps_crc(block.t, crc)
+                done += len(block.t)
                 if done > n:
                     raise changed
-        if len(block):
-            if last is not None:
-                yield last[0], self.dt(last[1], before)
-                before = int(last[1][-1])
-            last = self._chunk(block)
-            crc = _stamps_crc(last[1], crc)
-            done += len(block)
         if done != n or crc != self.stamps_crc or last is None:
             raise changed
-        yield last[0], self.dt(last[1], before)
+        yield last, self.dt(last.time_ns, before)
+
+
+def imu_blocks(bag: Bag, time: str, size: int, others: bool) -> Iterator[_Decoded]:
+    """The IMU topic's messages of an open bag (:func:`~testbench.recording.ingest_ros.open_bag`),
+    decoded in blocks of ``size`` (the last shorter); ``others``: the other topics' messages decoded
+    too (pass 1: a damaged one is refused as the whole-file reader refuses it)."""
+    decoder = _Decoder(bag, time)
+    block = _Block()
+    source: Iterator[tuple[str, Any, int]] = bag.messages if bag.raw is None else bag.raw.messages
+    for name, item, log_ns in source:
+        if name != bag.imu_topic:
+            if others and bag.raw is not None:
+                bag.raw.decode(name, item)
+            continue
+        block.add(item, log_ns)
+        if len(block) == size:
+            yield decoder.decode(block)
+            block = _Block()
+    if len(block):
+        yield decoder.decode(block)
 
 
 def open_ros_stream(
@@ -273,27 +351,18 @@ def open_ros_stream(
             return None, f"a reference topic ({reference})"
         if reference is None and len(poses) == 1:
             return None, f"a reference topic ({poses[0]})"
-        scan = _Scan(time)
-        block = _Block()
-        for name, msg, log_ns in bag.messages:
-            if name != bag.imu_topic:
-                continue
-            scan.frames[str(msg.header.frame_id)] = scan.frames.get(str(msg.header.frame_id), 0) + 1
-            block.add(msg, log_ns)
-            if len(block) == BLOCK_MESSAGES:
-                scan.feed(block)
-                block = _Block()
-        scan.feed(block)
+        scan = _Scan()
+        for block in imu_blocks(bag, time, BLOCK_MESSAGES, others=True):
+            scan.feed(block)
         decoder = bag.decoder
     report.details["decoder"] = decoder
-    return scan.finish(p, fmt, topic, report, reference, poses, fix_time, signature)
+    return scan.finish(p, fmt, topic, report, reference, poses, fix_time, signature, time)
 
 
 class _Scan:
     """Pass 1's statistics of the IMU messages (module docstring), fed block by block."""
 
-    def __init__(self, time: str) -> None:
-        self.time = time
+    def __init__(self) -> None:
         self.n = 0
         self.absent = [0, 0]  # messages marking angular_velocity / linear_acceleration absent
         self.frames: dict[str, int] = {}
@@ -302,14 +371,14 @@ class _Scan:
         self.all_valid = True
         self.q0: NDArray[np.float64] | None = None
         self.same = True  # every orientation bit for bit the first
-        self.clock = IntervalStats()
+        self.clock = IntervalStats(first_stamps=True)
         self.crc = 0
         self.first: dict[str, tuple[int, NDArray[np.float64]]] = {}
 
-    def feed(self, block: _Block) -> None:
-        if not len(block):
-            return
-        arr, t = block.arrays(self.time)
+    def feed(self, block: _Decoded) -> None:
+        arr, t = block.rows, block.t
+        for f, count in block.frames.items():
+            self.frames[f] = self.frames.get(f, 0) + count
         self.absent[0] += int(np.count_nonzero(arr[:, 11] == -1.0))
         self.absent[1] += int(np.count_nonzero(arr[:, 12] == -1.0))
         q = arr[:, 6:10]
@@ -345,6 +414,7 @@ class _Scan:
         poses: list[str],
         fix_time: bool,
         signature: tuple[tuple[str, int, int], ...],
+        time: str,
     ) -> tuple[RosStream | None, str | None]:
         """The whole-file reader's checks and decisions, from the statistics, in its order."""
         n = self.n
@@ -369,7 +439,7 @@ class _Scan:
             return None, None
         if not clock.increasing:  # refused (regularise_time's message) or sorted by --fix-time: whole
             return None, "--fix-time sorted or dropped samples" if fix_time else None
-        uniform = timing_report(clock, report, _stamp_blocks(p, fmt, topic, self.time))
+        uniform = timing_report(clock, report, _stamp_blocks(p, fmt, topic, time))
         has_orientation = self.all_valid
         if reference != "none" and has_orientation and self.same:
             report.notes.append(placeholder_note(report.topic, n, reference))
@@ -407,7 +477,7 @@ class _Scan:
             metadata=metadata,
             truth=TRUTH_NONE,
         )
-        stream = RosStream(p, fmt, topic, self.time, report, skeleton, uniform, signature, self.crc)
+        stream = RosStream(p, fmt, topic, time, report, skeleton, uniform, signature, self.crc)
         return stream, None
 
 
@@ -415,11 +485,5 @@ def _stamp_blocks(p: Path, fmt: str, topic: str | None, time: str) -> Iterator[N
     """The IMU stamps again, block by block (read only when the clock has gaps: their positions)."""
     scratch = IngestReport(path=str(p), format=fmt)
     with open_bag(p, fmt, topic, scratch, "none") as bag:
-        block = _Block()
-        for name, msg, log_ns in bag.messages:
-            if name == bag.imu_topic:
-                block.add(msg, log_ns)
-                if len(block) == BLOCK_MESSAGES:
-                    yield block.arrays(time)[1]
-                    block = _Block()
-        yield block.arrays(time)[1]
+        for block in imu_blocks(bag, time, BLOCK_MESSAGES, others=False):
+            yield block.t

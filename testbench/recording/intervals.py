@@ -37,14 +37,24 @@ from numpy.typing import NDArray
 GAP_FACTOR = 1.5
 #: How many gap positions the ingest report lists (``gap_at_s``) and its note names.
 GAPS_LISTED = 10
+#: Most distinct intervals whose first stamps :class:`IntervalStats` keeps (``first_stamps``).
+FIRST_STAMPS_VALUES = 4096
 #: Stamps per block when a whole array is fed (bounds the temporaries).
 _BLOCK = 1 << 16
 
 
 class IntervalStats:
-    """The multiset of a clock's intervals, fed its stamps block by block (module docstring)."""
+    """The multiset of a clock's intervals, fed its stamps block by block (module docstring).
 
-    def __init__(self) -> None:
+    ``first_stamps``: also keep, for each distinct interval, the stamps before its first
+    :data:`GAPS_LISTED` occurrences, while there are at most :data:`FIRST_STAMPS_VALUES` distinct
+    intervals; then :meth:`gap_stamps` needs no second look at the stamps (a streamed bag, whose
+    every pass decodes it again: :mod:`testbench.recording.ingest_ros_stream`). The first gaps are
+    among those: a gap that is not among the first occurrences of its value comes after
+    :data:`GAPS_LISTED` earlier gaps.
+    """
+
+    def __init__(self, first_stamps: bool = False) -> None:
         self.samples = 0
         self.first: int | None = None
         self.last: int | None = None
@@ -57,6 +67,8 @@ class IntervalStats:
         self._counts = np.zeros(0, dtype=np.int64)
         self._pending: list[tuple[NDArray[np.int64], NDArray[np.int64]]] = []
         self._pending_n = 0
+        # interval -> the (index, stamp before) of its first GAPS_LISTED occurrences; None: not kept
+        self._firsts: dict[int, list[tuple[int, int]]] | None = {} if first_stamps else None
 
     @classmethod
     def of(cls, t_ns: NDArray[np.int64]) -> IntervalStats:
@@ -91,9 +103,25 @@ class IntervalStats:
             self.longest_stamp = int(joined[k])
         values, counts = np.unique(d, return_counts=True)
         self._pending.append((values, counts.astype(np.int64)))
+        if self._firsts is not None:
+            self._keep_firsts(d, joined[:-1], start)
         self._pending_n += len(values)
         if self._pending_n > max(1 << 16, len(self._values)):
             self._merge()
+
+    def _keep_firsts(self, d: NDArray[np.int64], before: NDArray[np.int64], start: int) -> None:
+        """Add the block's first occurrences of each interval (``before``: the stamp before each)."""
+        assert self._firsts is not None
+        order = np.argsort(d, kind="stable")  # grouped by value, each group in index order
+        sd = d[order]
+        starts = np.flatnonzero(np.concatenate([[True], sd[1:] != sd[:-1]]))
+        rank = np.arange(len(sd)) - np.repeat(starts, np.diff(np.append(starts, len(sd))))
+        for k in order[rank < GAPS_LISTED].tolist():
+            seen = self._firsts.setdefault(int(d[k]), [])
+            if len(seen) < GAPS_LISTED:
+                seen.append((start + k, int(before[k])))
+        if len(self._firsts) > FIRST_STAMPS_VALUES:
+            self._firsts = None  # too many distinct intervals: gap_stamps reads the stamps again
 
     def _merge(self) -> None:
         if not self._pending:
@@ -147,6 +175,10 @@ class IntervalStats:
         """The stamps ``t[k]`` before the first :data:`GAPS_LISTED` gaps (``t[k+1] - t[k]`` above
         :data:`GAP_FACTOR` x ``med``), from the stamps again."""
         threshold = GAP_FACTOR * med
+        if self._firsts is not None:
+            values = np.array(list(self._firsts), dtype=np.int64)
+            gaps = [self._firsts[int(v)] for v in values[values > threshold]]
+            return [stamp for _, stamp in sorted(x for seen in gaps for x in seen)[:GAPS_LISTED]]
         out: list[int] = []
         prev: int | None = None
         for t in stamps:
