@@ -309,3 +309,63 @@ def test_streamed_memory_is_flat_on_a_quantised_clock(tmp_path, monkeypatch, siz
     grow = _ingest_peak(large) - _ingest_peak(small)
     index = 1000 * (_chunks_of(large) - _chunks_of(small))
     assert grow < 2 * (hi - lo) + index, (grow - index) / (hi - lo)
+
+
+def _ros1_bag(path: Path, t_ns, gyro, accel) -> Path:
+    """A ROS 1 bag of ``sensor_msgs/Imu`` (no orientation) with rosbags' writer."""
+    from rosbags.rosbag1 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS1_NOETIC)
+    Imu, Header, Time, Vector3, Quaternion = (
+        ts.types[k]
+        for k in (
+            "sensor_msgs/msg/Imu",
+            "std_msgs/msg/Header",
+            "builtin_interfaces/msg/Time",
+            "geometry_msgs/msg/Vector3",
+            "geometry_msgs/msg/Quaternion",
+        )
+    )
+    cov, none = np.zeros(9), np.array([-1.0] + [0.0] * 8)
+    with Writer(path) as w:
+        conn = w.add_connection("/imu/data", Imu.__msgtype__, typestore=ts)
+        for k, t in enumerate(t_ns.tolist()):
+            msg = Imu(
+                header=Header(seq=k, stamp=Time(sec=t // 10**9, nanosec=t % 10**9), frame_id="imu_link"),
+                orientation=Quaternion(x=0.0, y=0.0, z=0.0, w=1.0),
+                orientation_covariance=none,
+                angular_velocity=Vector3(x=float(gyro[k, 0]), y=float(gyro[k, 1]), z=float(gyro[k, 2])),
+                angular_velocity_covariance=cov,
+                linear_acceleration=Vector3(x=float(accel[k, 0]), y=float(accel[k, 1]), z=float(accel[k, 2])),
+                linear_acceleration_covariance=cov,
+            )
+            w.write(conn, t, ts.serialize_ros1(msg, Imu.__msgtype__))
+    return path
+
+
+@pytest.mark.parametrize("kind", ["rosbag2-dir", "db3", "ros1"])
+def test_rosbags_bags_stream_to_the_same_bytes(tmp_path, kind, monkeypatch) -> None:
+    """ROS 2 sqlite3 (the bag directory or its .db3) and ROS 1 bags, read by rosbags' AnyReader in
+    both passes: the same outputs as the whole-file path."""
+    pytest.importorskip("rosbags")
+    from ingest_bags import write_ros2_sqlite
+
+    monkeypatch.setattr(recording_stream, "SCORE_BLOCK", 512)
+    monkeypatch.setattr(ingest_ros_stream, "BLOCK_MESSAGES", 700)
+    n = 2000
+    t_ns = _clock(n, 200.0, True, 7)
+    w, f = _imu(n, 7)
+    if kind == "ros1":
+        bag = _ros1_bag(tmp_path / "r1.bag", t_ns, w, f)
+    else:
+        bag = write_ros2_sqlite(tmp_path / "r2", t_ns, w, f)
+        if kind == "db3":
+            bag = next(bag.glob("*.db3"))
+    a, b, fa, fb = _both(tmp_path, bag, chunk_samples=333)
+    assert a.ingest.format == {"rosbag2-dir": "rosbag2-dir", "db3": "sqlite", "ros1": "ros1"}[kind]
+    assert a.ingest.details["decoder"] == "rosbags" and a.ingest.gaps == 2
+    assert set(fa) == set(fb) and len(fa) >= 4
+    for name in fa:
+        assert fa[name] == fb[name], name
+    assert a.ingest.as_dict() == b.ingest.as_dict()

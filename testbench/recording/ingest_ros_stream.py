@@ -7,37 +7,45 @@ the whole-file reader (:func:`testbench.recording.ingest_ros.open_bag`: the same
 same messages in the same order, every reader error the same :class:`IngestError`; an MCAP's CRCs
 checked):
 
-- **Pass 1** (before any output) decodes the messages block by block (:data:`BLOCK_MESSAGES` IMU
-  messages at a time) and holds nothing per sample. What the whole-file reader decides from the
-  whole recording is decided from accumulated statistics: the clock as its distinct intervals
-  (:class:`~testbench.recording.intervals.IntervalStats`: the median, jitter, gaps and uniform test,
-  the same numbers), the CRC-32 of the stamps, the counts behind the Imu orientation notes, whether
-  every orientation is one quaternion repeated (the placeholder rule of
-  :func:`~testbench.recording.ingest.placeholder_note`), the ``frame_id`` counts, and for each of
-  the four row checks of :func:`~testbench.recording.ingest.build_recording` (finite gyro, finite
-  accelerometer, plausible gyro, plausible accelerometer) the first block failing it, whose message
-  is then raised as the whole-file reader raises it. A clock with gaps is read once more, stamps
-  only, for the gaps' positions.
+- **Pass 1** (before any output) decodes the IMU messages block by block (:data:`BLOCK_MESSAGES` at
+  a time; an MCAP's by the fixed CDR layout of the bag's own Imu definition, :class:`_Decoder`: the
+  same bits as mcap-ros2-support's decoder, about 5x faster) and holds nothing per sample. What the
+  whole-file reader decides from the whole recording is decided from accumulated statistics: the
+  clock as its distinct intervals (:class:`~testbench.recording.intervals.IntervalStats`: the
+  median, jitter, gaps and uniform test, the same numbers; with the stamps before the first ten of
+  each distinct interval, so the gaps' positions need no third pass), the CRC-32 of the stamps, the
+  counts behind the Imu orientation notes, whether every orientation is one quaternion repeated
+  (the placeholder rule: :func:`~testbench.recording.ingest.placeholder_note`), the ``frame_id``
+  counts, and for each of the four row checks of
+  :func:`~testbench.recording.ingest.build_recording` (finite gyro, finite accelerometer, plausible
+  gyro, plausible accelerometer) the first block failing it, whose message is then raised as the
+  whole-file reader raises it. The other topics' messages are decoded too (a damaged one refused).
 - **Pass 2** (:meth:`RosStream.chunks`, as the estimates stream) iterates the bag again and yields
   chunks made exactly as the whole-file reader makes its arrays (the same rows,
   :func:`filters.conventions.body_to_ours`), with each sample's interval when the clock is not
-  uniform; the stamps are checked against pass 1's CRC and the file's size and modification time
+  uniform; the stamps are checked against pass 1's CRC, the files' sizes and modification times
   against pass 1's (a changed bag is refused).
 
-Memory is therefore independent of the bag's length: the clock's distinct intervals (16 bytes each;
-a quantised clock has few, only random stamps one per sample), the ``frame_id`` counts (one entry
-per distinct ``frame_id``), a block of decoded messages and the chain's fixed buffers
-(docs/performance.md, tests/test_process_ros_stream.py).
+Memory is therefore independent of the bag's length but for what the bag readers hold themselves:
+the clock's distinct intervals (16 bytes each, and the stamps before the first ten of each while
+there are at most 4,096 of them: a quantised clock has tens; random stamps hold one value per
+sample), the ``frame_id`` counts (one entry per distinct ``frame_id``), a block of messages and the
+chain's fixed buffers. The ``mcap`` reader holds the bag's chunk index (its summary, about 670 B a
+chunk: 0.25 B a message at 1 MiB chunks); rosbags' sqlite3 reader nothing per message; rosbags'
+ROS 1 reader the bag's message index (about 100 B a message, measured: a tenth of the whole-file
+path, not flat). docs/performance.md has the measurements, tests/test_process_ros_stream.py the
+tests.
 
 What is streamed: ROS 2 MCAP, ROS 2 sqlite3 (a ``.db3`` or its bag directory) and ROS 1 bags whose
-reference is none (no orientation in the Imu messages, ``--reference none``, several pose topics and
-none chosen). Everything else falls back to the whole-file path, its reason returned (``process``
-notes it in the ingest report): a reference (the Imu orientation or a pose topic), a magnetometer
-topic (its checks are over the whole topic, :mod:`testbench.recording.ingest_mag`), ``--rate``,
-``--fix-time`` that actually sorts or drops samples. A bag the whole-file reader refuses on the
-whole recording (a covariance marking data absent, several ``frame_id``, fewer than 2 messages, a
-negative or unsorted stamp without ``--fix-time``, ``--reference imu`` without orientations) falls
-back too, without a reason, so the whole-file reader raises its own message.
+reference is none (no orientation in the Imu messages, ``--reference none``, a placeholder
+orientation not used, several pose topics and none chosen). Everything else falls back to the
+whole-file path, its reason returned (``process`` notes it in the ingest report): a reference (the
+Imu orientation or a pose topic: the scorer would need it in the chunks), a magnetometer topic (its
+checks are over the whole topic, :mod:`testbench.recording.ingest_mag`), ``--rate``, ``--fix-time``
+that actually sorts or drops samples. A bag the whole-file reader refuses on the whole recording (a
+covariance marking data absent, several ``frame_id``, fewer than 2 messages, a negative or unsorted
+stamp without ``--fix-time``, ``--reference imu`` without orientations) falls back too, without a
+reason, so the whole-file reader raises its own message (reading the bag whole to refuse it).
 
 Outputs are bit for bit those of the whole-file path (tests/test_process_ros_stream.py).
 """
