@@ -369,3 +369,43 @@ def test_rosbags_bags_stream_to_the_same_bytes(tmp_path, kind, monkeypatch) -> N
     for name in fa:
         assert fa[name] == fb[name], name
     assert a.ingest.as_dict() == b.ingest.as_dict()
+
+
+@pytest.mark.parametrize("kind", ["mcap", "sqlite"])
+def test_blocks_decode_by_the_cdr_layout_and_without_it_alike(tmp_path, kind, monkeypatch) -> None:
+    """A ROS 2 bag's IMU blocks are read by the CDR layout (every block: counted), and the message
+    by message decoder (the layout refused) gives the same samples and report."""
+    from ingest_bags import write_ros2_sqlite
+
+    from testbench.recording.ros2_cdr import Layout
+
+    monkeypatch.setattr(ingest_ros_stream, "BLOCK_MESSAGES", 500)
+    n = 1800
+    t_ns = _clock(n, 200.0, True, 11)
+    w, f = _imu(n, 11)
+    if kind == "mcap":
+        bag = write_ros2_mcap(tmp_path / "l.mcap", t_ns, w, f)
+    else:
+        bag = write_ros2_sqlite(tmp_path / "l", t_ns, w, f)
+    decode = Layout.decode
+    used: list[int] = []
+
+    def counted(self, datas):
+        out = decode(self, datas)
+        used.append(0 if out is None else len(out))
+        return out
+
+    monkeypatch.setattr(Layout, "decode", counted)
+    stream, _ = open_ros_stream(bag)
+    assert stream is not None
+    fast = list(stream.chunks(700))
+    assert sum(used) == 2 * (n + 1)  # pass 1 and pass 2, each checking its first message
+    monkeypatch.setattr(Layout, "decode", lambda self, datas: None)
+    slow_stream, _ = open_ros_stream(bag)
+    assert slow_stream is not None
+    assert slow_stream.report.as_dict() == stream.report.as_dict()
+    slow = list(slow_stream.chunks(700))
+    for (a, da), (b, db) in zip(fast, slow, strict=True):
+        for key in ("time_ns", "gyro", "accel"):
+            np.testing.assert_array_equal(getattr(a, key), getattr(b, key))
+        np.testing.assert_array_equal(da, db)

@@ -213,20 +213,22 @@ class Bag:
     messages: Iterator[tuple[str, Any, int]]
     #: ``mcap-ros2-support`` or ``rosbags`` (the ingest report's ``decoder``).
     decoder: str
-    #: An MCAP's messages undecoded (its records' bytes, CRCs checked), for a reader that decodes
-    #: blocks itself (:mod:`testbench.recording.ingest_ros_stream`); None for a rosbags bag.
-    raw: RawMcap | None = None
+    #: A ROS 2 bag's messages undecoded (an MCAP's records' bytes, CRCs checked; a sqlite3 bag's
+    #: rows), for a reader that decodes blocks itself (:mod:`testbench.recording.ingest_ros_stream`);
+    #: None for a ROS 1 bag.
+    raw: RawBag | None = None
 
 
 @dataclass
-class RawMcap:
-    """An open MCAP bag's messages as bytes, in the order of :attr:`Bag.messages`, and their decoder."""
+class RawBag:
+    """An open ROS 2 bag's messages as bytes, in the order of :attr:`Bag.messages`, and their decoder."""
 
     #: ``(topic, CDR bytes, log time in ns)`` of the topics read; iterate instead of ``Bag.messages``.
     messages: Iterator[tuple[str, bytes, int]]
     #: Each topic's schema text (``ros2msg``, the bag's own definition).
     schema_texts: dict[str, str]
-    #: ``decode(topic, data)``: as :attr:`Bag.messages` decodes it, errors the same IngestError.
+    #: ``decode(topic, data)``: as :attr:`Bag.messages` decodes it, errors the same IngestError
+    #: (a rosbags bag's: raised inside :func:`open_bag`'s context, which turns them into it).
     decode: Callable[[str, bytes], Any]
 
 
@@ -357,7 +359,7 @@ def _open_mcap(path: Path, topic: str | None, report: IngestReport, mag: str | N
         for name in wanted:
             schema = summary.schemas.get(by_topic[name].schema_id)
             texts[name] = bytes(schema.data).decode("utf-8", "replace") if schema is not None else ""
-        fast = RawMcap(raw(), texts, decode) if one_each else None
+        fast = RawBag(raw(), texts, decode) if one_each else None
         yield Bag(chosen, pose_topics, mags, messages(), "mcap-ros2-support", fast)
 
 
@@ -388,7 +390,17 @@ def _open_rosbags(
                 for conn, log_ns, data in reader.messages(connections=wanted):
                     yield conn.topic, reader.deserialize(data, conn.msgtype), log_ns
 
-            yield Bag(chosen, pose_topics, mags, messages(), "rosbags")
+            def raw() -> Iterator[tuple[str, bytes, int]]:
+                for conn, log_ns, data in reader.messages(connections=wanted):
+                    yield conn.topic, data, log_ns
+
+            conns = {c.topic: c for c in wanted}
+            texts = {t: str(getattr(c.msgdef, "data", "") or "") for t, c in conns.items()}
+            cdr = len(conns) == len(wanted) and all(  # one connection a topic, each CDR: ROS 2
+                getattr(c.ext, "serialization_format", None) == "cdr" for c in wanted
+            )
+            fast = RawBag(raw(), texts, lambda t, d: reader.deserialize(d, conns[t].msgtype)) if cdr else None
+            yield Bag(chosen, pose_topics, mags, messages(), "rosbags", fast)
     except IngestError:
         raise
     except AnyReaderError as exc:

@@ -88,7 +88,7 @@ from testbench.recording.ingest_ros import (
     stamp_ns,
 )
 from testbench.recording.intervals import IntervalStats, timing_report
-from testbench.recording.ros2_cdr import Layout, to_dict
+from testbench.recording.ros2_cdr import Layout
 from testbench.recording.ros2_msgs import Registry, split_merged
 
 #: IMU messages decoded into one block of arrays (pass 1 and the gaps' pass).
@@ -137,11 +137,12 @@ _ROW_PATHS = (
 
 
 class _Decoder:
-    """The IMU topic's blocks decoded. A ROS 2 MCAP's by the fixed CDR layout of its own Imu
-    definition (:class:`~testbench.recording.ros2_cdr.Layout`, made from the first message as
-    mcap-ros2-support decodes it and checked against that decoding): the block's numbers read as one
-    numpy array, the same bits as the per-message decoder's. A block not of that layout (another
-    ``frame_id``, a big-endian payload) and every rosbags bag: message by message, as the whole-file
+    """The IMU topic's blocks decoded. A ROS 2 bag's (MCAP, sqlite3) by the fixed CDR layout of its
+    own Imu definition (:class:`~testbench.recording.ros2_cdr.Layout`, made with the first message's
+    ``frame_id`` and checked against that message as the whole-file reader decodes it:
+    mcap-ros2-support, rosbags): the block's numbers read as one numpy array, the same bits as the
+    per-message decoder's. A block not of that layout (another ``frame_id``, a big-endian payload),
+    a definition the parser does not take and every ROS 1 bag: message by message, as the whole-file
     reader decodes them."""
 
     def __init__(self, bag: Bag, time: str) -> None:
@@ -154,7 +155,8 @@ class _Decoder:
         assert self.raw is not None
         try:
             text = self.raw.schema_texts[self.topic]
-            layout = Layout(Registry(split_merged(IMU_TYPE, text)), IMU_TYPE, to_dict(msg))
+            example = {"header": {"frame_id": str(msg.header.frame_id)}}  # the Imu's one string
+            layout = Layout(Registry(split_merged(IMU_TYPE, text)), IMU_TYPE, example)
             one = layout.decode([data])
         except (ValueError, KeyError, TypeError):  # a definition the parser does not take
             return None
