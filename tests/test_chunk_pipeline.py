@@ -282,20 +282,22 @@ def test_packed_chunk_index_writes_the_same_record() -> None:
     from mcap.data_stream import RecordBuilder
     from mcap.records import ChunkIndex
 
-    from testbench.recording.chunk_pipeline import PackedRecord
+    from testbench.recording.chunk_pipeline import EndedChunk, PackedRecord, chunk_index_record
 
+    offsets = {1: 10, 7: 20, 65535: 2**40}
     index = ChunkIndex(
         message_start_time=5,
         message_end_time=9_000_000_000,
         chunk_start_offset=123,
         chunk_length=4567,
-        message_index_offsets={1: 10, 7: 20, 65535: 2**40},
+        message_index_offsets=dict(offsets),
         message_index_length=99,
         compression="zstd",
         compressed_size=1000,
         uncompressed_size=1 << 20,
     )
+    ended = EndedChunk(5, 9_000_000_000, {}, 1 << 20)
     a, b = RecordBuilder(), RecordBuilder()
     index.write(a)
-    PackedRecord.of(index).write(b)
+    PackedRecord(chunk_index_record(ended, 123, 4567, list(offsets.items()), 99, 1000)).write(b)
     assert a.end() == b.end()

@@ -245,20 +245,20 @@ def test_add_block_falls_back_to_add_message() -> None:
 
 
 def test_emit_uses_the_rows_path(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    """write_run goes through add_rows's fast path (else the file tests compare add_message with
+    """write_run goes through add_samples's fast path (else the file tests compare add_message with
     itself), never through add_block."""
     calls: list[int] = []
-    original = message_adder.MessageAdder.add_rows
+    original = message_adder.MessageAdder.add_samples
 
-    def add_rows(self, cids, times, columns):  # type: ignore[no-untyped-def]
+    def add_samples(self, records, times, rows):  # type: ignore[no-untyped-def]
         assert self.fast
-        calls.append(len(times) * len(columns))
-        original(self, cids, times, columns)
+        calls.append(len(times) * len(records.ids))
+        original(self, records, times, rows)
 
     def add_block(self, cids, times, datas):  # type: ignore[no-untyped-def]
         raise AssertionError("write_run wrote a list of bytes")
 
-    monkeypatch.setattr(message_adder.MessageAdder, "add_rows", add_rows)
+    monkeypatch.setattr(message_adder.MessageAdder, "add_samples", add_samples)
     monkeypatch.setattr(message_adder.MessageAdder, "add_block", add_block)
     rec = make_recording()
     writer.write_run_file(tmp_path / "x.mcap", make_run(rec), make_frames(), None, block=100)
@@ -387,6 +387,100 @@ def test_add_rows_rejects_bad_columns_and_falls_back() -> None:
     w_fast.finish()
     w_plain.finish()
     assert s_fast.getvalue() == s_plain.getvalue()
+
+
+def _unencoded(rng: np.random.Generator, n: int) -> list[Any]:
+    """Random blocks of three real channel layouts (/imu/raw, /attitude/<est>, /tf with two
+    transforms), every numeric leaf set (integers in their range)."""
+    from testbench.recording import channels as ch
+
+    tf = [{"header": {"frame_id": "world"}, "child_frame_id": f"f{k}"} for k in range(2)]
+    layouts = [
+        ch.IMU_RAW.layout(header={"frame_id": "imu"}),
+        ch.ATTITUDE_EST.layout(header={"frame_id": "world"}),
+        ch.TF.layout(transforms=tf),
+    ]
+    blocks = []
+    for layout in layouts:
+        values: dict[str, Any] = {}
+        for name in layout.dtype.names:
+            dt = layout.dtype.fields[name][0]
+            if dt.kind == "f":
+                values[name] = rng.normal(size=n)
+            else:
+                values[name] = rng.integers(0, np.iinfo(dt).max, n, endpoint=True).astype(dt)
+        blocks.append(layout.defer(n, values))
+    return blocks
+
+
+@pytest.mark.parametrize("chunk_size", [1, 997, 1 << 20])
+def test_sample_records_are_the_rows_of_add_rows(chunk_size: int) -> None:
+    """SampleRecords encodes each sample's records side by side from unencoded blocks: the rows
+    add_rows builds from the encoded columns (headers included), and add_samples (in two slices)
+    writes the file of add_rows and of add_message."""
+    rng = np.random.default_rng(5)
+    n = 150
+    blocks = _unencoded(rng, n)
+    times = (10**9 + np.cumsum(rng.integers(0, 3, n)) * 1000).astype(np.int64)
+    ids = [3, 1, 4]
+    records = message_adder.SampleRecords(ids, [b.layout for b in blocks])
+    rows = records.encode(times, blocks)
+    expected = []
+    for i in range(n):
+        for cid, b in zip(ids, blocks, strict=True):
+            data = b.rows()[i].tobytes()
+            expected.append(
+                message_adder._HEAD.pack(5, 22 + len(data), cid, 0, int(times[i]), int(times[i])) + data
+            )
+    assert rows.tobytes() == b"".join(expected)
+    files = []
+    for way in ("samples", "rows", "library"):
+        w, stream = _writer(chunk_size)
+        adder = message_adder.MessageAdder(w)
+        if way == "samples":
+            adder.add_samples(records, times[:61], rows[:61])
+            adder.add_samples(records, times[61:], rows[61:])
+        elif way == "rows":
+            adder.add_rows(ids, times, [b.rows() for b in blocks])
+        else:
+            for cid, t, data in zip(*_as_block((ids, times, [b.rows() for b in blocks])), strict=True):
+                w.add_message(cid, log_time=t, data=data, publish_time=t)
+        w.finish()
+        files.append(stream.getvalue())
+    assert files[0] == files[1] == files[2]
+
+
+def test_sample_records_refuse_bad_input() -> None:
+    rng = np.random.default_rng(6)
+    blocks = _unencoded(rng, 4)
+    layouts = [b.layout for b in blocks]
+    with pytest.raises(ValueError, match="channel ids"):
+        message_adder.SampleRecords([1, 2], layouts)
+    with pytest.raises(ValueError, match="uint16"):
+        message_adder.SampleRecords([1, 2, 70_000], layouts)
+    records = message_adder.SampleRecords([1, 2, 3], layouts)
+    with pytest.raises(ValueError, match="column 1"):
+        records.encode(np.arange(4), [blocks[0], blocks[0], blocks[2]])
+    bad = blocks[1].layout.defer(4, {"no_such_field": np.zeros(4)})
+    with pytest.raises(KeyError, match="no_such_field"):
+        records.encode(np.arange(4), [blocks[0], bad, blocks[2]])
+    w, _ = _writer(1000)
+    adder = message_adder.MessageAdder(w)
+    rows = records.encode(np.arange(4), blocks)
+    with pytest.raises(ValueError, match="add_samples"):
+        adder.add_samples(records, np.arange(3), rows)
+    with pytest.raises(ValueError, match="non-negative"):
+        adder.add_samples(records, np.arange(4) - 1, rows)
+    w_slow, s_slow = _writer(300)
+    w_lib, s_lib = _writer(300)
+    slow = message_adder.MessageAdder(w_slow)
+    slow.fast = False
+    slow.add_samples(records, np.arange(4), rows)
+    for cid, t, data in zip(*_as_block(([1, 2, 3], np.arange(4), [b.rows() for b in blocks])), strict=True):
+        w_lib.add_message(cid, log_time=t, data=data, publish_time=t)
+    w_slow.finish()
+    w_lib.finish()
+    assert s_slow.getvalue() == s_lib.getvalue()
 
 
 @pytest.mark.parametrize("chunk_size", [None, 700])

@@ -5,33 +5,35 @@ records by default) compresses the records with ``zstandard.compress`` at its de
 computes their CRC-32, and writes the Chunk record, one MessageIndex record per channel and the
 bookkeeping (``ChunkIndex``, the chunk count), all on the calling thread. For ``testbench process``
 on a long log that is about half of the MCAP stage (a million 1 kHz samples: 1,690 chunks, 3.6 s of
-zstd and 0.6 s of CRC out of 9.7 s). zstd and ``zlib.crc32`` release the GIL, and the VM has two
-cores, so :meth:`ChunkPipeline.finalize` does what the library does in two halves:
+zstd and 0.6 s of CRC out of 9.7 s). zstd, ``zlib.crc32`` and file writes release the GIL, and the
+VM has two cores, so :meth:`ChunkPipeline.finalize` does what the library does in two halves:
 
 1. at once, on the caller's thread: end the chunk builder as the library does (``ChunkBuilder.end``,
    the chunk count, then the builder's ``reset`` state with a fresh message-index dict) and hand the
-   records to ONE worker thread (:class:`concurrent.futures.ThreadPoolExecutor`), which returns
-   ``(zstandard.compress(records), zlib.crc32(records))`` -- the library's own calls, through the
-   ``zstandard`` module the library imported (the one compressor of :func:`compress_chunk` kept for
-   every chunk: the same bytes, and 40 % less CPU than a new one per chunk on a thread);
-2. later, on the caller's thread, strictly in chunk order: the Chunk record, the MessageIndex records
-   and the ``ChunkIndex`` written through the writer's own record builder, flush and stream, as
-   ``__finalize_chunk`` writes them (so the data-section CRC, the offsets and the summary are the
-   library's). A chunk's records are written when more than :data:`DEPTH` chunks are in flight (the
-   oldest first: memory stays bounded by a few chunks) and whenever anything else is to reach the
-   stream: every public method of the writer that can write to it (``add_attachment``,
-   ``add_message``, ``add_metadata``, ``finish``, ``flush``, ``register_channel``,
-   ``register_schema``, ``start``) is wrapped on the writer instance to :meth:`drain` first, so the
-   file is the one the library writes, byte for byte, whoever calls the writer.
+   records to ONE worker thread (:class:`concurrent.futures.ThreadPoolExecutor`);
+2. on the worker, strictly in chunk order: ``(zstandard.compress(records), zlib.crc32(records))`` --
+   the library's own calls, through the ``zstandard`` module the library imported (the one
+   compressor of :func:`compress_chunk` kept for every chunk: the same bytes, and 40 % less CPU than
+   a new one per chunk on a thread) -- then the Chunk record, the MessageIndex records and the
+   ``ChunkIndex`` packed as ``__finalize_chunk`` writes them and written to the stream (the
+   data-section CRC updated as the writer's flush does: the offsets and the summary are the
+   library's). The file writes and CRCs release the GIL too: the caller's thread only encodes. It
+   waits for the oldest chunk when more than :data:`DEPTH` are in flight (memory stays bounded by a
+   few chunks) and for all of them whenever anything else is to reach the stream: every public
+   method of the writer that can write to it (``add_attachment``, ``add_message``,
+   ``add_metadata``, ``finish``, ``flush``, ``register_channel``, ``register_schema``, ``start``) is
+   wrapped on the writer instance to :meth:`drain` first, so the stream is never written by both
+   threads and the file is the one the library writes, byte for byte, whoever calls the writer.
 
-Interrupts and errors: the writer is only ever touched on the caller's thread; the worker only
-computes. A ``KeyboardInterrupt`` (or an error of the worker, re-raised by ``Future.result``) while
-waiting for a chunk leaves that chunk queued: a later :meth:`drain` writes it, and the file is the
-same. One that strikes while a chunk's records are being written (a few buffer writes) leaves the
-file inconsistent: the pipeline is then *broken* and every later write through it raises
-``RuntimeError``, so the file can only be aborted (``McapRunWriter.abort`` deletes the temporary file,
-as it does for any exception today) and never silently closed with a chunk missing.
-:meth:`close` stops the worker (called after ``finish`` by the wrapper, and by
+Interrupts and errors: a ``KeyboardInterrupt`` while the caller waits for a chunk leaves that chunk
+queued (the worker goes on): a later :meth:`drain` waits for it, and the file is the same. After any
+error of the worker it writes nothing more (no later chunk may come before the failed one): an
+error of the compression is re-raised by every later write; one while a chunk's records are being
+written (an ``OSError`` of the disk) leaves the file inconsistent: the pipeline is then *broken*,
+the error is raised once on the caller's thread and every later write raises ``RuntimeError``, so
+the file can only be aborted (``McapRunWriter.abort`` deletes the temporary file, as it does for any
+exception today) and never silently closed with a chunk missing. :meth:`close` stops the worker
+after the chunk it is writing (called after ``finish`` by the wrapper, and by
 ``McapRunWriter.abort``).
 
 Decision (measured, docs/mcap-write-speed.md): one worker, :data:`DEPTH` = 3 chunks in flight. More
@@ -45,6 +47,7 @@ and depths from 1 to many chunks, and the interrupt cases.
 
 from __future__ import annotations
 
+import struct
 import zlib
 from collections import deque
 from collections.abc import Callable
@@ -52,10 +55,13 @@ from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
 from mcap import writer as mcap_writer
 from mcap.data_stream import RecordBuilder
-from mcap.records import Chunk, ChunkIndex, MessageIndex
+from mcap.opcode import Opcode
+from mcap.records import MessageIndex
 from mcap.writer import CompressionType, IndexType, Writer
+from numpy.typing import NDArray
 
 #: Chunks compressed or waiting to be written at most (each about ``chunk_size`` bytes of records
 #: plus its compressed copy): the worker may run this far ahead of the file.
@@ -72,6 +78,14 @@ WRITING_METHODS = (
     "start",
 )
 
+
+#: A Chunk record's head: opcode, record length, message start and end time, uncompressed size and
+#: CRC, the compression's name (length-prefixed), the compressed data's length (``Chunk.write``).
+_CHUNK_HEAD = struct.Struct("<BQQQQII4sQ")
+_ZSTD = b"zstd"
+_CHUNK_FIXED = _CHUNK_HEAD.size - 9  # the record's length less the data's
+#: A MessageIndex record's head: opcode, record length, channel id, the pairs' byte length.
+_INDEX_HEAD = struct.Struct("<BQHI")
 
 #: ``zstandard.compress``'s default level, the one ``Writer.__finalize_chunk`` compresses at.
 ZSTD_LEVEL = 3
@@ -124,6 +138,8 @@ class ChunkPipeline:
         self._pending: deque[tuple[Future[tuple[bytes, int]], EndedChunk]] = deque()
         self._pool: ThreadPoolExecutor | None = None
         self._broken = False
+        self._halted = False  # the worker stopped at a failed chunk
+        self._failure: BaseException | None = None  # what broke the file, not yet reported
         self._closed = False
         try:
             self._library_finalize: Callable[[], None] = writer._Writer__finalize_chunk  # type: ignore[attr-defined]
@@ -132,9 +148,10 @@ class ChunkPipeline:
             self._records: Any = writer._Writer__record_builder  # type: ignore[attr-defined]
             self._flush: Callable[[], None] = writer._Writer__flush  # type: ignore[attr-defined]
             self._stream: Any = writer._Writer__stream  # type: ignore[attr-defined]
-            self._chunk_indices: list[ChunkIndex] = writer._Writer__chunk_indices  # type: ignore[attr-defined]
+            self._chunk_indices: list[Any] = writer._Writer__chunk_indices  # type: ignore[attr-defined]
             self._message_indexes = bool(writer._Writer__index_types & IndexType.MESSAGE)  # type: ignore[attr-defined]
             self._crc = bool(writer._Writer__enable_crcs)  # type: ignore[attr-defined]
+            self._data_crc = bool(writer._Writer__enable_data_crcs)  # type: ignore[attr-defined]
             zstd = writer._Writer__compression == CompressionType.ZSTD  # type: ignore[attr-defined]
         except AttributeError:
             self.on = False
@@ -183,7 +200,7 @@ class ChunkPipeline:
         if self._pool is None:
             self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mcap-zstd")
             self._compressor = mcap_writer.zstandard.ZstdCompressor(level=ZSTD_LEVEL)
-        task = self._pool.submit(compress_chunk, self._compressor, records, self._crc)
+        task = self._pool.submit(self._compress_and_write, records, ended)
         self._pending.append((task, ended))
         while len(self._pending) > self.depth:
             self._write_oldest()
@@ -205,54 +222,126 @@ class ChunkPipeline:
 
     def _check(self) -> None:
         if self._broken:
+            failure, self._failure = self._failure, None
+            if failure is not None:  # the worker's own error, reported once, then:
+                raise failure
             raise RuntimeError("the MCAP writer was interrupted inside a chunk: the file must be aborted")
         if self._closed:
             raise RuntimeError("the MCAP chunk pipeline is closed")
 
     def _write_oldest(self) -> None:
-        """``__finalize_chunk``'s writes for the oldest chunk in flight, once its compression is done."""
-        future, ended = self._pending[0]
-        compressed, crc = future.result()  # an interrupt here leaves the chunk queued
+        """Wait until the oldest chunk in flight is compressed and written (by the worker)."""
+        future, _ = self._pending[0]
         try:
-            self._pending.popleft()
-            self._write_chunk(ended, compressed, crc)
+            future.result()  # an interrupt or an error here leaves the chunk queued
         except BaseException:
-            self._broken = True
+            if self._broken and future.done():
+                self._failure = None  # reported: every later write refuses (_check)
+            raise
+        self._pending.popleft()
+
+    def _compress_and_write(self, records: bytes, ended: EndedChunk) -> None:
+        """The worker's task for one chunk, the chunks in order: compress, then write its records.
+
+        After any failure the worker writes nothing more (a later chunk before this one would
+        corrupt the file): an error of the compression stays the chunk's (re-raised by every
+        :meth:`drain`), one while writing leaves the file inconsistent (*broken*: it can only be
+        aborted)."""
+        if self._halted:
+            raise RuntimeError("an earlier MCAP chunk failed: nothing more is written")
+        try:
+            compressed, crc = compress_chunk(self._compressor, records, self._crc)
+        except BaseException:
+            self._halted = True
+            raise
+        try:
+            self._write_chunk(ended, compressed, crc)
+        except BaseException as failure:
+            self._failure = failure
+            self._halted = self._broken = True
             raise
 
     def _write_chunk(self, ended: EndedChunk, compressed: bytes, crc: int) -> None:
-        chunk = Chunk(
-            compression="zstd",
-            data=compressed,
-            message_start_time=ended.message_start_time,
-            message_end_time=ended.message_end_time,
-            uncompressed_crc=crc,
-            uncompressed_size=ended.uncompressed_size,
-        )
-        records = self._records
-        self._flush()
+        """``__finalize_chunk``'s records for one chunk, packed here rather than through ``Chunk``,
+        ``MessageIndex`` and ``ChunkIndex`` objects and the record builder (their ``write`` methods'
+        bytes, tests/test_chunk_pipeline.py): the Chunk record, one MessageIndex record per channel
+        (in the order the chunk first saw them), and the ``ChunkIndex`` kept as its bytes
+        (:class:`PackedRecord`) for the summary; each piece goes to the stream as the writer's flush
+        sends it (the data-section CRC updated with it)."""
+        self._flush()  # whatever the record builder holds goes first
         chunk_start_offset = self._stream.tell()
-        chunk.write(records)
-        chunk_index = ChunkIndex(
-            message_start_time=chunk.message_start_time,
-            message_end_time=chunk.message_end_time,
-            chunk_start_offset=chunk_start_offset,
-            chunk_length=records.count,
-            message_index_offsets={},
-            message_index_length=0,
-            compression=chunk.compression,
-            compressed_size=len(compressed),
-            uncompressed_size=chunk.uncompressed_size,
+        head = _CHUNK_HEAD.pack(
+            Opcode.CHUNK,
+            _CHUNK_FIXED + len(compressed),
+            ended.message_start_time,
+            ended.message_end_time,
+            ended.uncompressed_size,
+            crc,
+            len(_ZSTD),
+            _ZSTD,
+            len(compressed),
         )
-        self._flush()
-        message_index_start_offset = self._stream.tell()
+        self._put(head)
+        self._put(compressed)
+        chunk_length = len(head) + len(compressed)
+        offsets: list[tuple[int, int]] = []
+        length = 0
         if self._message_indexes:
+            message_index_start_offset = chunk_start_offset + chunk_length
+            parts: list[bytes] = []
             for cid, index in ended.message_indices.items():
-                chunk_index.message_index_offsets[cid] = message_index_start_offset + records.count
-                index.write(records)
-        chunk_index.message_index_length = records.count
-        self._flush()
-        self._chunk_indices.append(PackedRecord.of(chunk_index))
+                offsets.append((cid, message_index_start_offset + length))
+                pairs = message_index_pairs(index)
+                parts.append(_INDEX_HEAD.pack(Opcode.MESSAGE_INDEX, 6 + pairs.nbytes, cid, pairs.nbytes))
+                parts.append(pairs.tobytes())
+                length += 15 + pairs.nbytes
+            self._put(b"".join(parts))
+        record = chunk_index_record(ended, chunk_start_offset, chunk_length, offsets, length, len(compressed))
+        self._chunk_indices.append(PackedRecord(record))
+
+    def _put(self, data: bytes) -> None:
+        """The writer's ``__flush`` of ``data``: the data-section CRC, then the stream."""
+        if self._data_crc:
+            w: Any = self.writer
+            w._Writer__data_section_crc = zlib.crc32(data, w._Writer__data_section_crc)
+        self._stream.write(data)
+
+
+def chunk_index_record(
+    ended: EndedChunk,
+    chunk_start_offset: int,
+    chunk_length: int,
+    offsets: list[tuple[int, int]],
+    message_index_length: int,
+    compressed_size: int,
+) -> bytes:
+    """The ChunkIndex record ``ChunkIndex.write`` writes for a zstd chunk (``offsets``: each
+    channel's MessageIndex record offset, in order)."""
+    body = struct.pack(
+        f"<QQQQI{'HQ' * len(offsets)}QI{len(_ZSTD)}sQQ",
+        ended.message_start_time,
+        ended.message_end_time,
+        chunk_start_offset,
+        chunk_length,
+        10 * len(offsets),
+        *(v for pair in offsets for v in pair),
+        message_index_length,
+        len(_ZSTD),
+        _ZSTD,
+        compressed_size,
+        ended.uncompressed_size,
+    )
+    return struct.pack("<BQ", Opcode.CHUNK_INDEX, len(body)) + body
+
+
+def message_index_pairs(index: MessageIndex) -> NDArray[np.uint64]:
+    """The ``(log_time, offset)`` pairs of a chunk's message index, in order, as little-endian
+    uint64: the library's ``MessageIndex`` (tuples in ``records``) or one whose pairs are arrays
+    (``message_adder``'s: ``blocks``, then ``records``)."""
+    parts = [np.asarray(b, dtype="<u8").reshape(-1, 2) for b in getattr(index, "blocks", ())]
+    if index.records:
+        parts.append(np.array(index.records, dtype="<u8").reshape(-1, 2))
+    return np.concatenate(parts) if parts else np.empty((0, 2), dtype="<u8")
 
 
 class PackedRecord:
@@ -266,12 +355,6 @@ class PackedRecord:
     def __init__(self, data: bytes) -> None:
         self.data = data
 
-    @classmethod
-    def of(cls, record: Any) -> PackedRecord:
-        builder = RecordBuilder()
-        record.write(builder)
-        return cls(builder.end())
-
     def write(self, stream: RecordBuilder) -> None:
         stream.write(self.data)
 
@@ -283,5 +366,7 @@ __all__ = [
     "ChunkPipeline",
     "EndedChunk",
     "PackedRecord",
+    "chunk_index_record",
     "compress_chunk",
+    "message_index_pairs",
 ]

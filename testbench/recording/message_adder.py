@@ -40,7 +40,7 @@ from mcap.records import MessageIndex
 from mcap.writer import Writer
 from numpy.typing import ArrayLike, NDArray
 
-from testbench.recording.chunk_pipeline import ChunkPipeline
+from testbench.recording.chunk_pipeline import ChunkPipeline, message_index_pairs
 from testbench.recording.ros2_cdr import split_bytes
 
 #: Opcode, record length, channel id, sequence, log time, publish time (MCAP Message record).
@@ -85,14 +85,11 @@ class _PackedMessageIndex(MessageIndex):
         self.blocks.append(pairs)
 
     def write(self, stream: Any) -> None:
-        parts = list(self.blocks)
-        if self.records:
-            parts.append(np.array(self.records, dtype=np.uint64).reshape(-1, 2))
-        flat = np.concatenate(parts) if parts else np.empty((0, 2), dtype=np.uint64)
+        flat = message_index_pairs(self)
         stream.start_record(Opcode.MESSAGE_INDEX)
         stream.write2(self.channel_id)
-        stream.write4(len(flat) * 16)
-        stream.write(flat.astype("<u8").tobytes())
+        stream.write4(flat.nbytes)
+        stream.write(flat.tobytes())
         stream.finish_record()
 
 
@@ -296,6 +293,47 @@ class MessageAdder:
             a = int(at[s])
             rows[:, a : a + _HEAD.size] = heads[:, s * _HEAD.size : (s + 1) * _HEAD.size]
             rows[:, a + _HEAD.size : a + int(record[s])] = col
+        self._add_sample_rows(ids, times, record, rows)
+
+    def add_samples(self, records: SampleRecords, times_ns: ArrayLike, rows: NDArray[np.uint8]) -> None:
+        """Add the samples ``rows`` (:meth:`SampleRecords.encode`'s rows, or a slice of them) at log
+        and publish times ``times_ns`` (the times their headers carry): :meth:`add_rows` of the same
+        messages, the same bytes and state.
+
+        Raises
+        ------
+        ValueError
+            If the rows are not ``(n, records.size)`` uint8 for ``n`` times, or a time is negative.
+        """
+        times = np.asarray(times_ns, dtype=np.int64)
+        n = len(times)
+        if times.ndim != 1 or rows.dtype != np.uint8 or rows.shape != (n, records.size):
+            raise ValueError(f"add_samples: rows of {rows.shape} {rows.dtype} for {times.shape} times")
+        if n == 0:
+            return
+        if times.min() < 0:
+            raise ValueError("add_samples: times must be non-negative")
+        if not self.fast:
+            ends = np.cumsum(records.record).tolist()
+            for i, t in enumerate(times.tolist()):
+                for cid, a, b in zip(records.ids.tolist(), [0, *ends[:-1]], ends, strict=True):
+                    data = rows[i, a + _HEAD.size : b].tobytes()
+                    self.writer.add_message(cid, log_time=t, data=data, publish_time=t)
+            return
+        step = max(1, _PASS // len(records.ids))
+        for start in range(0, n, step):  # consecutive passes give the same bytes and state
+            stop = min(start + step, n)
+            self._add_sample_rows(records.ids, times[start:stop], records.record, rows[start:stop])
+
+    def _add_sample_rows(
+        self,
+        ids: NDArray[np.int64],
+        times: NDArray[np.int64],
+        record: NDArray[np.int64],
+        rows: NDArray[np.uint8],
+    ) -> None:
+        """Samples whose records (on channels ``ids``, ``record`` bytes each) are the rows ``rows``."""
+        n, width = len(times), len(ids)
         cycle = ids.tolist() if len(set(ids.tolist())) == width else None
         self._add_records(
             np.tile(ids, n), np.repeat(times, width), np.tile(record, n), memoryview(rows).cast("B"), cycle
@@ -370,4 +408,77 @@ class MessageAdder:
         chunk.num_messages += len(times)
 
 
-__all__ = ["MessageAdder"]
+class SampleRecords:
+    """The MCAP Message records of one sample of several fixed-layout channels, side by side: one
+    numpy structured dtype whose fields are each record's log and publish time and each channel's
+    numeric leaves (:class:`~testbench.recording.ros2_cdr.Layout`), over a template of the records
+    with every number zero (opcode, length, channel id and sequence 0 already in place).
+
+    :meth:`encode` fills a block of samples straight from the channels' values
+    (:class:`~testbench.recording.ros2_cdr.Unencoded`): no per-channel array, no header array, no
+    copy into the rows -- what :meth:`MessageAdder.add_rows` builds from encoded columns, the same
+    bytes (tests/test_message_adder.py).
+
+    Parameters
+    ----------
+    ids : sequence of int
+        The channel id of each column (uint16).
+    layouts : sequence of Layout
+        The layout of each column's messages.
+    """
+
+    def __init__(self, ids: Sequence[int], layouts: Sequence[Any]) -> None:
+        if len(ids) != len(layouts) or not len(ids):
+            raise ValueError(f"SampleRecords: {len(ids)} channel ids for {len(layouts)} layouts")
+        self.ids = np.asarray(ids, dtype=np.int64)
+        if self.ids.min() < 0 or self.ids.max() > 0xFFFF:
+            raise ValueError("SampleRecords: channel ids must be uint16")
+        self.layouts = tuple(layouts)
+        names: list[str] = []
+        formats: list[Any] = []
+        offsets: list[int] = []
+        template = bytearray()
+        for s, (cid, layout) in enumerate(zip(self.ids.tolist(), self.layouts, strict=True)):
+            base = len(template)
+            template += _HEAD.pack(_MESSAGE_OPCODE, _FIXED + layout.size, cid, 0, 0, 0)
+            for key in ("log", "pub"):
+                names.append(f"{s}|@{key}")
+                formats.append(_HEAD_DTYPE.fields[key][0])
+                offsets.append(base + _HEAD_DTYPE.fields[key][1])
+            for name in layout.dtype.names:
+                fdt, off = layout.dtype.fields[name][:2]
+                names.append(f"{s}|{name}")
+                formats.append(fdt)
+                offsets.append(base + _HEAD.size + off)
+            template += layout.template
+        self.record = np.array([_HEAD.size + layout.size for layout in self.layouts], dtype=np.int64)
+        self.size = len(template)
+        self.dtype = np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": self.size})
+        self._template = np.frombuffer(bytes(template), dtype=np.uint8)
+
+    def encode(self, times_ns: NDArray[np.int64], columns: Sequence[Any]) -> NDArray[np.uint8]:
+        """The records of ``n`` samples as the rows of one ``(n, size)`` uint8 array: column ``s``'s
+        messages are ``columns[s]`` (:class:`~testbench.recording.ros2_cdr.Unencoded`, of
+        ``layouts[s]``), every record at log and publish time ``times_ns[i]``.
+
+        Raises
+        ------
+        ValueError
+            If a column has another layout or length.
+        KeyError
+            A value that is not a numeric leaf of its layout.
+        """
+        n = len(times_ns)
+        rows = np.empty((n, self.size), dtype=np.uint8)
+        rows[:] = self._template
+        block = rows.view(self.dtype).reshape(n)
+        for s, col in enumerate(columns):
+            if col.layout is not self.layouts[s] or col.n != n:
+                raise ValueError(f"SampleRecords.encode: column {s} is not {n} messages of its layout")
+            block[f"{s}|@log"] = times_ns
+            block[f"{s}|@pub"] = times_ns
+            col.layout.fill(block, col.values, f"{s}|")
+        return rows
+
+
+__all__ = ["MessageAdder", "SampleRecords"]

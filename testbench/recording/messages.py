@@ -36,8 +36,9 @@ from testbench.core.results import RAW, RunResult
 from testbench.core.samples import JOINTS, TRUTH_NONE, TRUTH_REFERENCE, Recording
 from testbench.recording import channels as ch
 
-#: One slot: a topic and its encoded messages, one per sample of the slice (a list of bytes, or with
-#: ``rows=True`` the rows of one ``(n, size)`` uint8 array).
+#: One slot: a topic and its messages, one per sample of the slice (a list of bytes, or with
+#: ``rows=True`` an :class:`~testbench.recording.ros2_cdr.Unencoded` block: the writer encodes the
+#: slots of each sample side by side in one array).
 Slot = tuple[str, Any]
 
 _NAME = re.compile(r"[a-z0-9_]+")
@@ -66,7 +67,7 @@ def _header(stamp: tuple[NDArray[np.int64], NDArray[np.int64]], prefix: str = "h
 
 def _encode(spec: ch.ChannelSpec, n: int, values: dict[str, Any], rows: bool, **fixed: Any) -> Any:
     layout = spec.layout(**fixed)
-    return layout.encode_rows(n, values) if rows else layout.encode(n, values)
+    return layout.defer(n, values) if rows else layout.encode(n, values)
 
 
 #: One extra ``/tf`` transform per sample: (parent, child, translation (N, 3), quaternion (N, 4)).
@@ -145,9 +146,9 @@ def recording_slots(
     all 0) and, for simulated truth, ``/mag/truth`` (:attr:`Recording.magnetic_field`, covariance 0:
     exact), both ``sensor_msgs/msg/MagneticField`` in tesla.
 
-    ``rows``: each slot's messages as the rows of one ``(n, size)`` uint8 array
-    (:meth:`~testbench.recording.ros2_cdr.Layout.encode_rows`, the same bytes) instead of a list of
-    bytes."""
+    ``rows``: each slot's messages as an :class:`~testbench.recording.ros2_cdr.Unencoded` block
+    (:meth:`~testbench.recording.ros2_cdr.Layout.defer`: encoded by the writer, the same bytes)
+    instead of a list of bytes."""
     out = out or OutFrames(None)
     if rec.has_truth and not out.ours:
         raise ValueError("a simulated recording is written in the testbench's own frames")

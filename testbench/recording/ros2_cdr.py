@@ -20,7 +20,7 @@ from __future__ import annotations
 import struct
 from collections.abc import Mapping, Sequence
 from functools import cache, lru_cache
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -141,11 +141,31 @@ class Layout:
         """The messages of :meth:`encode` as the rows of one ``(n, size)`` uint8 array (no bytes
         object per message: what ``MessageAdder.add_rows`` writes)."""
         block = np.frombuffer(bytearray(self.template * n), dtype=self.dtype)
-        for path, col in values.items():
-            if path not in self.dtype.fields:
-                raise KeyError(f"{self.type_name} has no numeric field {path!r}")
-            block[path] = col
+        self.fill(block, values)
         return block.view(np.uint8).reshape(n, self.size)
+
+    def fill(self, block: NDArray[Any], values: Mapping[str, NDArray[Any] | float], prefix: str = "") -> None:
+        """Set the numeric leaves ``values`` (path -> length-n array or scalar) in ``block``, a
+        structured array holding this layout's fields as ``prefix + path`` (:meth:`encode_rows`'s
+        block, or the records of several channels side by side:
+        :class:`~testbench.recording.message_adder.SampleRecords`).
+
+        Raises
+        ------
+        KeyError
+            A path that is not a numeric leaf of the layout.
+        """
+        fields = self.dtype.fields
+        for path, col in values.items():
+            if path not in fields:
+                raise KeyError(f"{self.type_name} has no numeric field {path!r}")
+            block[prefix + path] = col
+
+    def defer(self, n: int, values: Mapping[str, NDArray[Any] | float]) -> Unencoded:
+        """The messages of :meth:`encode`, not yet encoded: the writer encodes them in place with
+        the other channels of each sample (:class:`~testbench.recording.message_adder.SampleRecords`),
+        the same bytes."""
+        return Unencoded(self, n, values)
 
     def decode(self, datas: Sequence[bytes]) -> NDArray[Any] | None:
         """The messages as one structured array, or None if one does not have this layout."""
@@ -157,6 +177,19 @@ class Layout:
         if not np.all(u8[:, self._mask] == self._fixed_bytes):
             return None
         return np.frombuffer(joined, dtype=self.dtype)
+
+
+class Unencoded(NamedTuple):
+    """``n`` messages of one :class:`Layout` with numeric leaves ``values``, not yet encoded
+    (:meth:`Layout.defer`); :meth:`rows` gives :meth:`Layout.encode_rows`'s bytes."""
+
+    layout: Layout
+    n: int
+    values: Mapping[str, NDArray[Any] | float]
+
+    def rows(self) -> NDArray[np.uint8]:
+        """The ``(n, size)`` uint8 rows of the messages."""
+        return self.layout.encode_rows(self.n, self.values)
 
 
 #: Pieces cut per ``struct`` unpack by :func:`split_bytes` (its compiled formats stay small: a

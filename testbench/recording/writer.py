@@ -44,7 +44,7 @@ from testbench.core.samples import TRUTH_REFERENCE, Recording
 from testbench.recording import channels as ch
 from testbench.recording import ros2_msgs
 from testbench.recording.channels import ESTIMATION_METADATA, RUN_METADATA, SCENE_PERIOD_S, STATUS_METADATA
-from testbench.recording.message_adder import MessageAdder
+from testbench.recording.message_adder import MessageAdder, SampleRecords
 from testbench.recording.messages import (
     ImuVariance,
     MagVariance,
@@ -53,6 +53,7 @@ from testbench.recording.messages import (
     recording_slots,
     run_slots,
 )
+from testbench.recording.ros2_cdr import Unencoded
 from testbench.recording.schemas import FOXGLOVE_SCHEMAS_VERSION
 
 _MEDIA_TYPES = {
@@ -143,6 +144,7 @@ class McapRunWriter:
         self._reason = ""
         self._closed = False
         self._out = OutFrames(frames)
+        self._records: dict[tuple[tuple[int, Any], ...], SampleRecords] = {}  # per channels and layouts
 
     # -- lifecycle ---------------------------------------------------------------------------------
 
@@ -552,8 +554,9 @@ class McapRunWriter:
         """Write sample ``i`` of every slot at ``t_ns[i]``; each ``(time, topic, data)`` of
         ``extra`` (sorted by time) goes before the first sample at or after its time.
 
-        Slots of ``(n, size)`` uint8 rows (``rows=True`` of the slot functions) go to
-        :meth:`MessageAdder.add_rows` between the extras, lists of bytes to
+        Slots of :class:`~testbench.recording.ros2_cdr.Unencoded` blocks (``rows=True`` of the slot
+        functions) are encoded side by side (:class:`SampleRecords`, one per set of channels and
+        layouts) and go to :meth:`MessageAdder.add_samples` between the extras, lists of bytes to
         :meth:`MessageAdder.add_block`: the same bytes either way."""
         self._require_open()
         n = len(t_ns)
@@ -563,8 +566,8 @@ class McapRunWriter:
         extra = [(t, self._channel_id(topic), data) for t, topic, data in topic_extra]
         if extra:
             self._check_time(int(extra[0][0]), "write")
-        if all(isinstance(msgs, np.ndarray) for _, msgs in slots):
-            self._emit_rows(t_ns, slots, extra)
+        if all(isinstance(msgs, Unencoded) for _, msgs in slots):
+            self._emit_samples(t_ns, slots, extra)
         else:
             self._emit_block(t_ns, slots, extra)
         count = n * len(slots) + len(extra)
@@ -572,23 +575,21 @@ class McapRunWriter:
         self._messages += count
         return count
 
-    def _emit_rows(
-        self,
-        t_ns: NDArray[np.int64],
-        slots: list[tuple[int, NDArray[np.uint8]]],
-        extra: list[tuple[int, int, bytes]],
+    def _emit_samples(
+        self, t_ns: NDArray[np.int64], slots: list[Any], extra: list[tuple[int, int, bytes]]
     ) -> None:
-        """:meth:`_emit` of slots of rows: the samples between two extras in one ``add_rows``."""
-        ids = np.array([cid for cid, _ in slots], dtype=np.int64)
-        columns = [rows for _, rows in slots]
+        """:meth:`_emit` of unencoded slots: encoded at once, those between two extras in one add."""
+        key = tuple((cid, msgs.layout) for cid, msgs in slots)
+        if (records := self._records.get(key)) is None:
+            records = self._records[key] = SampleRecords(*zip(*key, strict=True))
+        rows = records.encode(t_ns, [msgs for _, msgs in slots])
         first = 0
-        if extra:
-            for b, (t, cid, data) in zip(_extra_positions(t_ns, extra).tolist(), extra, strict=True):
-                if b > first:
-                    self._adder.add_rows(ids, t_ns[first:b], [col[first:b] for col in columns])
-                self._adder.add(cid, int(t), data)
-                first = b
-        self._adder.add_rows(ids, t_ns[first:], [col[first:] for col in columns])
+        for b, (t, cid, data) in zip(_extra_positions(t_ns, extra).tolist(), extra, strict=True):
+            if b > first:
+                self._adder.add_samples(records, t_ns[first:b], rows[first:b])
+            self._adder.add(cid, int(t), data)
+            first = b
+        self._adder.add_samples(records, t_ns[first:], rows[first:])
 
     def _emit_block(
         self,
@@ -619,7 +620,7 @@ def _extra_positions(t_ns: NDArray[np.int64], extra: Sequence[tuple[int, int, by
     before = np.maximum.accumulate(
         np.searchsorted(t_ns, np.array([t for t, _, _ in extra], dtype=np.int64), side="left")
     )
-    if before[-1] >= len(t_ns):
+    if len(before) and before[-1] >= len(t_ns):
         raise ValueError("extra messages after the last sample of the slice")  # pragma: no cover
     return before
 
