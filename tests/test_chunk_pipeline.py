@@ -4,6 +4,7 @@ a worker thread, byte for byte; interrupts leave a file that is complete or abor
 from __future__ import annotations
 
 import io
+import os
 import threading
 from concurrent.futures import Future
 from pathlib import Path
@@ -301,3 +302,41 @@ def test_packed_chunk_index_writes_the_same_record() -> None:
     index.write(a)
     PackedRecord(chunk_index_record(ended, 123, 4567, list(offsets.items()), 99, 1000)).write(b)
     assert a.end() == b.end()
+
+
+def test_the_file_is_written_back_early_and_unchanged(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """On a real file the worker starts the write-back (fdatasync on a third thread) every
+    WRITE_BACK_BYTES of chunks; the file is the library's all the same, and no thread is left."""
+    synced: list[int] = []
+    real = os.fdatasync
+
+    def fdatasync(fd: int) -> None:
+        synced.append(fd)
+        real(fd)
+
+    monkeypatch.setattr(chunk_pipeline, "WRITE_BACK_BYTES", 2000)
+    monkeypatch.setattr(os, "fdatasync", fdatasync)
+    block = _messages(8, 400)
+    files = []
+    for fast in (True, False):
+        path = tmp_path / f"{fast}.mcap"
+        with path.open("wb") as fh:
+            w = Writer(
+                fh, chunk_size=500, compression=CompressionType.ZSTD, enable_crcs=True, enable_data_crcs=True
+            )
+            w.start(profile="", library="test")
+            schema = w.register_schema("s", "", b"")
+            for topic in ("a", "b", "c"):
+                w.register_channel(topic, "", schema)
+            if fast:
+                message_adder.MessageAdder(w).add_block(*block)
+            else:
+                for cid, t, data in zip(*block, strict=True):
+                    w.add_message(cid, log_time=t, data=data, publish_time=t)
+            w.finish()
+        files.append(path.read_bytes())
+    assert files[0] == files[1]
+    assert len(synced) >= 2  # some may be skipped while one is still running
+    assert not any(t.name.startswith(("mcap-zstd", "mcap-sync")) for t in threading.enumerate())

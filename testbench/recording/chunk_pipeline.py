@@ -47,6 +47,8 @@ and depths from 1 to many chunks, and the interrupt cases.
 
 from __future__ import annotations
 
+import os
+import stat
 import struct
 import zlib
 from collections import deque
@@ -86,6 +88,9 @@ _ZSTD = b"zstd"
 _CHUNK_FIXED = _CHUNK_HEAD.size - 9  # the record's length less the data's
 #: A MessageIndex record's head: opcode, record length, channel id, the pairs' byte length.
 _INDEX_HEAD = struct.Struct("<BQHI")
+
+#: Compressed bytes written between two early write-backs of the file (:meth:`ChunkPipeline._write_back`).
+WRITE_BACK_BYTES = 64 << 20
 
 #: ``zstandard.compress``'s default level, the one ``Writer.__finalize_chunk`` compresses at.
 ZSTD_LEVEL = 3
@@ -140,6 +145,9 @@ class ChunkPipeline:
         self._broken = False
         self._halted = False  # the worker stopped at a failed chunk
         self._failure: BaseException | None = None  # what broke the file, not yet reported
+        self._syncer: ThreadPoolExecutor | None = None  # the early write-back (_write_back)
+        self._syncing: Future[None] | None = None
+        self._unsynced = 0
         self._closed = False
         try:
             self._library_finalize: Callable[[], None] = writer._Writer__finalize_chunk  # type: ignore[attr-defined]
@@ -148,6 +156,7 @@ class ChunkPipeline:
             self._records: Any = writer._Writer__record_builder  # type: ignore[attr-defined]
             self._flush: Callable[[], None] = writer._Writer__flush  # type: ignore[attr-defined]
             self._stream: Any = writer._Writer__stream  # type: ignore[attr-defined]
+            self._fd = _file_descriptor(self._stream)
             self._chunk_indices: list[Any] = writer._Writer__chunk_indices  # type: ignore[attr-defined]
             self._message_indexes = bool(writer._Writer__index_types & IndexType.MESSAGE)  # type: ignore[attr-defined]
             self._crc = bool(writer._Writer__enable_crcs)  # type: ignore[attr-defined]
@@ -219,6 +228,9 @@ class ChunkPipeline:
         self._pending.clear()
         if pool is not None:
             pool.shutdown(wait=True, cancel_futures=True)
+        syncer, self._syncer = self._syncer, None
+        if syncer is not None:  # its write-back only moves bytes to the disk sooner: errors ignored
+            syncer.shutdown(wait=True)
 
     def _check(self) -> None:
         if self._broken:
@@ -283,6 +295,7 @@ class ChunkPipeline:
         )
         self._put(head)
         self._put(compressed)
+        self._write_back(len(compressed))
         chunk_length = len(head) + len(compressed)
         offsets: list[tuple[int, int]] = []
         length = 0
@@ -299,12 +312,36 @@ class ChunkPipeline:
         record = chunk_index_record(ended, chunk_start_offset, chunk_length, offsets, length, len(compressed))
         self._chunk_indices.append(PackedRecord(record))
 
+    def _write_back(self, size: int) -> None:
+        """Start the file's write-back every :data:`WRITE_BACK_BYTES` (``os.fdatasync`` of what the
+        stream has flushed, on a third thread: it waits for the disk, not the CPU), so that the
+        output's final ``fsync`` (``commit_temp``) has little left to write. Streams without a file
+        descriptor (``BytesIO``) are skipped. The bytes are unchanged; only when they reach the disk."""
+        self._unsynced += size
+        if self._unsynced < WRITE_BACK_BYTES or self._fd is None:
+            return
+        self._unsynced = 0
+        if self._syncing is not None and not self._syncing.done():
+            return  # the last one is still writing: the next chunk tries again
+        if self._syncer is None:
+            self._syncer = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mcap-sync")
+        self._syncing = self._syncer.submit(os.fdatasync, self._fd)
+
     def _put(self, data: bytes) -> None:
         """The writer's ``__flush`` of ``data``: the data-section CRC, then the stream."""
         if self._data_crc:
             w: Any = self.writer
             w._Writer__data_section_crc = zlib.crc32(data, w._Writer__data_section_crc)
         self._stream.write(data)
+
+
+def _file_descriptor(stream: Any) -> int | None:
+    """The OS file descriptor under ``stream`` (a regular file), or None."""
+    try:
+        fd = stream.fileno()
+        return fd if stat.S_ISREG(os.fstat(fd).st_mode) else None
+    except (AttributeError, OSError, ValueError):
+        return None
 
 
 def chunk_index_record(
@@ -362,6 +399,7 @@ class PackedRecord:
 __all__ = [
     "DEPTH",
     "WRITING_METHODS",
+    "WRITE_BACK_BYTES",
     "ZSTD_LEVEL",
     "ChunkPipeline",
     "EndedChunk",
