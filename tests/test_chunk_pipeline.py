@@ -340,3 +340,29 @@ def test_the_file_is_written_back_early_and_unchanged(
     assert files[0] == files[1]
     assert len(synced) >= 2  # some may be skipped while one is still running
     assert not any(t.name.startswith(("mcap-zstd", "mcap-sync")) for t in threading.enumerate())
+
+
+def test_testbench_files_are_compressed_at_the_output_level(tmp_path: Path) -> None:
+    """McapRunWriter's chunks are zstd frames at OUTPUT_ZSTD_LEVEL (not the library's 3): each chunk's
+    data is ZstdCompressor(level=OUTPUT_ZSTD_LEVEL).compress of its records, which level 3 would not
+    give, and the file reads back with its CRCs."""
+    import zstandard
+    from mcap.records import Chunk
+    from mcap.stream_reader import StreamReader
+
+    path = tmp_path / "run.mcap"
+    writer.write_run_file(path, make_run(make_recording()), make_frames(), None)
+    chunks = []
+    with path.open("rb") as fh:
+        chunks = [r for r in StreamReader(fh, emit_chunks=True).records if isinstance(r, Chunk)]
+    assert chunks and all(c.compression == "zstd" for c in chunks)
+    ours = zstandard.ZstdCompressor(level=chunk_pipeline.OUTPUT_ZSTD_LEVEL)
+    library = zstandard.ZstdCompressor(level=chunk_pipeline.ZSTD_LEVEL)
+    differs = 0
+    for c in chunks:
+        records = zstandard.ZstdDecompressor().decompress(c.data, max_output_size=c.uncompressed_size)
+        assert ours.compress(records) == c.data
+        differs += library.compress(records) != c.data
+    assert differs > 0
+    summary = make_reader(io.BytesIO(path.read_bytes()), validate_crcs=True).get_summary()
+    assert summary is not None and summary.statistics is not None

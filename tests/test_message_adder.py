@@ -22,7 +22,7 @@ from tests.test_mcap import make_frames, make_recording, make_run
 def _write(path: Path, fast: bool, monkeypatch: pytest.MonkeyPatch, chunk_size: int | None = None) -> bytes:
     original = message_adder.MessageAdder.__init__
 
-    def init(self, w):  # type: ignore[no-untyped-def]
+    def init(self, w, **_):  # type: ignore[no-untyped-def]  (the library's zstd level)
         original(self, w)
         self.fast = self.fast and fast
 
@@ -499,7 +499,7 @@ def test_run_file_with_scene_is_the_file_of_add_message(
             path = tmp_path / f"{fast}-{period}.mcap"
             original = message_adder.MessageAdder.__init__
 
-            def init(self, w, fast=fast, original=original):  # type: ignore[no-untyped-def]
+            def init(self, w, fast=fast, original=original, **_):  # type: ignore[no-untyped-def]
                 original(self, w)
                 self.fast = self.fast and fast
 

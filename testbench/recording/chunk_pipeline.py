@@ -22,8 +22,10 @@ VM has two cores, so :meth:`ChunkPipeline.finalize` does what the library does i
    few chunks) and for all of them whenever anything else is to reach the stream: every public
    method of the writer that can write to it (``add_attachment``, ``add_message``,
    ``add_metadata``, ``finish``, ``flush``, ``register_channel``, ``register_schema``, ``start``) is
-   wrapped on the writer instance to :meth:`drain` first, so the stream is never written by both
-   threads and the file is the one the library writes, byte for byte, whoever calls the writer.
+   wrapped on the writer instance to :meth:`drain` first (``finish`` and ``flush``, which end the
+   chunk being built, end it through the pipeline first), so the stream is never written by both
+   threads and the file is the one the library writes, byte for byte, whoever calls the writer --
+   at the library's zstd level; ``McapRunWriter`` compresses at :data:`OUTPUT_ZSTD_LEVEL`.
 
 Interrupts and errors: a ``KeyboardInterrupt`` while the caller waits for a chunk leaves that chunk
 queued (the worker goes on): a later :meth:`drain` waits for it, and the file is the same. After any
@@ -89,25 +91,33 @@ _CHUNK_FIXED = _CHUNK_HEAD.size - 9  # the record's length less the data's
 #: A MessageIndex record's head: opcode, record length, channel id, the pairs' byte length.
 _INDEX_HEAD = struct.Struct("<BQHI")
 
+#: The wrapped methods that end the chunk being built (the library's ``__finalize_chunk`` first).
+ENDING_METHODS = ("finish", "flush")
 #: Compressed bytes written between two early write-backs of the file (:meth:`ChunkPipeline._write_back`).
 WRITE_BACK_BYTES = 64 << 20
 
-#: ``zstandard.compress``'s default level, the one ``Writer.__finalize_chunk`` compresses at.
+#: ``zstandard.compress``'s default level, the one ``Writer.__finalize_chunk`` compresses at (and a
+#: pipeline's default: the library's bytes).
 ZSTD_LEVEL = 3
+#: The level testbench's own files are compressed at (``McapRunWriter``): zstd's fastest positive
+#: level. Measured on the chunks of a million-sample ``process`` output: 36 % less compression CPU
+#: than level 3 for a 6 % larger file (docs/performance.md); the compression runs beside the
+#: encoding on a two-core machine, so its time is the run's.
+OUTPUT_ZSTD_LEVEL = 1
 
 
 def compress_chunk(compressor: Any, records: bytes, crc: bool) -> tuple[bytes, int]:
     """What ``Writer.__finalize_chunk`` computes from a zstd chunk's records: the compressed data and
     the uncompressed CRC-32 (0 without CRCs). Runs on the worker thread.
 
-    ``compressor`` is one ``zstandard.ZstdCompressor(level=ZSTD_LEVEL)`` kept for the worker's
-    chunks: ``zstandard.compress(data)`` is ``ZstdCompressor(level=3).compress(data)`` with a new
-    compressor per call, and each zstd frame is compressed independently of the compressor's earlier
-    frames, so the bytes are the same (tested on every chunk of whole files). A new compressor per
-    call on a thread other than the main one cost 75 % more CPU (200 chunks of the 1 M-sample file:
-    0.79 s against 0.46 s; glibc gives the thread its own malloc arena, and zstd's context, several
-    MB, is allocated and freed in it for every chunk) and 160 MB of peak RSS; one kept compressor on
-    the worker costs 0.50 s.
+    ``compressor`` is one ``zstandard.ZstdCompressor(level=...)`` kept for the worker's chunks.
+    ``zstandard.compress(data)`` is ``ZstdCompressor(level=3).compress(data)`` with a new compressor
+    per call, and each zstd frame is compressed independently of the compressor's earlier frames,
+    so at :data:`ZSTD_LEVEL` the bytes are the library's (tested on every chunk of whole files). A
+    new compressor per call on a thread other than the main one cost 75 % more CPU (200 chunks of
+    the 1 M-sample file: 0.79 s against 0.46 s; glibc gives the thread its own malloc arena, and
+    zstd's context, several MB, is allocated and freed in it for every chunk) and 160 MB of peak
+    RSS; one kept compressor on the worker costs 0.50 s.
     """
     return compressor.compress(records), zlib.crc32(records) if crc else 0
 
@@ -133,13 +143,16 @@ class ChunkPipeline:
         first (only when :attr:`on`).
     depth : int
         Chunks in flight at most (:data:`DEPTH`).
+    level : int
+        The zstd level (:data:`ZSTD_LEVEL`: the library's bytes).
     """
 
-    def __init__(self, writer: Writer, depth: int = DEPTH) -> None:
+    def __init__(self, writer: Writer, depth: int = DEPTH, level: int = ZSTD_LEVEL) -> None:
         if depth < 1:
             raise ValueError(f"ChunkPipeline: depth must be at least 1, not {depth}")
         self.writer = writer
         self.depth = depth
+        self.level = level
         self._pending: deque[tuple[Future[tuple[bytes, int]], EndedChunk]] = deque()
         self._pool: ThreadPoolExecutor | None = None
         self._broken = False
@@ -172,6 +185,8 @@ class ChunkPipeline:
 
     def _drained(self, name: str, method: Callable[..., Any]) -> Callable[..., Any]:
         def call(*args: Any, **kwargs: Any) -> Any:
+            if name in ENDING_METHODS:  # the chunk being built ends here too, at this pipeline's level
+                self.finalize()
             self.drain()
             result = method(*args, **kwargs)
             if name == "finish":
@@ -208,7 +223,7 @@ class ChunkPipeline:
         builder.num_messages = 0
         if self._pool is None:
             self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mcap-zstd")
-            self._compressor = mcap_writer.zstandard.ZstdCompressor(level=ZSTD_LEVEL)
+            self._compressor = mcap_writer.zstandard.ZstdCompressor(level=self.level)
         task = self._pool.submit(self._compress_and_write, records, ended)
         self._pending.append((task, ended))
         while len(self._pending) > self.depth:
@@ -398,8 +413,10 @@ class PackedRecord:
 
 __all__ = [
     "DEPTH",
+    "ENDING_METHODS",
     "WRITING_METHODS",
     "WRITE_BACK_BYTES",
+    "OUTPUT_ZSTD_LEVEL",
     "ZSTD_LEVEL",
     "ChunkPipeline",
     "EndedChunk",

@@ -40,7 +40,7 @@ from mcap.records import MessageIndex
 from mcap.writer import Writer
 from numpy.typing import ArrayLike, NDArray
 
-from testbench.recording.chunk_pipeline import ChunkPipeline, message_index_pairs
+from testbench.recording.chunk_pipeline import ZSTD_LEVEL, ChunkPipeline, message_index_pairs
 from testbench.recording.ros2_cdr import split_bytes
 
 #: Opcode, record length, channel id, sequence, log time, publish time (MCAP Message record).
@@ -129,9 +129,12 @@ class MessageAdder:
         Finalise full chunks through a :class:`~testbench.recording.chunk_pipeline.ChunkPipeline`
         (compression on a worker thread; the writer's writing methods then drain it first). Call
         :meth:`close` when the file is abandoned without ``finish`` (``finish`` stops the worker).
+    level : int
+        The pipeline's zstd level (the library's by default: its bytes); without a pipeline the
+        library compresses at its own.
     """
 
-    def __init__(self, writer: Writer, *, pipeline: bool = True) -> None:
+    def __init__(self, writer: Writer, *, pipeline: bool = True, level: int = ZSTD_LEVEL) -> None:
         self.writer = writer
         self.pipeline: ChunkPipeline | None = None
         try:
@@ -143,7 +146,7 @@ class MessageAdder:
         except AttributeError:
             self.fast = False
         if self.fast and pipeline:
-            self.pipeline = ChunkPipeline(writer)
+            self.pipeline = ChunkPipeline(writer, level=level)
             self._finalize = self.pipeline.finalize
 
     def close(self) -> None:

@@ -44,6 +44,7 @@ from testbench.core.samples import TRUTH_REFERENCE, Recording
 from testbench.recording import channels as ch
 from testbench.recording import ros2_msgs
 from testbench.recording.channels import ESTIMATION_METADATA, RUN_METADATA, SCENE_PERIOD_S, STATUS_METADATA
+from testbench.recording.chunk_pipeline import OUTPUT_ZSTD_LEVEL
 from testbench.recording.message_adder import MessageAdder, SampleRecords
 from testbench.recording.messages import (
     ImuVariance,
@@ -168,7 +169,7 @@ class McapRunWriter:
             self._writer.start(profile=ros2_msgs.PROFILE, library=library)
             self._writer.add_metadata(ch.FRAMES_METADATA, self._out.frames.metadata())
             # add_message's bytes, cheaper; full chunks compressed on a worker thread (ChunkPipeline)
-            self._adder = MessageAdder(self._writer)
+            self._adder = MessageAdder(self._writer, level=OUTPUT_ZSTD_LEVEL)
         except BaseException:
             self.abort()
             raise
