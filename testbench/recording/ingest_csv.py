@@ -47,6 +47,7 @@ from filters.conventions import STANDARD_GRAVITY
 from testbench.core.validate import is_number_text
 from testbench.recording.csv_fast import ByteLines, block_ns, fast_block, fast_values, lines_of
 from testbench.recording.csv_numbers import kept_lines, unquoted_cells
+from testbench.recording.csv_rate import check_rate_against_column, fixed_stamps, rate_times
 from testbench.recording.ingest import CsvOptions, IngestError, IngestReport, RawImu, RawPose
 from testbench.recording.ingest_csv_mag import mag_columns, mag_values
 from testbench.recording.intervals import IntervalStats
@@ -449,7 +450,7 @@ def _read_blocks(
     roles = ["gx", "gy", "gz", "ax", "ay", "az", *(("qw", "qx", "qy", "qz") if quat else ()), *mag.roles]
     parts: dict[str, list[np.ndarray]] = {r: [] for r in roles}
     times: list[np.ndarray] = []
-    rate_times: list[np.ndarray] | None = [] if opts.rate_hz is not None and "time" in mapping else None
+    column_times: list[np.ndarray] | None = [] if opts.rate_hz is not None and "time" in mapping else None
     n = 0
     for block in blocks:
         n += len(block.lines)
@@ -460,9 +461,9 @@ def _read_blocks(
             i = mapping["time"]
             if opts.rate_hz is None:
                 times.append(time_ns_block(path, block.columns[i], units["time"], header[i], block.lines))
-            elif rate_times is not None:
-                t = _rate_times(block.columns[i], units["time"])
-                rate_times = None if t is None else [*rate_times, t]
+            elif column_times is not None:
+                t = rate_times(block.columns[i], UNITS["time"][units["time"]])
+                column_times = None if t is None else [*column_times, t]
     if not n:
         raise IngestError(f"{path}: no IMU samples (a header and no rows)")
     report.messages = n
@@ -481,13 +482,13 @@ def _read_blocks(
         mapping,
     )
     if opts.rate_hz is not None:
-        t_ns = np.round(np.arange(n) * (1e9 / opts.rate_hz)).astype(np.int64)
+        t_ns = fixed_stamps(0, n, opts.rate_hz)
         report.details["time"] = f"fixed rate {opts.rate_hz:g} Hz"
         if "time" in mapping:
             name = header[mapping["time"]]
-            if rate_times is not None:
-                t_all = np.concatenate(rate_times)
-                _check_rate_against_column(path, opts.rate_hz, t_all, units["time"], name)
+            if column_times is not None:
+                t_all = np.concatenate(column_times)
+                check_rate_against_column(path, opts.rate_hz, t_all, units["time"], name)
             report.notes.append(f"time column {header[mapping['time']]!r} ignored: --rate given")
     elif "time" in mapping:
         t_ns = np.concatenate(times)
@@ -656,31 +657,6 @@ def time_ns_block(
             "the int64 nanosecond range (+-292 years); wrong --units time?"
         )
     return np.asarray(ns, dtype=np.int64)
-
-
-def _rate_times(texts: Sequence[str], unit: str) -> np.ndarray | None:
-    """A block of a time column beside ``--rate`` in ns (float), or None if it is not all numbers."""
-    if not all(_is_number(t) for t in texts):
-        return None  # a column that is not a time: --rate stands (the note says the column is ignored)
-    scale = UNITS["time"][unit]
-    return np.asarray([float(Decimal(x) * scale) for x in texts], dtype=np.float64)
-
-
-def _check_rate_against_column(path: Path, rate_hz: float, t: np.ndarray, unit: str, name: str) -> None:
-    """``--rate`` beside a time column (``t`` in ns): the two must agree within 1 % (else which one is
-    right?)."""
-    if len(t) < 2:
-        return
-    d = np.diff(t)
-    d = d[d > 0]
-    if len(d) == 0 or not np.all(np.isfinite(d)):
-        return
-    column = 1e9 / float(np.median(d))
-    if abs(column - rate_hz) > 0.01 * rate_hz:
-        raise IngestError(
-            f"{path}: --rate {rate_hz:g} Hz disagrees with the time column {shown(name)} "
-            f"({column:.4g} samples/s in {unit}); give one of them"
-        )
 
 
 def check_rate(path: Path, t_ns: np.ndarray | IntervalStats, name: str, unit: str) -> None:
