@@ -203,24 +203,36 @@ def mag_values(
     raw = np.column_stack(columns)
     names = [header[mag.mapping[r]] for r in MAG_ROLES]
     check_plausible_field(path, raw, mag.unit, names)
+    note_mag(report, mag, header, saturated_axes(raw))
+    return raw * MAG_UNITS[mag.unit]
+
+
+def note_mag(
+    report: IngestReport, mag: MagColumns, header: list[str], saturated: dict[int, tuple[float, int]]
+) -> None:
+    """The ingest report's magnetometer unit and columns, and its ``saturated`` axes flagged (a note)."""
+    assert mag.unit is not None
+    names = [header[mag.mapping[r]] for r in MAG_ROLES]
     report.details["units"]["mag"] = mag.unit
     report.details["mapping"].update({r: header[i] for r, i in mag.mapping.items()})
     scale = MAG_UNITS[mag.unit]
-    saturated = saturated_axes(raw)
     if saturated:
         report.details["mag_saturated"] = {
             MAG_ROLES[a]: {"value_T": v * scale, "samples": n} for a, (v, n) in saturated.items()
         }
         what = ", ".join(f"{names[a]} at {v:g} {mag.unit} on {n} samples" for a, (v, n) in saturated.items())
         report.notes.append(f"magnetometer saturated (flagged; testbench magcal leaves them out): {what}")
-    return raw * scale
 
 
 def check_plausible_field(path: Path, raw: NDArray[np.float64], unit: str, names: list[str]) -> None:
     """Refuse a median ``|B|`` outside :data:`FIELD_RANGE_UT` read in ``unit``, naming the unit."""
+    field_in_range(path, float(np.median(np.linalg.norm(raw, axis=1))), unit, names)
+
+
+def field_in_range(path: Path, med: float, unit: str, names: list[str]) -> None:
+    """Refuse a median ``|B|`` ``med`` (read in ``unit``) outside :data:`FIELD_RANGE_UT`."""
     from testbench.recording.ingest_csv import shown
 
-    med = float(np.median(np.linalg.norm(raw, axis=1)))
     lo, hi = FIELD_RANGE_UT
     med_ut = med * MAG_UNITS[unit] / 1e-6
     if lo <= med_ut <= hi:
