@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import sys
 import tracemalloc
+from decimal import Decimal
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +17,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 from ingest_bags import write_csv  # noqa: E402
 
 from testbench.application.process import process_file  # noqa: E402
+from testbench.core.errors import ConfigError  # noqa: E402
 from testbench.evaluation import recording_stream  # noqa: E402
 from testbench.evaluation.recording_stream import RecordingScorer  # noqa: E402
 from testbench.recording.ingest import CsvOptions, IngestError, load_recording  # noqa: E402
@@ -68,8 +70,8 @@ def _outputs(out: Path) -> dict[str, bytes]:
     return {str(p.relative_to(out)): p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file()}
 
 
-def _both(tmp_path: Path, csv: Path, streams: bool = True, **kw):
-    """Process ``csv`` streamed and whole; the two outputs' files and results. ``streams``: the first
+def _both(tmp_path: Path, path: Path, streams: bool = True, **kw):
+    """Process ``path`` streamed and whole; the two outputs' files and results. ``streams``: the first
     run must not read the file whole (``load_recording`` not called)."""
     import testbench.application.process as process
 
@@ -80,10 +82,10 @@ def _both(tmp_path: Path, csv: Path, streams: bool = True, **kw):
 
     process.load_recording = refuse if streams else whole
     try:
-        a = process_file(csv, tmp_path / "streamed", estimators=["cf", "acf"], **kw)
+        a = process_file(path, tmp_path / "streamed", estimators=["cf", "acf"], **kw)
     finally:
         process.load_recording = whole
-    b = process_file(csv, tmp_path / "whole", estimators=["cf", "acf"], stream=False, **kw)
+    b = process_file(path, tmp_path / "whole", estimators=["cf", "acf"], stream=False, **kw)
     return a, b, _outputs(tmp_path / "streamed"), _outputs(tmp_path / "whole")
 
 
@@ -136,22 +138,215 @@ def test_streamed_pass_holds_the_same_samples_as_the_whole_file_reader(tmp_path)
     assert stream.recording.metadata == rec.metadata
 
 
-def test_magnetometer_and_quaternion_columns_fall_back_with_a_note(tmp_path) -> None:
-    n = 1200
-    rng = np.random.default_rng(1)
-    field = np.column_stack([rng.normal(20, 0.3, n), rng.normal(5, 0.3, n), rng.normal(-40, 0.3, n)])
-    csv = _plain_csv(tmp_path / "mag.csv", n=n, extra=(["mx_ut", "my_ut", "mz_ut"], field))
-    a, b, fa, fb = _both(tmp_path, csv, streams=False)
-    assert fa["mag.mcap"] == fb["mag.mcap"]  # the note is the only difference: in the report
-    assert "read whole (not streamed in two passes): magnetometer columns" in a.ingest.notes
-    q = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
-    q[:, 1] = rng.normal(0, 1e-3, n)
-    q /= np.linalg.norm(q, axis=1)[:, None]
-    quat = _plain_csv(tmp_path / "q.csv", n=n, extra=(["qw", "qx", "qy", "qz"], q))
-    stream, why = open_csv_stream(quat)
-    assert stream is None and why == "a quaternion reference column set"
-    stream, why = open_csv_stream(csv, csv=CsvOptions(rate_hz=200.0))
-    assert stream is None and why == "--rate"
+def _reference(t_ns: np.ndarray, seed: int = 5) -> np.ndarray:
+    """The motion's attitude (:func:`_motion`) as scalar-first quaternions of slightly off unit norm
+    (a logger's rounding: normalised by the reader), with a little noise."""
+    rng = np.random.default_rng(seed)
+    t = (t_ns - t_ns[0]) * 1e-9
+    angles = np.column_stack([20 * np.sin(0.4 * t), 8 * np.sin(0.9 * t), 12 * np.sin(1.3 * t)])
+    q = Rotation.from_euler("ZYX", angles + rng.normal(0, 0.05, angles.shape), degrees=True).as_quat()
+    return q[:, [3, 0, 1, 2]] * (1.0 + rng.uniform(-2e-4, 2e-4, len(q)))[:, None]
+
+
+def _field(n: int, hold: int = 5, clip: float | None = None, seed: int = 2) -> np.ndarray:
+    """A magnetometer in uT slower than the IMU (each sample held on ``hold`` rows), mx clipped at
+    ``clip`` for a stretch (saturated) when given."""
+    rng = np.random.default_rng(seed)
+    f = np.column_stack([rng.normal(20, 0.3, n), rng.normal(5, 0.3, n), rng.normal(-40, 0.3, n)])
+    f = np.round(f[np.arange(n) // hold * hold], 2)
+    if clip is not None:
+        f[n // 2 : n // 2 + 200, 0] = clip
+    return f
+
+
+STREAMED_CASES = {
+    # name: (file writer, process options)
+    "rate_over_a_time_column": (lambda p: _plain_csv(p), {"csv": CsvOptions(rate_hz=200.0)}),
+    "rate_no_time_column": (
+        lambda p: write_csv(p, ["gx", "gy", "gz", "ax", "ay", "az"], [r[1:] for r in _rows(p, 3000)]),
+        {"csv": CsvOptions(rate_hz=200.0)},
+    ),
+    "rate_over_a_text_column": (
+        lambda p: write_csv(
+            p,
+            ["time", "gx", "gy", "gz", "ax", "ay", "az"],
+            [[f"t{k}", *r[1:]] for k, r in enumerate(_rows(p, 3000))],
+        ),
+        {"csv": CsvOptions(rate_hz=200.0, columns={"time": "time"})},
+    ),
+    "quaternion": (
+        lambda p: _plain_csv(p, extra=(["qw", "qx", "qy", "qz"], _reference(_motion(3000, 200.0, True)[0]))),
+        {},
+    ),
+    "quaternion_flu_ned_uniform": (
+        lambda p: _plain_csv(
+            p, jitter=False, extra=(["qw", "qx", "qy", "qz"], _reference(_motion(3000, 200.0, False)[0]))
+        ),
+        {"body_frame": "flu", "reference_nav": "ned"},
+    ),
+    "quaternion_reference_none": (
+        lambda p: _plain_csv(p, extra=(["qw", "qx", "qy", "qz"], _reference(_motion(3000, 200.0, True)[0]))),
+        {"reference": "none"},
+    ),
+    "magnetometer": (lambda p: _plain_csv(p, extra=(["mx [uT]", "my [uT]", "mz [uT]"], _field(3000))), {}),
+    "magnetometer_saturated_gauss": (
+        lambda p: _plain_csv(p, extra=(["mx", "my", "mz"], _field(3000, clip=25.0) / 100.0)),
+        {"csv": CsvOptions(units={"mag": "gauss"})},
+    ),
+    "all_three": (
+        lambda p: _plain_csv(
+            p,
+            extra=(
+                ["qw", "qx", "qy", "qz", "mx_ut", "my_ut", "mz_ut"],
+                np.column_stack([_reference(_motion(3000, 200.0, True)[0]), _field(3000, hold=4, clip=30.0)]),
+            ),
+        ),
+        {"csv": CsvOptions(rate_hz=200.0), "body_frame": "frd"},
+    ),
+}
+
+
+def _rows(path: Path, n: int) -> list[list]:
+    """The rows of :func:`_plain_csv` (time first), as values."""
+    t_ns, w, f = _motion(n, 200.0, True)
+    return [[t_ns[k] / 1e9, *w[k].tolist(), *f[k].tolist()] for k in range(n)]
+
+
+@pytest.mark.parametrize("case", list(STREAMED_CASES))
+def test_rate_reference_and_magnetometer_stream_byte_identical(tmp_path, case, monkeypatch) -> None:
+    """``--rate``, a quaternion reference column set and magnetometer columns stream (no whole read)
+    with the whole-file path's output bytes, metrics and ingest report, across many block boundaries
+    (CSV blocks of 700 rows, chunks of 333, scoring blocks of 512)."""
+    monkeypatch.setattr(recording_stream, "SCORE_BLOCK", 512)
+    import testbench.recording.ingest_csv as ingest_csv
+    import testbench.recording.ingest_csv_stream as stream_mod
+
+    monkeypatch.setattr(ingest_csv, "CSV_BLOCK_ROWS", 700)
+    monkeypatch.setattr(stream_mod, "CSV_BLOCK_ROWS", 700)
+    write, kw = STREAMED_CASES[case]
+    csv = write(tmp_path / f"{case}.csv")
+    has_ref = ("quaternion" in case and case != "quaternion_reference_none") or case == "all_three"
+    if has_ref:  # 15 s: the default 20 s warm-up leaves nothing to score, streamed or not
+        for stream in (True, False):
+            with pytest.raises(ConfigError, match="leaves nothing to score in 15 s"):
+                process_file(csv, tmp_path / f"w{stream}", estimators=["cf"], stream=stream, **kw)
+    a, b, fa, fb = _both(tmp_path, csv, chunk_samples=333, warmup_s=5.0, **kw)
+    assert not any("not streamed" in note for note in a.ingest.notes)
+    assert a.ingest.as_dict() == b.ingest.as_dict()
+    assert set(fa) == set(fb) and len(fa) >= 4
+    for name in fa:
+        assert fa[name] == fb[name], name
+    assert a.metrics == b.metrics
+    assert (a.ingest.reference != "none") == has_ref
+    if case.startswith("rate") or case == "all_three":
+        assert a.ingest.uniform and a.ingest.details["time"] == "fixed rate 200 Hz"
+    if "saturated" in case or case == "all_three":
+        assert "mx" in a.ingest.details["mag_saturated"]
+    if "magnetometer" in case or case == "all_three":
+        assert a.ingest.details["units"]["mag"] in ("uT", "gauss")
+
+
+def test_streamed_reference_is_the_whole_file_reference(tmp_path) -> None:
+    """Pass 2's reference, block by block (the previous block's last key in front of each), equals
+    the whole-file reader's Reference bit for bit, and the chunks carry it as their quaternion."""
+    import testbench.recording.ingest_csv_stream as stream_mod
+
+    t_ns = _motion(2500, 200.0, True)[0]
+    csv = _plain_csv(tmp_path / "q.csv", n=2500, extra=(["qw", "qx", "qy", "qz"], _reference(t_ns)))
+    rec, ref, report = load_recording(csv, body_frame="frd", reference_nav="ned")
+    old = stream_mod.CSV_BLOCK_ROWS
+    stream_mod.CSV_BLOCK_ROWS = 1  # blocks of one row: every sample after a block boundary
+    try:
+        stream, why = open_csv_stream(csv, body_frame="frd", reference_nav="ned")
+        assert stream is not None and why is None and stream.reference is not None
+        assert stream.reference.in_chunks and stream.report.as_dict() == report.as_dict()
+        parts = [p for p, _ in stream.chunks(777)]
+    finally:
+        stream_mod.CSV_BLOCK_ROWS = old
+    assert ref is not None and ref.valid.all()
+    np.testing.assert_array_equal(np.concatenate([p.quaternion for p in parts]), ref.quaternion)
+    assert all(p.truth == rec.truth for p in parts) and stream.recording.metadata == rec.metadata
+
+
+def test_streamed_refusals_of_the_new_cases_name_what_the_whole_file_names(tmp_path) -> None:
+    """The refusals pass 1 decides from statistics (the --rate column's median interval, the median
+    |B|, the first non-unit quaternion) raise the whole-file reader's message, value included."""
+    n = 1001  # odd and even counts of positive intervals both appear below
+    t_ns = _motion(n, 200.0, True)[0]
+    cases = [
+        (
+            _plain_csv(tmp_path / "r.csv", n=n),
+            {"csv": CsvOptions(rate_hz=100.0)},
+            "disagrees with the time column",
+        ),
+        (
+            _plain_csv(tmp_path / "r2.csv", n=n - 1),
+            {"csv": CsvOptions(rate_hz=230.0)},
+            "disagrees with the time column",
+        ),
+        (
+            _plain_csv(
+                tmp_path / "m.csv", n=n, extra=(["mx [gauss]", "my [gauss]", "mz [gauss]"], _field(n))
+            ),
+            {},
+            "median [|]B[|] = ",
+        ),
+    ]
+    q = _reference(t_ns)
+    q[700] *= 1.01
+    cases.append(
+        (
+            _plain_csv(tmp_path / "q.csv", n=n, extra=(["qw", "qx", "qy", "qz"], q)),
+            {},
+            "not a unit quaternion",
+        )
+    )
+    for csv, kw, match in cases:
+        with pytest.raises(IngestError, match=match) as whole:
+            load_recording(csv, **kw)
+        with pytest.raises(IngestError) as streamed:
+            open_csv_stream(csv, **kw)
+        assert str(streamed.value) == str(whole.value)
+    assert "message 700 " in str(whole.value)
+
+
+def test_saturation_and_median_decisions_match_the_whole_column_at_any_split() -> None:
+    """The streamed saturation flag (extremes, counts, run-length histogram) and the --rate column
+    check equal :func:`saturated_axes` / :func:`check_rate_against_column` on the whole column,
+    whatever the block boundaries (independently drawn columns and splits)."""
+    from testbench.recording.csv_rate import RateColumn, check_rate_against_column
+    from testbench.recording.csv_stream_extras import FieldScan
+    from testbench.recording.ingest_csv_mag import saturated_axes
+
+    rng = np.random.default_rng(11)
+    for trial in range(60):
+        n = int(rng.integers(2, 400))
+        hold = int(rng.integers(1, 12))
+        raw = np.round(rng.normal(30, 2, (n, 3))[np.arange(n) // hold * hold], int(rng.integers(0, 2)))
+        if trial % 3 == 0:  # a clipped plateau on a random axis, at its max or min
+            a = int(rng.integers(0, 3))
+            lo = int(rng.integers(0, n))
+            raw[lo : lo + int(rng.integers(5, 80)), a] = raw[:, a].max() if trial % 2 else raw[:, a].min()
+        cuts = np.sort(rng.choice(np.arange(1, n), size=min(n - 1, int(rng.integers(0, 6))), replace=False))
+        scan = FieldScan("uT")
+        for part in np.split(raw, cuts):
+            scan.feed(part)
+        assert scan.saturated() == saturated_axes(raw), trial
+        # a clock near a rate's 1 % bound: the streamed verdict is the whole-file one
+        rate = 100.0
+        d = np.round(1e7 * (1 + rng.choice([-1, 1]) * rng.uniform(0.0095, 0.0105)) + rng.normal(0, 3e4, n))
+        t = np.concatenate([[0.0], np.cumsum(d)])
+        texts = [repr(float(v) / 1e9) for v in t]
+        column = RateColumn(rate)
+        for lo_, hi_ in zip([0, *cuts], [*cuts, n + 1], strict=True):
+            column.feed(texts[lo_:hi_], 1_000_000_000)
+        floats = np.asarray([float(Decimal(x) * 1_000_000_000) for x in texts])
+        try:
+            check_rate_against_column(Path("x"), rate, floats, "s", "time")
+            whole_refuses = False
+        except IngestError:
+            whole_refuses = True
+        assert column.refused() == whole_refuses, trial
 
 
 def test_the_file_changing_between_the_passes_is_refused(tmp_path) -> None:
@@ -218,18 +413,19 @@ def test_scorer_takes_the_values_from_the_chunks(tmp_path) -> None:
     np.testing.assert_array_equal(mask_a, mask_b)
 
 
-def _ingest_peak(csv: Path, streamed: bool) -> int:
-    """Python-allocated peak (tracemalloc) of reading ``csv`` and walking its samples in chunks."""
+def _ingest_peak(path: Path, streamed: bool, **kw) -> int:
+    """Python-allocated peak (tracemalloc) of reading ``path`` (``load_recording``'s options ``kw``) and
+    walking its samples in chunks."""
     tracemalloc.start()
     try:
         if streamed:
-            stream, _ = open_csv_stream(csv)
-            assert stream is not None
+            stream, why = open_csv_stream(path, **kw)
+            assert stream is not None, why
             total = 0.0
             for piece, _dt in stream.chunks(2048):
                 total += float(piece.gyro[0, 0])
         else:
-            rec, _, _ = load_recording(csv)
+            rec, _, _ = load_recording(path, **kw)
             total = sum(float(rec.gyro[k, 0]) for k in range(0, len(rec), 2048))
         return tracemalloc.get_traced_memory()[1]
     finally:
@@ -258,6 +454,30 @@ def test_streamed_memory_grows_by_the_time_stamps_only(tmp_path, monkeypatch) ->
     assert grow_whole > 48 * rows, grow_whole / rows
 
 
+def _logger_csv(path: Path, n: int, extra: str = "") -> Path:
+    """A logger's CSV: stamps in us with +-20 us of jitter and one gap, six decimals; ``extra``
+    ``"quaternion"`` adds a slowly turning reference (qw..qz, nine decimals), ``"magnetometer"`` a 100 Hz
+    field held on the 1 kHz rows (uT, two decimals)."""
+    rng = np.random.default_rng(n)
+    d = 1000 + rng.integers(-20, 21, n - 1)
+    d[n // 2] = 9000
+    t_us = np.concatenate([[0], np.cumsum(d)])
+    cols = [t_us / 1e6, rng.normal(0, 0.01, (n, 3)), rng.normal(0, 0.05, (n, 3)) + [0.0, 0.0, 9.81]]
+    header, fmt = "time,gx,gy,gz,ax,ay,az", ["%.6f"] * 7
+    if extra == "quaternion":
+        half = 0.5 * np.radians(10.0) * np.sin(2 * np.pi * 0.05 * t_us / 1e6)
+        cols.append(np.column_stack([np.cos(half), np.sin(half), np.zeros(n), np.zeros(n)]))
+        header, fmt = header + ",qw,qx,qy,qz", fmt + ["%.9f"] * 4
+    elif extra == "magnetometer":
+        field = rng.normal([20.0, 5.0, -40.0], 0.3, (n, 3))[np.arange(n) // 10 * 10]
+        cols.append(field)
+        header, fmt = header + ",mx [uT],my [uT],mz [uT]", fmt + ["%.2f"] * 3
+    with path.open("w", encoding="utf-8") as fh:
+        fh.write(header + "\n")
+        np.savetxt(fh, np.column_stack(cols), delimiter=",", fmt=fmt)
+    return path
+
+
 def test_streamed_memory_is_flat_on_a_quantised_clock(tmp_path, monkeypatch) -> None:
     """A logger's clock (stamps in us, +-20 us of jitter, a gap): between 100 k and 400 k rows the
     streamed read's peak grows by < 2 B per row -- nothing per sample is held, in either pass (below
@@ -268,20 +488,32 @@ def test_streamed_memory_is_flat_on_a_quantised_clock(tmp_path, monkeypatch) -> 
     monkeypatch.setattr(ingest_csv, "CSV_BLOCK_ROWS", 2048)
     monkeypatch.setattr(stream_mod, "CSV_BLOCK_ROWS", 2048)
 
-    def logger_csv(path: Path, n: int) -> Path:
-        rng = np.random.default_rng(n)
-        d = 1000 + rng.integers(-20, 21, n - 1)
-        d[n // 2] = 9000
-        t_us = np.concatenate([[0], np.cumsum(d)])
-        body = np.column_stack([t_us / 1e6, rng.normal(0, 0.01, (n, 3)), rng.normal(0, 0.05, (n, 3))])
-        body[:, 6] += 9.81
-        with path.open("w", encoding="utf-8") as fh:
-            fh.write("time,gx,gy,gz,ax,ay,az\n")
-            np.savetxt(fh, body, delimiter=",", fmt=["%.6f"] + ["%.6f"] * 6)
-        return path
-
-    small = logger_csv(tmp_path / "small.csv", 100_000)
-    large = logger_csv(tmp_path / "large.csv", 400_000)
+    small = _logger_csv(tmp_path / "small.csv", 100_000)
+    large = _logger_csv(tmp_path / "large.csv", 400_000)
     _ingest_peak(small, True)  # numba loads the CSV kernels on their first call
     grow = _ingest_peak(large, True) - _ingest_peak(small, True)
     assert grow < 2 * 300_000, grow / 300_000  # 8 B a row if the stamps or |a| were held
+
+
+@pytest.mark.parametrize(
+    ("extra", "kw"),
+    [("", {"csv": CsvOptions(rate_hz=1000.0)}), ("quaternion", {}), ("magnetometer", {})],
+    ids=["rate", "quaternion", "magnetometer"],
+)
+def test_streamed_memory_is_flat_with_rate_reference_and_magnetometer(
+    tmp_path, monkeypatch, extra, kw
+) -> None:
+    """``--rate`` over the time column, a quaternion reference column set and magnetometer columns:
+    between 100 k and 400 k rows the streamed read's peak grows by < 2 B per row, as the plain CSV's
+    (the column checks are counts and a run-length histogram; the reference and the field are made
+    block by block in pass 2)."""
+    import testbench.recording.ingest_csv as ingest_csv
+    import testbench.recording.ingest_csv_stream as stream_mod
+
+    monkeypatch.setattr(ingest_csv, "CSV_BLOCK_ROWS", 2048)
+    monkeypatch.setattr(stream_mod, "CSV_BLOCK_ROWS", 2048)
+    small = _logger_csv(tmp_path / "small.csv", 100_000, extra)
+    large = _logger_csv(tmp_path / "large.csv", 400_000, extra)
+    _ingest_peak(small, True, **kw)  # numba loads the CSV kernels on their first call
+    grow = _ingest_peak(large, True, **kw) - _ingest_peak(small, True, **kw)
+    assert grow < 2 * 300_000, grow / 300_000  # 8 B a row if a column or its norms were held

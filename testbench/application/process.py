@@ -303,12 +303,16 @@ def process_file(
             if why is not None:
                 ingest.notes.append(f"read whole (not streamed in two passes): {why}")
         else:
-            rec, ref, ingest = streamed.recording, None, streamed.report
+            rec, ref, ingest = streamed.recording, streamed.reference, streamed.report
     release_free_memory()
     config = estimation_config(experiment, imu, estimators, warmup_s)
     source = f"experiment {config.name}" if experiment is not None else "the default chains"
     warmup = config.estimation.warmup_s
-    if ref is not None and not np.any(scored_mask(RunResult(recording=rec), warmup, ref)):
+    if ref is not None and not (
+        streamed.scored_any(warmup)
+        if streamed is not None
+        else np.any(scored_mask(RunResult(recording=rec), warmup, ref))
+    ):
         raise ConfigError(
             "--warmup", f"a warm-up of {warmup:g} s leaves nothing to score in {ingest.duration_s:.3g} s"
         )
@@ -345,6 +349,8 @@ def process_file(
     small, small_ref, small_mask = scorer.figure_run()
     run = memory.result() if memory is not None else small
     reference = ref if keep_run else small_ref
+    if reference is not None and reference.in_chunks:  # a streamed CSV's: the kept run's quaternion
+        reference = dataclasses.replace(reference, quaternion=run.recording.quaternion, in_chunks=False)
     scorer.release()  # the input is not needed again: the figures and the report go without it
     del rec, ref, sinks, memory, streamed
     release_free_memory()

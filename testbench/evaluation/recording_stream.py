@@ -180,7 +180,9 @@ class RecordingScorer:
         The input, or any recording with its length, first time stamp, metadata and truth kind: only
         those are read here (the values come with the chunks, :meth:`write`), nothing is kept.
     reference : Reference or None
-        The reference attitude on the recording's samples (indexed per block).
+        The reference attitude on the recording's samples (indexed per block), or one
+        :attr:`~testbench.recording.ingest.Reference.in_chunks`: then each chunk's
+        ``recording.quaternion`` is the reference on its samples (a streamed CSV's).
     warmup_s : float
         Samples before ``t0 + warmup_s`` are not scored.
     max_points : int
@@ -198,6 +200,7 @@ class RecordingScorer:
         self.metadata = recording.metadata
         self.truth = recording.truth
         self.ref = reference
+        self._ref_in_chunks = reference is not None and reference.in_chunks
         self.warmup_ns = int(round(warmup_s * 1e9))
         self.step = max(1, math.ceil(self.n_samples / max_points))
         self.first_scored_ns: int | None = None
@@ -258,10 +261,12 @@ class RecordingScorer:
             sel = sel[sel % self.step == 0] - pos + a
             self.decimated_rec.append({k: getattr(p.recording, k)[sel] for k in Recording.ARRAY_FIELDS})
             pos += b - a
-        rec = {
-            k: np.concatenate([getattr(p.recording, k)[a:b] for p, a, b in taken])
-            for k in ("time_ns", "gyro", "accel")
-        }
+        fields = (
+            ("time_ns", "gyro", "accel", "quaternion")
+            if self._ref_in_chunks
+            else ("time_ns", "gyro", "accel")
+        )
+        rec = {k: np.concatenate([getattr(p.recording, k)[a:b] for p, a, b in taken]) for k in fields}
         out: dict[str, dict[str, NDArray[Any]]] = {}
         first = taken[0][0]
         for name, track in first.estimates.items():
@@ -312,7 +317,8 @@ class RecordingScorer:
                 tr.bias_peak = np.fmax(tr.bias_peak, peak) if np.all(np.isfinite(peak)) else peak
             self._drift(tr, t, euler[:, 2], mask)
             if self.ref is not None:
-                self._errors(tr, t, euler, q, lo, mask)
+                q_ref = rec["quaternion"] if self._ref_in_chunks else self.ref.quaternion[lo:hi]
+                self._errors(tr, t, euler, q, q_ref, mask)
             tr.decimated.append({k: v[keep] for k, v in d.items()})
         self._done = hi
 
@@ -337,12 +343,18 @@ class RecordingScorer:
         tr.drift_n += len(ts)
 
     def _errors(
-        self, tr: _Track, t: FloatArray, euler: FloatArray, q: FloatArray, lo: int, mask: NDArray[np.bool_]
+        self,
+        tr: _Track,
+        t: FloatArray,
+        euler: FloatArray,
+        q: FloatArray,
+        q_ref: FloatArray,
+        mask: NDArray[np.bool_],
     ) -> None:
+        """Add the block's errors against ``q_ref``, the reference on its samples."""
         assert self.ref is not None
         if not np.any(mask):
             return
-        q_ref = self.ref.quaternion[lo : lo + len(q)]
         if not self.ref.heading_observable:
             if tr.heading_offset is None:
                 k = int(np.argmax(mask))
@@ -447,10 +459,10 @@ class RecordingScorer:
             d = tr.decimated.result()
             estimates[name] = EstimateTrack(name=name, filter=tr.filter, gyro_source=tr.gyro_source, **d)
         ref = None
-        if self.ref is not None:
+        if self.ref is not None:  # in chunks: the decimated input's quaternion is the reference
             ref = Reference(
                 self.ref.source,
-                np.array(self.ref.quaternion[sl]),
+                np.array(small.quaternion if self._ref_in_chunks else self.ref.quaternion[sl]),
                 np.array(self.ref.valid[sl]),
                 self.ref.heading_observable,
             )

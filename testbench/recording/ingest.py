@@ -142,12 +142,17 @@ class Reference:
     heading_observable : bool
         True for simulated truth (our estimators and it share the nav frame); False for a foreign
         reference, whose heading has an arbitrary offset from ours (removed before scoring).
+    in_chunks : bool
+        The quaternions are not held here (``quaternion`` is a placeholder): each chunk's
+        ``Recording.quaternion`` is the reference on its samples (a streamed CSV's,
+        :mod:`testbench.recording.ingest_csv_stream`; the scorer takes it from the chunks).
     """
 
     source: str
     quaternion: FloatArray
     valid: NDArray[np.bool_]
     heading_observable: bool = False
+    in_chunks: bool = False
 
 
 @dataclass

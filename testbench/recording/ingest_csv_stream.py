@@ -1,8 +1,9 @@
-"""A plain CSV read in two passes for ``testbench process`` (issue 24, item 4: bounded memory).
+"""A CSV read in two passes for ``testbench process`` (issue 24, item 4: bounded memory).
 
 :func:`testbench.recording.ingest.load_recording` holds the whole input (time, gyro, accelerometer:
-56 bytes a sample) while the estimates stream. For the plain CSV -- a time column, gyro and
-accelerometer columns, nothing else used -- :func:`open_csv_stream` reads the file twice instead:
+56 bytes a sample, more with a reference or a magnetometer) while the estimates stream. For a CSV --
+a time column or ``--rate``, gyro and accelerometer columns, optionally a quaternion reference
+column set and magnetometer columns -- :func:`open_csv_stream` reads the file twice instead:
 
 - **Pass 1** (here, before any output) parses every used column block by block with the very
   functions of :mod:`testbench.recording.ingest_csv` (so every refusal is raised with today's
@@ -15,24 +16,32 @@ accelerometer columns, nothing else used -- :func:`open_csv_stream` reads the fi
   and for each of the four row checks of :func:`~testbench.recording.ingest.build_recording`
   (finite gyro, finite accelerometer, plausible gyro, plausible accelerometer) the first block that
   fails it. A clock with gaps is read once more for the gaps' positions (the first ten and the
-  longest, for the ingest report).
+  longest, for the ingest report). The optional columns' whole-column decisions are made here from
+  statistics too: ``--rate``'s agreement with a time column
+  (:class:`~testbench.recording.csv_rate.RateColumn`: counts on either side of the 1 % bound; the
+  clock is then ``round(k * 1e9 / rate)``, synthesised per block), the magnetometer's median
+  ``|B|`` and saturated axes, and the first row of a quaternion column set that is not a unit
+  quaternion (:mod:`testbench.recording.csv_stream_extras`).
 - **Pass 2** (:meth:`CsvStream.chunks`, as the estimates stream) re-reads the file, converts each
   block exactly as the whole-file reader does (the same unit factors, then
   :func:`filters.conventions.body_to_ours`) and yields chunks with their stamps (checked against
   pass 1's CRC: a rewritten stamp is refused); the per-sample interval of a non-uniform clock is
   computed per chunk (the same values as :func:`~testbench.recording.intervals.timing`'s array).
+  A quaternion column set becomes each chunk's ``quaternion`` (normalised, slerped onto the samples
+  with the previous block's last key in front, in our frames: the whole-file reference bit for
+  bit); the stream's :class:`~testbench.recording.ingest.Reference` is ``in_chunks`` and the scorer
+  takes it from the chunks. Magnetometer columns become each chunk's ``mag``.
 
 Memory is therefore independent of the file's length: the clock's distinct intervals (16 bytes each:
 a logger's clock quantised to us or ms has tens of them; only a clock whose every interval differs,
 random stamps, holds one per sample), a block of rows and the chain's fixed buffers
 (docs/performance.md, tests/test_process_csv_stream.py).
 
-Every other input falls back to the whole-file path: any ROS bag or testbench MCAP, a CSV with a
-quaternion reference column set, magnetometer columns (their median ``|B|`` and saturation checks
-are over the whole column), ``--rate``, ``--reference`` other than ``none``, ``--mag`` given, or
-``--fix-time`` that actually sorts or drops samples; the reason is returned (``process`` notes it in
-the ingest report). A CSV that will be refused anyway (no rows, one row, no time column, a negative
-time, a non-UTF-8 file) falls back too, so the whole-file reader raises its own message.
+Every other input falls back to the whole-file path: any ROS bag or testbench MCAP, ``--reference``
+other than ``none``, ``--mag`` given, or ``--fix-time`` that actually sorts or drops samples; the
+reason is returned (``process`` notes it in the ingest report). A CSV that will be refused anyway
+(no rows, one row, no time column and no ``--rate``, a ``--rate`` out of range, a negative time, a
+non-UTF-8 file) falls back too, so the whole-file reader raises its own message.
 
 Outputs are bit for bit those of the whole-file path (tests/test_process_csv_stream.py). A file
 that changes between the passes (size or modification time, or another row count) is refused.
@@ -52,14 +61,17 @@ import numpy as np
 from numpy.typing import NDArray
 
 from filters.conventions import STANDARD_GRAVITY, body_to_ours
-from testbench.core.samples import TRUTH_NONE, Recording
+from testbench.core.samples import TRUTH_NONE, TRUTH_REFERENCE, Recording
 from testbench.core.validate import ACCEL_LIMIT_M_S2, GYRO_LIMIT_RAD_S
 from testbench.recording.csv_fast import lines_of
+from testbench.recording.csv_rate import RateColumn, fixed_stamps
+from testbench.recording.csv_stream_extras import FieldScan, QuaternionScan, ReferenceBlocks
 from testbench.recording.ingest import (
     SOURCE_RECORDING,
     CsvOptions,
     IngestError,
     IngestReport,
+    Reference,
     absent,
     check_finite_rows,
     check_plausible_rows,
@@ -79,22 +91,30 @@ from testbench.recording.ingest_csv import (
     parse_column,
     time_ns_block,
 )
-from testbench.recording.ingest_csv_mag import mag_columns
+from testbench.recording.ingest_csv_mag import MAG_ROLES, MAG_UNITS, MagColumns, mag_columns, note_mag
 from testbench.recording.intervals import IntervalStats, timing_report
 from testbench.recording.median_check import RangeCheck, exact_median
 
 GYRO_ROLES = ("gx", "gy", "gz")
 ACCEL_ROLES = ("ax", "ay", "az")
+QUAT_ROLES = ("qw", "qx", "qy", "qz")
 
 
-def _untruthed(
-    t_ns: NDArray[np.int64], gyro: NDArray[np.float64], accel: NDArray[np.float64], metadata: dict[str, str]
+def _foreign(
+    t_ns: NDArray[np.int64],
+    gyro: NDArray[np.float64],
+    accel: NDArray[np.float64],
+    metadata: dict[str, str],
+    quaternion: NDArray[np.float64] | None = None,
+    mag: NDArray[np.float64] | None = None,
 ) -> Recording:
-    """A recording from elsewhere without a reference: every truth array an :func:`absent` NaN row."""
+    """A recording from elsewhere, as :func:`~testbench.recording.ingest.build_recording` makes it:
+    its reference ``quaternion`` (the truth kind from ``metadata``) and magnetometer, every other
+    truth array an :func:`absent` NaN row."""
     n = len(t_ns)
     return Recording(
         time_ns=t_ns,
-        quaternion=absent(n, 4),
+        quaternion=absent(n, 4) if quaternion is None else quaternion,
         body_rate=absent(n, 3),
         specific_force=absent(n, 3),
         joint_angle=absent(n, 2),
@@ -103,20 +123,24 @@ def _untruthed(
         gyro=gyro,
         accel=accel,
         metadata=metadata,
-        truth=TRUTH_NONE,
+        truth=metadata["truth"],
+        magnetic_field=None if mag is None else absent(n, 3),
+        mag=mag,
     )
 
 
 @dataclass
 class CsvStream:
-    """A checked plain CSV, read again chunk by chunk (module docstring).
+    """A checked CSV, read again chunk by chunk (module docstring).
 
     ``recording`` is its skeleton, with no memory per sample: its length, its first time stamp, the
     metadata and broadcast rows -- what the sinks' headers and the scorer read. Its ``time_ns`` is
     the first stamp broadcast (every row!), not the stamps: those are read again in pass 2 with the
     samples and checked against pass 1's (``stamps_crc``, the CRC-32 of their int64 bytes), so a
     stream holds nothing per sample. ``report`` is the ingest report, filled as the whole-file reader
-    fills it.
+    fills it. ``reference``: a quaternion column set's, :attr:`Reference.in_chunks` (each chunk's
+    ``quaternion``); ``mag``: the magnetometer columns (each chunk's ``mag``); ``last_stamp``: the
+    last sample's stamp.
     """
 
     path: Path
@@ -129,9 +153,18 @@ class CsvStream:
     uniform_dt: float | None
     stamp: tuple[int, int]
     stamps_crc: int
+    reference: Reference | None = None
+    mag: MagColumns | None = None
+    last_stamp: int = 0
 
     def __len__(self) -> int:
         return len(self.recording)
+
+    def scored_any(self, warmup_s: float) -> bool:
+        """Whether a sample is scored after ``warmup_s``: ``np.any`` of
+        :func:`~testbench.evaluation.recording_report.scored_mask` on the whole recording (the
+        reference, if any, covers every sample)."""
+        return self.last_stamp - int(self.recording.time_ns[0]) >= int(round(warmup_s * 1e9))
 
     def dt(self, t_ns: NDArray[np.int64], before: int | None) -> float | NDArray[np.float64]:
         """The estimators' ``dt`` of the samples stamped ``t_ns``: the scalar of a uniform clock, else
@@ -143,38 +176,63 @@ class CsvStream:
             return np.concatenate([[self.report.dt_median_s], np.diff(t_ns) / 1e9])
         return np.diff(np.concatenate([[before], t_ns])) / 1e9
 
+    def _block(self, block: CsvBlock, row: int, refs: ReferenceBlocks | None) -> dict[str, NDArray[Any]]:
+        """Row block ``block`` (its first row ``row``) converted: stamps, gyro, accelerometer, and the
+        reference and magnetometer if any, in our frames and units."""
+        body = self.report.body_frame
+        scale = UNITS["gyro"][self.units["gyro"]], UNITS["accel"][self.units["accel"]]
+        if self.opts.rate_hz is None:
+            i = self.mapping["time"]
+            t = time_ns_block(self.path, block.columns[i], self.units["time"], self.header[i], block.lines)
+        else:
+            t = fixed_stamps(row, row + len(block.lines), self.opts.rate_hz)
+        out = {
+            "time_ns": t,
+            "gyro": body_to_ours(
+                _triad(self.path, block, self.mapping, self.header, GYRO_ROLES, scale[0]), body
+            ),
+            "accel": body_to_ours(
+                _triad(self.path, block, self.mapping, self.header, ACCEL_ROLES, scale[1]), body
+            ),
+        }
+        if refs is not None:
+            out["quaternion"] = refs.block(t, _triad(self.path, block, self.mapping, self.header, QUAT_ROLES))
+        if self.mag is not None:
+            assert self.mag.unit is not None
+            raw = _triad(self.path, block, self.mag.mapping, self.header, MAG_ROLES, MAG_UNITS[self.mag.unit])
+            out["mag"] = body_to_ours(raw, body)
+        return out
+
     def chunks(self, size: int) -> Iterator[tuple[Recording, float | NDArray[np.float64]]]:
         """Pass 2: the samples as chunks of ``size`` (the last shorter) with their ``dt``."""
         st = os.stat(self.path)
         if (st.st_size, st.st_mtime_ns) != self.stamp:
             raise IngestError(f"{self.path}: the file changed while it was read; run again")
-        body = self.report.body_frame
-        g_scale, a_scale = UNITS["gyro"][self.units["gyro"]], UNITS["accel"][self.units["accel"]]
-        time_col = self.mapping["time"]
-        held_parts: tuple[list[NDArray[Any]], ...] = ([], [], [])  # time stamps, gyro, accelerometer
+        refs = (
+            None
+            if self.reference is None
+            else ReferenceBlocks(self.report.body_frame, self.report.reference_nav)
+        )
+        held_parts: dict[str, list[NDArray[Any]]] = {}
         held = done = 0
         crc = 0
         before: int | None = None
         n = len(self.recording)
         for block in _reread(self.path, self.opts.delimiter):
-            t_block = time_ns_block(
-                self.path, block.columns[time_col], self.units["time"], self.header[time_col], block.lines
-            )
-            crc = _stamps_crc(t_block, crc)
-            g = _triad(self.path, block, self.mapping, self.header, GYRO_ROLES, g_scale)
-            a = _triad(self.path, block, self.mapping, self.header, ACCEL_ROLES, a_scale)
-            held_parts[0].append(t_block)
-            held_parts[1].append(body_to_ours(g, body))
-            held_parts[2].append(body_to_ours(a, body))
-            held += len(g)
-            if done + held > n:
+            if done + held + len(block.lines) > n:
                 break
+            parts = self._block(block, done + held, refs)
+            crc = _stamps_crc(parts["time_ns"], crc)
+            for key, value in parts.items():
+                held_parts.setdefault(key, []).append(value)
+            held += len(block.lines)
             if done + held == n and crc != self.stamps_crc:
                 break  # the stamps are not pass 1's: refused below, before the last chunk
             while held >= size or (held and done + held == n):
                 m = min(size, held)
-                t_ns, gyro, accel = (_take_front(parts, m) for parts in held_parts)
-                rec = _untruthed(t_ns, gyro, accel, self.recording.metadata)
+                got = {key: _take_front(value, m) for key, value in held_parts.items()}
+                t_ns = got.pop("time_ns")
+                rec = _foreign(t_ns, got.pop("gyro"), got.pop("accel"), self.recording.metadata, **got)
                 yield rec, self.dt(t_ns, before)
                 before = int(t_ns[-1])
                 done, held = done + m, held - m
@@ -190,11 +248,17 @@ def _reread(p: Path, delimiter: str | None) -> Iterator[CsvBlock]:
 
 
 def _triad(
-    p: Path, block: CsvBlock, mapping: dict[str, int], header: list[str], roles: tuple[str, ...], scale: float
+    p: Path,
+    block: CsvBlock,
+    mapping: dict[str, int],
+    header: list[str],
+    roles: tuple[str, ...],
+    scale: float | None = None,
 ) -> NDArray[np.float64]:
-    """The block's three columns ``roles`` (gyro or accelerometer) as an (m, 3) array in SI units."""
+    """The block's columns ``roles`` (gyro, accelerometer, magnetometer, quaternion) as an (m, k)
+    array, times ``scale`` (to SI units) if given."""
     cols = [parse_column(p, block.columns[mapping[r]], block.lines, header[mapping[r]], r) for r in roles]
-    return np.column_stack(cols) * scale
+    return np.column_stack(cols) if scale is None else np.column_stack(cols) * scale
 
 
 def _stamps_crc(t_ns: NDArray[np.int64], crc: int) -> int:
@@ -250,7 +314,6 @@ def open_csv_stream(
     opts = csv or CsvOptions()
     for given, why in (
         (reference not in (None, "none"), f"--reference {reference}"),
-        (opts.rate_hz is not None, "--rate"),
         (mag not in (None, "none"), "--mag"),
     ):
         if given:
@@ -266,7 +329,7 @@ def open_csv_stream(
     st = os.stat(p)
     with lines_of(open_text(p)) as fh:
         try:
-            return _scan(p, fh, opts, report, fix_time, (st.st_size, st.st_mtime_ns))
+            return _scan(p, fh, opts, report, fix_time, (st.st_size, st.st_mtime_ns), reference)
         except UnicodeDecodeError:
             return None, None
 
@@ -283,11 +346,17 @@ def _max_rows(p: Path) -> int:
 
 
 def _scan(
-    p: Path, fh: object, opts: CsvOptions, report: IngestReport, fix_time: bool, stamp: tuple[int, int]
+    p: Path,
+    fh: object,
+    opts: CsvOptions,
+    report: IngestReport,
+    fix_time: bool,
+    stamp: tuple[int, int],
+    reference: str | None,
 ) -> tuple[CsvStream | None, str | None]:
     """Pass 1: :func:`testbench.recording.ingest_csv.read_csv` and
-    :func:`~testbench.recording.ingest.build_recording`, step by step, holding ``|a|`` only (the unit
-    check's median) and the clock's distinct intervals."""
+    :func:`~testbench.recording.ingest.build_recording`, step by step, holding counts and the clock's
+    distinct intervals (module docstring)."""
     head, blocks = csv_blocks(p, fh, opts.delimiter, CSV_BLOCK_ROWS)  # type: ignore[arg-type]
     header, has_header, delim = head.header, head.has_header, head.delimiter
     report.details["columns"] = header
@@ -297,13 +366,14 @@ def _scan(
     report.details["mapping"] = {r: header[i] for r, i in mapping.items()}
     units = {g: column_unit(p, g, opts, header, mapping) for g in ("gyro", "accel", "time")}
     report.details["units"] = units
-    if mag.roles:
-        return None, "magnetometer columns"
-    if all(r in mapping for r in ("qw", "qx", "qy", "qz")):
-        return None, "a quaternion reference column set"
-    if "time" not in mapping:
+    rate = opts.rate_hz
+    if rate is not None and not 0.1 <= rate <= 100_000.0:
+        return None, None  # refused by the whole-file reader
+    if "time" not in mapping and rate is None:
         return None, None
+    quat = all(r in mapping for r in QUAT_ROLES)
     g_scale, a_scale = UNITS["gyro"][units["gyro"]], UNITS["accel"][units["accel"]]
+    t_scale = UNITS["time"][units["time"]]
     cap = _max_rows(p)  # an upper bound of the rows (the file grew if there are more)
     # the unit check's median |a| decided from counts (median_check): no |a| held
     if units["accel"] == "g":
@@ -312,6 +382,9 @@ def _scan(
         accel_range = RangeCheck(lambda x: x, 0.5, 2.0)
     clock = IntervalStats()  # the intervals' distinct values: no stamps held (intervals module)
     crc = 0  # of the stamps' int64 bytes, checked again in pass 2
+    column = RateColumn(rate) if rate is not None and "time" in mapping else None  # --rate's check
+    quats = QuaternionScan() if quat else None
+    field = FieldScan(str(mag.unit)) if mag.roles else None
     peaks: list[NDArray[np.float64]] = []
     # the first block failing each row check of build_recording, with its first row
     checks = {
@@ -322,12 +395,21 @@ def _scan(
     }
     first: dict[str, tuple[int, NDArray[np.float64]]] = {}
     n = 0
-    for block in blocks:
+    for block in blocks:  # the columns parsed in read_csv's order: its refusals first
         g = _triad(p, block, mapping, header, GYRO_ROLES, g_scale)
         a = _triad(p, block, mapping, header, ACCEL_ROLES, a_scale)
-        i = mapping["time"]
+        if quats is not None:
+            quats.feed(_triad(p, block, mapping, header, QUAT_ROLES))
+        if field is not None:
+            field.feed(_triad(p, block, mag.mapping, header, MAG_ROLES))
+        i = mapping.get("time", -1)
         m = len(block.lines)
-        t_block = time_ns_block(p, block.columns[i], units["time"], header[i], block.lines)
+        if rate is None:
+            t_block = time_ns_block(p, block.columns[i], units["time"], header[i], block.lines)
+        else:
+            if column is not None:
+                column.feed(block.columns[i], t_scale)
+            t_block = fixed_stamps(n, n + m, rate)
         if n + m > cap:  # more rows than newlines: the file grew
             raise IngestError(f"{p}: the file changed while it was read; run again")
         clock.feed(t_block)
@@ -349,9 +431,31 @@ def _scan(
 
     med = exact_median(norms, n) if accel_range.holds() else float("nan")
     check_units(p, med, np.max(peaks, axis=0), units, header, mapping)
-    name = header[mapping["time"]]
-    report.details["time"] = f"column {name!r} in {units['time']}"
-    check_rate(p, clock, name, units["time"])
+    if rate is None:
+        name = header[mapping["time"]]
+        report.details["time"] = f"column {name!r} in {units['time']}"
+        check_rate(p, clock, name, units["time"])
+    else:
+        report.details["time"] = f"fixed rate {rate:g} Hz"
+        if "time" in mapping:
+            i = mapping["time"]
+            if column is not None:
+                column.check(
+                    p,
+                    lambda: (b.columns[i] for b in _reread(p, opts.delimiter)),
+                    t_scale,
+                    units["time"],
+                    header[i],
+                )
+            report.notes.append(f"time column {header[i]!r} ignored: --rate given")
+    if field is not None:  # mag_values: the median |B|, then the saturated axes noted
+        names = [header[mag.mapping[r]] for r in MAG_ROLES]
+        field.check(
+            p,
+            lambda: (_triad(p, b, mag.mapping, header, MAG_ROLES) for b in _reread(p, opts.delimiter)),
+            names,
+        )
+        note_mag(report, mag, header, field.saturated())
     for key, what in (("gyro finite", "the gyro"), ("accel finite", "the accelerometer")):
         if key in first:
             check_finite_rows(p, what, first[key][1], "row", offset=first[key][0], total=n)
@@ -366,11 +470,23 @@ def _scan(
         return None, None
     if not clock.increasing:  # refused (regularise_time's message) or sorted by --fix-time: whole
         return None, "--fix-time sorted or dropped samples" if fix_time else None
-    i = mapping["time"]
-    again = _reread(p, opts.delimiter)  # lazy: read only for the gaps' positions
-    stamps = (time_ns_block(p, b.columns[i], units["time"], header[i], b.lines) for b in again)
+    if rate is None:
+        i = mapping["time"]
+        again = _reread(p, opts.delimiter)  # lazy: read only for the gaps' positions
+        stamps = (time_ns_block(p, b.columns[i], units["time"], header[i], b.lines) for b in again)
+    else:
+        stamps = (fixed_stamps(0, n, rate) for _ in (0,))  # lazy: a fixed rate has no gaps
     uniform = timing_report(clock, report, stamps)
-    report.reference = "none"  # a CSV without quaternion columns has none
+    ref = None
+    report.reference = "none"  # none used (build_recording's _reference), or the columns below
+    if quats is not None and reference != "none":
+        topic = "csv quaternion " + ",".join(header[mapping[r]] for r in QUAT_ROLES)
+        if quats.first_bad is not None:
+            raise IngestError(
+                f"{p}: reference topic {topic}: message {quats.first_bad} is not a unit quaternion"
+            )
+        report.reference = f"{topic} (quaternion columns)"
+        ref = Reference(report.reference, absent(n, 4), np.broadcast_to(True, (n,)), in_chunks=True)
     metadata = {
         "experiment": p.stem,
         "source": SOURCE_RECORDING,
@@ -379,9 +495,20 @@ def _scan(
         "topic": report.topic or "",
         "time_source": report.time_source,
         "reference": report.reference,
-        "truth": TRUTH_NONE,
+        "truth": TRUTH_NONE if ref is None else TRUTH_REFERENCE,
     }
-    assert clock.first is not None
+    assert clock.first is not None and clock.last is not None
     first_stamp = np.broadcast_to(np.int64(clock.first), (n,))  # not the stamps (CsvStream): none held
-    skeleton = _untruthed(first_stamp, absent(n, 3), absent(n, 3), metadata)
-    return CsvStream(p, opts, report, skeleton, mapping, header, units, uniform, stamp, crc), None
+    skeleton = _foreign(
+        first_stamp,
+        absent(n, 3),
+        absent(n, 3),
+        metadata,
+        None if ref is None else absent(n, 4),
+        None if field is None else absent(n, 3),
+    )
+    mags = None if field is None else mag
+    out = CsvStream(
+        p, opts, report, skeleton, mapping, header, units, uniform, stamp, crc, ref, mags, clock.last
+    )
+    return out, None
