@@ -517,3 +517,53 @@ def test_streamed_memory_is_flat_with_rate_reference_and_magnetometer(
     _ingest_peak(small, True, **kw)  # numba loads the CSV kernels on their first call
     grow = _ingest_peak(large, True, **kw) - _ingest_peak(small, True, **kw)
     assert grow < 2 * 300_000, grow / 300_000  # 8 B a row if a column or its norms were held
+
+
+def test_field_median_decision_matches_the_whole_column_near_its_bounds() -> None:
+    """The streamed median-|B| verdict (counts on either side of 5 and 500 uT, the median's value
+    found only to refuse) equals :func:`check_plausible_field` on the whole column, message included,
+    for fields drawn around both bounds, odd and even lengths, any split."""
+    from testbench.recording.csv_stream_extras import FieldScan
+    from testbench.recording.ingest_csv_mag import check_plausible_field
+
+    rng = np.random.default_rng(23)
+    refused = 0
+    for trial in range(80):
+        n = int(rng.integers(2, 300))
+        unit, centre = [("uT", 5.0), ("uT", 500.0), ("gauss", 0.05), ("nT", 5000.0)][trial % 4]
+        direction = rng.normal(size=(n, 3))
+        direction /= np.linalg.norm(direction, axis=1)[:, None]
+        raw = direction * (centre * (1 + rng.normal(0, 0.01, n)))[:, None]
+        cuts = np.sort(rng.choice(np.arange(1, n), size=min(n - 1, int(rng.integers(0, 5))), replace=False))
+        names = ["mx", "my", "mz"]
+        try:
+            check_plausible_field(Path("f.csv"), raw, unit, names)
+            whole = None
+        except IngestError as exc:
+            whole = str(exc)
+        scan = FieldScan(unit)
+        for part in np.split(raw, cuts):
+            scan.feed(part)
+        try:
+            scan.check(Path("f.csv"), lambda raw=raw, cuts=cuts: iter(np.split(raw, cuts)), names)
+            streamed = None
+        except IngestError as exc:
+            streamed = str(exc)
+        assert streamed == whole, trial
+        refused += whole is not None
+    assert 10 < refused < 70  # both verdicts drawn
+
+
+def test_kept_run_gets_the_streamed_reference_on_its_samples(tmp_path) -> None:
+    """``keep_run`` (tests) on a streamed quaternion CSV: :attr:`ProcessOutput.reference` is the
+    whole-file path's reference (the stream holds none: it comes from the kept run's chunks)."""
+    t_ns = _motion(1500, 200.0, True)[0]
+    csv = _plain_csv(tmp_path / "q.csv", n=1500, extra=(["qw", "qx", "qy", "qz"], _reference(t_ns)))
+    kw = {"estimators": ["cf"], "warmup_s": 1.0, "keep_run": True, "figures": False}
+    a = process_file(csv, tmp_path / "a", **kw)
+    b = process_file(csv, tmp_path / "b", stream=False, **kw)
+    assert not any("not streamed" in note for note in a.ingest.notes)
+    assert a.reference is not None and b.reference is not None and not a.reference.in_chunks
+    np.testing.assert_array_equal(a.reference.quaternion, b.reference.quaternion)
+    np.testing.assert_array_equal(a.reference.valid, b.reference.valid)
+    np.testing.assert_array_equal(a.run.recording.quaternion, b.run.recording.quaternion)
