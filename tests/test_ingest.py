@@ -287,6 +287,21 @@ def test_report_and_run_name_the_process_command(tmp_path, capsys):
         assert f"use `testbench process {bag} --out DIR`" in err and len(err.strip().splitlines()) == 1
 
 
+def test_a_constant_pose_reference_is_used_with_a_note(tmp_path):
+    """A pose topic that repeats one quaternion bit for bit (a placeholder) is still the reference
+    the user's bag offers, but the ingest report says so in one note; a changing one gets none."""
+    t_ns, w, f, q = _tilting(120)
+    for name, pq, noted in (
+        ("constant", np.tile([0.6, 0.0, 0.8, 0.0], (len(t_ns), 1)), True),
+        ("real", q, False),
+    ):
+        bag = write_ros2_mcap(tmp_path / f"{name}.mcap", t_ns, w, f, pose=(t_ns, pq))
+        _, _, report = load_recording(bag)
+        assert report.reference == "/pose (geometry_msgs/msg/PoseStamped)"
+        notes = [n for n in report.notes if "same quaternion in all 120 messages" in n]
+        assert len(notes) == noted, report.notes
+
+
 def test_a_placeholder_orientation_is_not_the_reference(tmp_path, capsys):
     """A driver that fills every Imu orientation with one constant quaternion (the identity with
     covariance 0, as a public Razor IMU bag does) has no attitude to score against: by default no

@@ -184,6 +184,10 @@ STREAMED_CASES = {
         ),
         {"body_frame": "flu", "reference_nav": "ned"},
     ),
+    "quaternion_constant": (  # a placeholder: used, with the note (issue 24 item 3)
+        lambda p: _plain_csv(p, extra=(["qw", "qx", "qy", "qz"], np.tile([0.6, 0.0, 0.8, 0.0], (3000, 1)))),
+        {},
+    ),
     "quaternion_reference_none": (
         lambda p: _plain_csv(p, extra=(["qw", "qx", "qy", "qz"], _reference(_motion(3000, 200.0, True)[0]))),
         {"reference": "none"},
@@ -240,6 +244,8 @@ def test_rate_reference_and_magnetometer_stream_byte_identical(tmp_path, case, m
     assert (a.ingest.reference != "none") == has_ref
     if case.startswith("rate") or case == "all_three":
         assert a.ingest.uniform and a.ingest.details["time"] == "fixed rate 200 Hz"
+    constant = [note for note in a.ingest.notes if "same quaternion in all 3000 messages" in note]
+    assert len(constant) == (case == "quaternion_constant")
     if "saturated" in case or case == "all_three":
         assert "mx" in a.ingest.details["mag_saturated"]
     if "magnetometer" in case or case == "all_three":

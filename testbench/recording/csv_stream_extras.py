@@ -149,18 +149,31 @@ UNIT_TOLERANCE = 1e-3
 
 
 class QuaternionScan:
-    """Pass 1 of the quaternion columns: the first row that is not a unit quaternion, if any."""
+    """Pass 1 of the quaternion columns: the first row that is not a unit quaternion, if any, and
+    whether every row is the first one bit for bit (``constant``: the whole-file reader's
+    placeholder test, ``ingest._placeholder``, for its note)."""
 
     def __init__(self) -> None:
         self.rows = 0
         self.first_bad: int | None = None
+        self._first: FloatArray | None = None
+        self._same = True
 
     def feed(self, q: FloatArray) -> None:
         if self.first_bad is None:
             bad = np.abs(np.linalg.norm(q, axis=1) - 1.0) > UNIT_TOLERANCE
             if np.any(bad):
                 self.first_bad = self.rows + int(np.argmax(bad))
+        if len(q):
+            if self._first is None:
+                self._first = q[0].copy()
+            self._same = self._same and bool(np.all(q == self._first))
         self.rows += len(q)
+
+    @property
+    def constant(self) -> bool:
+        """More than one row, all equal to the first bit for bit (NaN never equal)."""
+        return self.rows > 1 and self._same
 
 
 class ReferenceBlocks:

@@ -466,6 +466,16 @@ def _placeholder(q: FloatArray | None) -> bool:
     return q is not None and len(q) > 1 and bool(np.all(q == q[0]))
 
 
+def constant_reference_note(topic: str, n: int) -> str:
+    """The ingest note of a reference (a pose topic, a CSV's quaternion columns) that is one
+    quaternion repeated bit for bit in all ``n`` messages (:func:`_placeholder`): used as the user
+    gave it, but said (issue 24: a constant orientation is not used without a note)."""
+    return (
+        f"reference: {topic} is the same quaternion in all {n} messages (a placeholder, not a measured "
+        "attitude?), used as given; --reference none scores nothing"
+    )
+
+
 def _reference(
     path: Path,
     raw: RawImu,
@@ -533,6 +543,8 @@ def _reference(
     if np.any(np.abs(norms - 1.0) > 1e-3):
         k = int(np.argmax(np.abs(norms - 1.0) > 1e-3))
         raise IngestError(f"{path}: reference topic {pose.topic}: message {k} is not a unit quaternion")
+    if _placeholder(pose.quaternion):
+        report.notes.append(constant_reference_note(pose.topic, len(pose.quaternion)))
     pt = _pick_time(path, pose.header_ns, pose.log_ns, time, f"the messages of {pose.topic}")
     po = np.argsort(pt, kind="stable")
     pt, pq = pt[po], pose.quaternion[po] / norms[po, None]

@@ -75,6 +75,7 @@ from testbench.recording.ingest import (
     absent,
     check_finite_rows,
     check_plausible_rows,
+    constant_reference_note,
     default_body,
     input_format,
 )
@@ -485,6 +486,8 @@ def _scan(
             raise IngestError(
                 f"{p}: reference topic {topic}: message {quats.first_bad} is not a unit quaternion"
             )
+        if quats.constant:
+            report.notes.append(constant_reference_note(topic, quats.rows))
         report.reference = f"{topic} (quaternion columns)"
         ref = Reference(report.reference, absent(n, 4), np.broadcast_to(True, (n,)), in_chunks=True)
     metadata = {
