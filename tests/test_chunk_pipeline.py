@@ -4,6 +4,7 @@ a worker thread, byte for byte; interrupts leave a file that is complete or abor
 from __future__ import annotations
 
 import io
+import os
 import threading
 from concurrent.futures import Future
 from pathlib import Path
@@ -282,20 +283,86 @@ def test_packed_chunk_index_writes_the_same_record() -> None:
     from mcap.data_stream import RecordBuilder
     from mcap.records import ChunkIndex
 
-    from testbench.recording.chunk_pipeline import PackedRecord
+    from testbench.recording.chunk_pipeline import EndedChunk, PackedRecord, chunk_index_record
 
+    offsets = {1: 10, 7: 20, 65535: 2**40}
     index = ChunkIndex(
         message_start_time=5,
         message_end_time=9_000_000_000,
         chunk_start_offset=123,
         chunk_length=4567,
-        message_index_offsets={1: 10, 7: 20, 65535: 2**40},
+        message_index_offsets=dict(offsets),
         message_index_length=99,
         compression="zstd",
         compressed_size=1000,
         uncompressed_size=1 << 20,
     )
+    ended = EndedChunk(5, 9_000_000_000, {}, 1 << 20)
     a, b = RecordBuilder(), RecordBuilder()
     index.write(a)
-    PackedRecord.of(index).write(b)
+    PackedRecord(chunk_index_record(ended, 123, 4567, list(offsets.items()), 99, 1000)).write(b)
     assert a.end() == b.end()
+
+
+def test_the_file_is_written_back_early_and_unchanged(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """On a real file the worker starts the write-back (fdatasync on a third thread) every
+    WRITE_BACK_BYTES of chunks; the file is the library's all the same, and no thread is left."""
+    synced: list[int] = []
+    real = os.fdatasync
+
+    def fdatasync(fd: int) -> None:
+        synced.append(fd)
+        real(fd)
+
+    monkeypatch.setattr(chunk_pipeline, "WRITE_BACK_BYTES", 2000)
+    monkeypatch.setattr(os, "fdatasync", fdatasync)
+    block = _messages(8, 400)
+    files = []
+    for fast in (True, False):
+        path = tmp_path / f"{fast}.mcap"
+        with path.open("wb") as fh:
+            w = Writer(
+                fh, chunk_size=500, compression=CompressionType.ZSTD, enable_crcs=True, enable_data_crcs=True
+            )
+            w.start(profile="", library="test")
+            schema = w.register_schema("s", "", b"")
+            for topic in ("a", "b", "c"):
+                w.register_channel(topic, "", schema)
+            if fast:
+                message_adder.MessageAdder(w).add_block(*block)
+            else:
+                for cid, t, data in zip(*block, strict=True):
+                    w.add_message(cid, log_time=t, data=data, publish_time=t)
+            w.finish()
+        files.append(path.read_bytes())
+    assert files[0] == files[1]
+    assert len(synced) >= 2  # some may be skipped while one is still running
+    assert not any(t.name.startswith(("mcap-zstd", "mcap-sync")) for t in threading.enumerate())
+
+
+def test_testbench_files_are_compressed_at_the_output_level(tmp_path: Path) -> None:
+    """McapRunWriter's chunks are zstd frames at OUTPUT_ZSTD_LEVEL (not the library's 3): each chunk's
+    data is ZstdCompressor(level=OUTPUT_ZSTD_LEVEL).compress of its records, which level 3 would not
+    give, and the file reads back with its CRCs."""
+    import zstandard
+    from mcap.records import Chunk
+    from mcap.stream_reader import StreamReader
+
+    path = tmp_path / "run.mcap"
+    writer.write_run_file(path, make_run(make_recording()), make_frames(), None)
+    chunks = []
+    with path.open("rb") as fh:
+        chunks = [r for r in StreamReader(fh, emit_chunks=True).records if isinstance(r, Chunk)]
+    assert chunks and all(c.compression == "zstd" for c in chunks)
+    ours = zstandard.ZstdCompressor(level=chunk_pipeline.OUTPUT_ZSTD_LEVEL)
+    library = zstandard.ZstdCompressor(level=chunk_pipeline.ZSTD_LEVEL)
+    differs = 0
+    for c in chunks:
+        records = zstandard.ZstdDecompressor().decompress(c.data, max_output_size=c.uncompressed_size)
+        assert ours.compress(records) == c.data
+        differs += library.compress(records) != c.data
+    assert differs > 0
+    summary = make_reader(io.BytesIO(path.read_bytes()), validate_crcs=True).get_summary()
+    assert summary is not None and summary.statistics is not None

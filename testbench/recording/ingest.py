@@ -142,12 +142,17 @@ class Reference:
     heading_observable : bool
         True for simulated truth (our estimators and it share the nav frame); False for a foreign
         reference, whose heading has an arbitrary offset from ours (removed before scoring).
+    in_chunks : bool
+        The quaternions are not held here (``quaternion`` is a placeholder): each chunk's
+        ``Recording.quaternion`` is the reference on its samples (a streamed CSV's,
+        :mod:`testbench.recording.ingest_csv_stream`; the scorer takes it from the chunks).
     """
 
     source: str
     quaternion: FloatArray
     valid: NDArray[np.bool_]
     heading_observable: bool = False
+    in_chunks: bool = False
 
 
 @dataclass
@@ -478,6 +483,16 @@ def several_poses_note(topics: list[str]) -> str:
     return "no reference used: several pose topics (" + ", ".join(topics) + "); choose one with --reference"
 
 
+def constant_reference_note(topic: str, n: int) -> str:
+    """The ingest note of a reference (a pose topic, a CSV's quaternion columns) that is one
+    quaternion repeated bit for bit in all ``n`` messages (:func:`_placeholder`): used as the user
+    gave it, but said (issue 24: a constant orientation is not used without a note)."""
+    return (
+        f"reference: {topic} is the same quaternion in all {n} messages (a placeholder, not a measured "
+        "attitude?), used as given; --reference none scores nothing"
+    )
+
+
 def _reference(
     path: Path,
     raw: RawImu,
@@ -535,6 +550,8 @@ def _reference(
     if np.any(np.abs(norms - 1.0) > 1e-3):
         k = int(np.argmax(np.abs(norms - 1.0) > 1e-3))
         raise IngestError(f"{path}: reference topic {pose.topic}: message {k} is not a unit quaternion")
+    if _placeholder(pose.quaternion):
+        report.notes.append(constant_reference_note(pose.topic, len(pose.quaternion)))
     pt = _pick_time(path, pose.header_ns, pose.log_ns, time, f"the messages of {pose.topic}")
     po = np.argsort(pt, kind="stable")
     pt, pq = pt[po], pose.quaternion[po] / norms[po, None]
