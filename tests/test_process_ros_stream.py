@@ -155,7 +155,7 @@ def test_refusals_are_the_whole_file_readers(tmp_path) -> None:
     assert stream is None and why == "--fix-time sorted or dropped samples"
 
 
-def test_references_and_magnetometers_fall_back_with_a_note(tmp_path) -> None:
+def test_pose_references_fall_back_with_a_note(tmp_path) -> None:
     n = 1500
     t_ns = _clock(n, 200.0, False, 3)
     w, f = _imu(n, 3)
@@ -164,19 +164,14 @@ def test_references_and_magnetometers_fall_back_with_a_note(tmp_path) -> None:
     q[:, 1:] = rng.normal(0, 1e-3, (n, 3))
     q /= np.linalg.norm(q, axis=1)[:, None]
     bag = write_ros2_mcap(tmp_path / "q.mcap", t_ns, w, f, quat=q)
-    a, b, fa, fb = _both(tmp_path, bag, streams=False, warmup_s=1.0)
-    assert fa["q.mcap"] == fb["q.mcap"]  # the note is the only difference: in the report
-    assert "read whole (not streamed in two passes): a reference (/imu/data orientation)" in a.ingest.notes
     stream, why = open_ros_stream(bag, reference="none")  # no reference asked for: streamed
-    assert stream is not None and why is None
+    assert stream is not None and why is None and stream.reference is None
     placeholder = write_ros2_mcap(tmp_path / "p.mcap", t_ns, w, f, quat=np.tile([1.0, 0, 0, 0], (n, 1)))
     stream, why = open_ros_stream(placeholder)  # not used as a reference (noted): streamed
     assert stream is not None and why is None
     _, _, whole = load_recording(placeholder)
     assert stream.report.as_dict() == whole.as_dict()
     assert any("placeholder" in note for note in stream.report.notes)
-    stream, why = open_ros_stream(bag, csv=None, reference="imu")
-    assert stream is None and why == "a reference (/imu/data orientation)"
     posed = write_ros2_mcap(tmp_path / "pose.mcap", t_ns, w, f, pose=(t_ns[::10], q[::10]))
     stream, why = open_ros_stream(posed)
     assert stream is None and why == "a reference topic (/pose)"
@@ -409,3 +404,45 @@ def test_blocks_decode_by_the_cdr_layout_and_without_it_alike(tmp_path, kind, mo
         for key in ("time_ns", "gyro", "accel"):
             np.testing.assert_array_equal(getattr(a, key), getattr(b, key))
         np.testing.assert_array_equal(da, db)
+
+
+@pytest.mark.parametrize("case", ["default", "imu", "frd_ned", "short_warmup"])
+def test_the_imu_orientation_streams_as_the_reference(tmp_path, case, monkeypatch) -> None:
+    """Imu messages carrying an orientation: it is the reference, taken from the chunks (each chunk's
+    quaternion converted as the whole-file reader converts it); the same outputs and scores, the
+    scored samples the same, and a warm-up longer than the bag refused as the whole path refuses it."""
+    from scipy.spatial.transform import Rotation
+
+    from testbench.core.errors import ConfigError
+
+    monkeypatch.setattr(recording_stream, "SCORE_BLOCK", 512)
+    monkeypatch.setattr(ingest_ros_stream, "BLOCK_MESSAGES", 700)
+    n = 2400
+    t_ns = _clock(n, 200.0, True, 13)
+    w, f = _imu(n, 13)
+    t = (t_ns - t_ns[0]) * 1e-9
+    angles = np.column_stack([0.1 * np.sin(0.9 * t), 0.15 * np.sin(1.3 * t), 0.3 * t])
+    rot = Rotation.from_euler("xyz", angles)
+    q = rot.as_quat(scalar_first=True)
+    bag = write_ros2_mcap(tmp_path / "o.mcap", t_ns, w, f, quat=q)
+    kw: dict = {"warmup_s": 1.0, "chunk_samples": 333}
+    if case == "imu":
+        kw["reference"] = "imu"
+    elif case == "frd_ned":
+        kw.update(body_frame="frd", reference_nav="ned")
+    elif case == "short_warmup":
+        kw["warmup_s"] = 30.0  # the bag is 12 s long
+        with pytest.raises(ConfigError) as whole:
+            process_file(bag, tmp_path / "w", estimators=["cf"], stream=False, **kw)
+        with pytest.raises(ConfigError) as streamed:
+            process_file(bag, tmp_path / "s", estimators=["cf"], **kw)
+        assert str(streamed.value) == str(whole.value)
+        return
+    a, b, fa, fb = _both(tmp_path, bag, **kw)
+    assert a.ingest.reference == "/imu/data orientation" == b.ingest.reference
+    assert not any("not streamed" in note for note in a.ingest.notes)
+    assert set(fa) == set(fb) and len(fa) >= 5  # with attitude_error.png
+    for name in fa:
+        assert fa[name] == fb[name], name
+    assert a.metrics == b.metrics and a.metrics["scores"]
+    assert a.ingest.as_dict() == b.ingest.as_dict()

@@ -38,11 +38,15 @@ tests.
 
 What is streamed: ROS 2 MCAP, ROS 2 sqlite3 (a ``.db3`` or its bag directory) and ROS 1 bags whose
 reference is none (no orientation in the Imu messages, ``--reference none``, a placeholder
-orientation not used, several pose topics and none chosen). Everything else falls back to the
-whole-file path, its reason returned (``process`` notes it in the ingest report): a reference (the
-Imu orientation or a pose topic: the scorer would need it in the chunks), a magnetometer topic (its
-checks are over the whole topic, :mod:`testbench.recording.ingest_mag`), ``--rate``, ``--fix-time``
-that actually sorts or drops samples. A bag the whole-file reader refuses on the whole recording (a
+orientation not used, several pose topics and none chosen) or the Imu messages' own orientation
+(every message carrying one: the stream's :class:`~testbench.recording.ingest.Reference` is
+``in_chunks``, each chunk's ``quaternion`` the orientation converted as the whole-file reader
+converts it, :func:`filters.conventions.attitude_to_ours`; the scorer takes it from the chunks).
+Everything else falls back to the whole-file path, its reason returned (``process`` notes it in the
+ingest report): a pose topic as the reference (interpolated onto the IMU stamps, valid only inside
+its time range: not built), a magnetometer topic (its checks are over the whole topic,
+:mod:`testbench.recording.ingest_mag`), ``--rate``, ``--fix-time`` that actually sorts or drops
+samples. A bag the whole-file reader refuses on the whole recording (a
 covariance marking data absent, several ``frame_id``, fewer than 2 messages, a negative or unsorted
 stamp without ``--fix-time``, ``--reference imu`` without orientations) falls back too, without a
 reason, so the whole-file reader raises its own message (reading the bag whole to refuse it).
@@ -62,14 +66,15 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from filters.conventions import body_to_ours
-from testbench.core.samples import TRUTH_NONE, Recording
+from filters.conventions import attitude_to_ours, body_to_ours
+from testbench.core.samples import TRUTH_NONE, TRUTH_REFERENCE, Recording
 from testbench.core.validate import ACCEL_LIMIT_M_S2, GYRO_LIMIT_RAD_S
 from testbench.recording.ingest import (
     SOURCE_RECORDING,
     CsvOptions,
     IngestError,
     IngestReport,
+    Reference,
     absent,
     check_finite_rows,
     check_plausible_rows,
@@ -230,6 +235,15 @@ class RosStream:
     uniform_dt: float | None
     signature: tuple[tuple[str, int, int], ...]
     stamps_crc: int
+    last_stamp: int
+    #: The Imu orientation as the reference, :attr:`Reference.in_chunks` (each chunk's
+    #: ``quaternion``, converted as the whole-file reader converts it); None without one.
+    reference: Reference | None = None
+
+    def scored_any(self, warmup_s: float) -> bool:
+        """Whether a sample is scored after ``warmup_s`` (the reference, if any, covers every
+        sample): ``np.any`` of :func:`~testbench.evaluation.recording_report.scored_mask`."""
+        return self.last_stamp - int(self.recording.time_ns[0]) >= int(round(warmup_s * 1e9))
 
     def __len__(self) -> int:
         return len(self.recording)
@@ -247,9 +261,13 @@ class RosStream:
     def _chunk(self, block: _Decoded) -> Recording:
         body = self.report.body_frame
         m = len(block.t)
+        ref = self.reference
+        q = absent(m, 4)
+        if ref is not None:
+            q = attitude_to_ours(block.rows[:, 6:10], body, self.report.reference_nav)
         return Recording(
             time_ns=block.t,
-            quaternion=absent(m, 4),
+            quaternion=q,
             body_rate=absent(m, 3),
             specific_force=absent(m, 3),
             joint_angle=absent(m, 2),
@@ -258,7 +276,7 @@ class RosStream:
             gyro=body_to_ours(block.rows[:, 0:3], body),
             accel=body_to_ours(block.rows[:, 3:6], body),
             metadata=self.recording.metadata,
-            truth=TRUTH_NONE,
+            truth=self.recording.truth,
         )
 
     def chunks(self, size: int) -> Iterator[tuple[Recording, float | NDArray[np.float64]]]:
@@ -457,11 +475,14 @@ class _Scan:
                 has_orientation = False
         if reference == "imu" and not has_orientation:
             return None, None  # refused: --reference imu without orientations
-        if reference != "none" and has_orientation:
-            return None, f"a reference ({report.topic} orientation)"
+        ref = None
         if reference is None and poses:
             report.notes.append(several_poses_note(poses))
         report.reference = "none"
+        if reference != "none" and has_orientation:  # the Imu orientation: in the chunks
+            report.reference = f"{report.topic} orientation"
+            ref = Reference(report.reference, absent(n, 4), np.broadcast_to(True, (n,)), in_chunks=True)
+        truth = TRUTH_NONE if ref is None else TRUTH_REFERENCE
         metadata = {
             "experiment": p.stem,
             "source": SOURCE_RECORDING,
@@ -470,7 +491,7 @@ class _Scan:
             "topic": report.topic or "",
             "time_source": report.time_source,
             "reference": report.reference,
-            "truth": TRUTH_NONE,
+            "truth": truth,
         }
         assert clock.first is not None
         first_stamp = np.broadcast_to(np.int64(clock.first), (n,))
@@ -485,10 +506,11 @@ class _Scan:
             gyro=absent(n, 3),
             accel=absent(n, 3),
             metadata=metadata,
-            truth=TRUTH_NONE,
+            truth=truth,
         )
-        stream = RosStream(p, fmt, topic, time, report, skeleton, uniform, signature, self.crc)
-        return stream, None
+        assert clock.last is not None
+        crc, last = self.crc, clock.last
+        return RosStream(p, fmt, topic, time, report, skeleton, uniform, signature, crc, last, ref), None
 
 
 def _stamp_blocks(p: Path, fmt: str, topic: str | None, time: str) -> Iterator[NDArray[np.int64]]:
