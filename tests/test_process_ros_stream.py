@@ -175,6 +175,13 @@ def test_pose_references_fall_back_with_a_note(tmp_path) -> None:
     posed = write_ros2_mcap(tmp_path / "pose.mcap", t_ns, w, f, pose=(t_ns[::10], q[::10]))
     stream, why = open_ros_stream(posed)
     assert stream is None and why == "a reference topic (/pose)"
+    stream, why = open_ros_stream(posed, reference="/pose")
+    assert stream is None and why == "a reference topic (/pose)"
+    both = write_ros2_mcap(tmp_path / "both.mcap", t_ns, w, f, quat=q, pose=(t_ns[::10], q[::10]))
+    stream, why = open_ros_stream(both)  # the Imu orientation comes first (as the whole-file reader's)
+    _, ref, whole = load_recording(both)
+    assert stream is not None and why is None and ref is not None
+    assert stream.report.as_dict() == whole.as_dict() and stream.report.reference == "/imu/data orientation"
 
 
 def test_the_bag_changing_between_the_passes_is_refused(tmp_path) -> None:

@@ -377,8 +377,6 @@ def open_ros_stream(
         poses = list(bag.pose_topics)
         if reference not in (None, "none", "imu"):
             return None, f"a reference topic ({reference})"
-        if reference is None and len(poses) == 1:
-            return None, f"a reference topic ({poses[0]})"
         scan = _Scan()
         for block in imu_blocks(bag, time, BLOCK_MESSAGES, others=True):
             scan.feed(block)
@@ -476,12 +474,14 @@ class _Scan:
         if reference == "imu" and not has_orientation:
             return None, None  # refused: --reference imu without orientations
         ref = None
-        if reference is None and poses:
-            report.notes.append(several_poses_note(poses))
         report.reference = "none"
         if reference != "none" and has_orientation:  # the Imu orientation: in the chunks
             report.reference = f"{report.topic} orientation"
             ref = Reference(report.reference, absent(n, 4), np.broadcast_to(True, (n,)), in_chunks=True)
+        elif reference is None and len(poses) == 1:  # the pose topic is the reference: not streamed
+            return None, f"a reference topic ({poses[0]})"
+        elif reference is None and poses:
+            report.notes.append(several_poses_note(poses))
         truth = TRUTH_NONE if ref is None else TRUTH_REFERENCE
         metadata = {
             "experiment": p.stem,
