@@ -155,7 +155,35 @@ def test_refusals_are_the_whole_file_readers(tmp_path) -> None:
     assert stream is None and why == "--fix-time sorted or dropped samples"
 
 
-def test_pose_references_fall_back_with_a_note(tmp_path) -> None:
+def _swapped_pose_bag(path: Path, t_ns, gyro, accel, q) -> Path:
+    """IMU messages and a /pose topic at a tenth of their rate, logged in order, two of its header
+    stamps swapped (the whole-file reader sorts them)."""
+    from ingest_bags import IMU_MSGDEF, POSE_MSGDEF, imu_message
+    from mcap_ros2.writer import Writer
+
+    pt = t_ns[::10].copy()
+    stamps = pt.copy()
+    stamps[50], stamps[51] = pt[51], pt[50]
+    with path.open("wb") as fh:
+        w = Writer(fh)
+        imu = w.register_msgdef("sensor_msgs/msg/Imu", IMU_MSGDEF)
+        ps = w.register_msgdef("geometry_msgs/msg/PoseStamped", POSE_MSGDEF)
+        for k in range(len(t_ns)):
+            t = int(t_ns[k])
+            w.write_message("/imu/data", imu, imu_message(t, gyro[k], accel[k]), log_time=t, publish_time=t)
+            if k % 10 == 0:
+                s = int(stamps[k // 10])
+                o = dict(zip("wxyz", map(float, q[k // 10]), strict=True))
+                msg = {
+                    "header": {"stamp": {"sec": s // 10**9, "nanosec": s % 10**9}, "frame_id": "map"},
+                    "pose": {"position": {"x": 0.0, "y": 0.0, "z": 0.0}, "orientation": o},
+                }
+                w.write_message("/pose", ps, msg, log_time=t, publish_time=t)
+        w.finish()
+    return path
+
+
+def test_references_streamed_and_not(tmp_path) -> None:
     n = 1500
     t_ns = _clock(n, 200.0, False, 3)
     w, f = _imu(n, 3)
@@ -172,11 +200,10 @@ def test_pose_references_fall_back_with_a_note(tmp_path) -> None:
     _, _, whole = load_recording(placeholder)
     assert stream.report.as_dict() == whole.as_dict()
     assert any("placeholder" in note for note in stream.report.notes)
-    posed = write_ros2_mcap(tmp_path / "pose.mcap", t_ns, w, f, pose=(t_ns[::10], q[::10]))
-    stream, why = open_ros_stream(posed)
-    assert stream is None and why == "a reference topic (/pose)"
-    stream, why = open_ros_stream(posed, reference="/pose")
-    assert stream is None and why == "a reference topic (/pose)"
+    unsorted = _swapped_pose_bag(tmp_path / "pose.mcap", t_ns, w, f, q[::10])
+    stream, why = open_ros_stream(unsorted)
+    assert stream is None and why == "reference topic /pose: its header times are not strictly increasing"
+    assert open_ros_stream(unsorted, reference="/nothing") == (None, None)  # refused whole
     both = write_ros2_mcap(tmp_path / "both.mcap", t_ns, w, f, quat=q, pose=(t_ns[::10], q[::10]))
     stream, why = open_ros_stream(both)  # the Imu orientation comes first (as the whole-file reader's)
     _, ref, whole = load_recording(both)
@@ -453,3 +480,72 @@ def test_the_imu_orientation_streams_as_the_reference(tmp_path, case, monkeypatc
         assert fa[name] == fb[name], name
     assert a.metrics == b.metrics and a.metrics["scores"]
     assert a.ingest.as_dict() == b.ingest.as_dict()
+
+
+@pytest.mark.parametrize("case", ["inside", "covering", "lagging", "log_time", "named", "one_pose"])
+def test_a_pose_topic_streams_as_the_reference(tmp_path, case, monkeypatch) -> None:
+    """A PoseStamped topic as the reference, slerped onto each chunk from the poses carried around
+    it: the same output bytes, scores and report as the whole-file path's slerp over the whole topic
+    -- a topic covering part of the IMU's time (samples outside not scored), all of it, logged late
+    (its messages come after the IMU's they bracket), on log times, named beside an Imu orientation,
+    and a single pose (held, valid at its stamp only: nothing to score, refused alike)."""
+    from scipy.spatial.transform import Rotation
+
+    from testbench.core.errors import ConfigError
+
+    monkeypatch.setattr(recording_stream, "SCORE_BLOCK", 512)
+    monkeypatch.setattr(ingest_ros_stream, "BLOCK_MESSAGES", 700)
+    n = 3000
+    t_ns = _clock(n, 200.0, True, 17)
+    w, f = _imu(n, 17)
+    t = (t_ns - t_ns[0]) * 1e-9
+    angles = np.column_stack([0.1 * np.sin(0.9 * t), 0.15 * np.sin(1.3 * t), 0.3 * t])
+    q = Rotation.from_euler("xyz", angles).as_quat(scalar_first=True)
+    pose = (t_ns[::7] + 1_234_567, q[::7])  # 28.6 Hz, between the IMU stamps
+    kw: dict = {"warmup_s": 1.0, "chunk_samples": 333}
+    extra: dict = {}
+    if case == "inside":
+        pose = (pose[0][40:380], pose[1][40:380])
+    elif case == "lagging":
+        extra["log_ns"] = t_ns - 3_000_000_000  # the IMU logged 3 s early: the poses come chunks late
+    elif case == "log_time":
+        kw["time"] = "log"
+        extra["log_ns"] = t_ns + 2_000_000
+    elif case == "named":
+        extra["quat"] = q[::-1].copy()
+        kw["reference"] = "/pose"
+    elif case == "one_pose":  # at an IMU stamp: one sample scored
+        pose = (t_ns[1000:1001], q[1000:1001])
+        off = write_ros2_mcap(tmp_path / "off.mcap", t_ns, w, f, pose=(t_ns[1000:1001] + 5, q[1000:1001]))
+        with pytest.raises(IngestError, match="does not overlap") as whole:
+            process_file(off, tmp_path / "w", estimators=["cf"], stream=False, **kw)
+        with pytest.raises(IngestError) as streamed:
+            process_file(off, tmp_path / "s", estimators=["cf"], **kw)
+        assert str(streamed.value) == str(whole.value)
+        kw["warmup_s"] = 6.0  # after the pose: nothing scored, refused alike
+        with pytest.raises(ConfigError) as whole:
+            process_file(
+                bag_one := write_ros2_mcap(tmp_path / "one.mcap", t_ns, w, f, pose=pose),
+                tmp_path / "w1",
+                estimators=["cf"],
+                stream=False,
+                **kw,
+            )
+        with pytest.raises(ConfigError) as streamed:
+            process_file(bag_one, tmp_path / "s1", estimators=["cf"], **kw)
+        assert str(streamed.value) == str(whole.value)
+        kw["warmup_s"] = 1.0
+    bag = write_ros2_mcap(tmp_path / "pose.mcap", t_ns, w, f, pose=pose, **extra)
+    a, b, fa, fb = _both(tmp_path, bag, **kw)
+    assert a.ingest.reference == "/pose (geometry_msgs/msg/PoseStamped)" == b.ingest.reference
+    assert not any("not streamed" in note for note in a.ingest.notes)
+    assert set(fa) == set(fb) and len(fa) >= 5  # with attitude_error.png
+    for name in fa:
+        assert fa[name] == fb[name], name
+    assert a.metrics == b.metrics and a.metrics["scores"]
+    assert a.ingest.as_dict() == b.ingest.as_dict()
+    scored = a.metrics["scored_samples"]
+    if case == "one_pose":
+        assert scored == 1
+    else:
+        assert (scored < n - 250) if case == "inside" else (scored > n - 250)

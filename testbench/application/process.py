@@ -283,7 +283,7 @@ def process_file(
 
     A plain CSV is read in two passes (``stream``, :mod:`testbench.recording.ingest_csv_stream`):
     nothing per sample is held, the samples read again as they stream; the same output bytes. So is
-    a ROS bag without a reference or magnetometer (:mod:`testbench.recording.ingest_ros_stream`).
+    a ROS bag without a magnetometer (:mod:`testbench.recording.ingest_ros_stream`).
     Any other input is read whole (a CSV's or bag's reason noted in the ingest report);
     ``stream=False`` reads every input whole.
     """
@@ -354,8 +354,9 @@ def process_file(
     small, small_ref, small_mask = scorer.figure_run()
     run = memory.result() if memory is not None else small
     reference = ref if keep_run else small_ref
-    if reference is not None and reference.in_chunks:  # a streamed CSV's: the kept run's quaternion
-        reference = dataclasses.replace(reference, quaternion=run.recording.quaternion, in_chunks=False)
+    if reference is not None and reference.in_chunks:  # a streamed input's: the kept run's quaternion
+        q = run.recording.quaternion  # (NaN outside a pose topic's time range: valid where finite)
+        reference = dataclasses.replace(reference, quaternion=q, valid=np.isfinite(q[:, 0]), in_chunks=False)
     scorer.release()  # the input is not needed again: the figures and the report go without it
     del rec, ref, sinks, memory, streamed
     release_free_memory()

@@ -182,7 +182,8 @@ class RecordingScorer:
     reference : Reference or None
         The reference attitude on the recording's samples (indexed per block), or one
         :attr:`~testbench.recording.ingest.Reference.in_chunks`: then each chunk's
-        ``recording.quaternion`` is the reference on its samples (a streamed CSV's).
+        ``recording.quaternion`` is the reference on its samples, valid where finite (a streamed
+        CSV's or ROS bag's; NaN outside a pose topic's time range).
     warmup_s : float
         Samples before ``t0 + warmup_s`` are not scored.
     max_points : int
@@ -289,7 +290,8 @@ class RecordingScorer:
         self.imu["accel_norm_m_s2"].add(np.linalg.norm(accel, axis=1)[:, None])
         mask = (t_ns - self.t0_ns) >= self.warmup_ns
         if self.ref is not None:
-            mask &= self.ref.valid[lo:hi]
+            # in chunks: valid where the chunk's reference is (NaN outside a pose topic's time range)
+            mask &= np.isfinite(rec["quaternion"][:, 0]) if self._ref_in_chunks else self.ref.valid[lo:hi]
         if self.first_scored is None and np.any(mask):
             self.first_scored = lo + int(np.argmax(mask))
             self.first_scored_ns = int(t_ns[int(np.argmax(mask))])
@@ -459,10 +461,14 @@ class RecordingScorer:
             d = tr.decimated.result()
             estimates[name] = EstimateTrack(name=name, filter=tr.filter, gyro_source=tr.gyro_source, **d)
         ref = None
-        if self.ref is not None:  # in chunks: the decimated input's quaternion is the reference
+        if self.ref is not None and self._ref_in_chunks:  # the decimated input's quaternion
+            valid = np.isfinite(small.quaternion[:, 0])
+            held = _held(small.quaternion, valid)
+            ref = Reference(self.ref.source, held, valid, self.ref.heading_observable)
+        elif self.ref is not None:
             ref = Reference(
                 self.ref.source,
-                np.array(small.quaternion if self._ref_in_chunks else self.ref.quaternion[sl]),
+                np.array(self.ref.quaternion[sl]),
                 np.array(self.ref.valid[sl]),
                 self.ref.heading_observable,
             )
@@ -471,6 +477,23 @@ class RecordingScorer:
         if ref is not None:
             mask &= ref.valid
         return RunResult(recording=small, estimates=estimates), ref, mask
+
+
+def _held(q: FloatArray, valid: NDArray[np.bool_]) -> FloatArray:
+    """A reference taken from the chunks (NaN outside a pose topic's time range), each invalid row
+    given the next valid one (the last valid one after the range; identity if none): finite for the
+    figures, which draw and score only the valid rows (the whole-file path holds the topic's end
+    values there)."""
+    out = np.array(q)
+    if np.all(valid):
+        return out
+    if not np.any(valid):
+        out[:] = [1.0, 0.0, 0.0, 0.0]
+        return out
+    k = np.flatnonzero(valid)
+    nearest = k[np.minimum(np.searchsorted(k, np.arange(len(q))), len(k) - 1)]
+    out[~valid] = out[nearest[~valid]]
+    return out
 
 
 def _tail(part: RunResult, start: int) -> RunResult:

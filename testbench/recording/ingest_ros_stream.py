@@ -36,20 +36,26 @@ ROS 1 reader the bag's message index (about 100 B a message, measured: a tenth o
 path, not flat). docs/performance.md has the measurements, tests/test_process_ros_stream.py the
 tests.
 
-What is streamed: ROS 2 MCAP, ROS 2 sqlite3 (a ``.db3`` or its bag directory) and ROS 1 bags whose
-reference is none (no orientation in the Imu messages, ``--reference none``, a placeholder
-orientation not used, several pose topics and none chosen) or the Imu messages' own orientation
-(every message carrying one: the stream's :class:`~testbench.recording.ingest.Reference` is
-``in_chunks``, each chunk's ``quaternion`` the orientation converted as the whole-file reader
-converts it, :func:`filters.conventions.attitude_to_ours`; the scorer takes it from the chunks).
-Everything else falls back to the whole-file path, its reason returned (``process`` notes it in the
-ingest report): a pose topic as the reference (interpolated onto the IMU stamps, valid only inside
-its time range: not built), a magnetometer topic (its checks are over the whole topic,
-:mod:`testbench.recording.ingest_mag`), ``--rate``, ``--fix-time`` that actually sorts or drops
-samples. A bag the whole-file reader refuses on the whole recording (a
-covariance marking data absent, several ``frame_id``, fewer than 2 messages, a negative or unsorted
-stamp without ``--fix-time``, ``--reference imu`` without orientations) falls back too, without a
-reason, so the whole-file reader raises its own message (reading the bag whole to refuse it).
+What is streamed: ROS 2 MCAP, ROS 2 sqlite3 (a ``.db3`` or its bag directory) and ROS 1 bags with
+no reference (no orientation in the Imu messages, ``--reference none``, a placeholder orientation not
+used, several pose topics and none chosen), the Imu messages' own orientation, or a pose topic
+(:data:`~testbench.recording.ingest_ros.POSE_TYPES`, chosen as the whole-file reader chooses it:
+:mod:`testbench.recording.ingest_ros_poses` checks it in pass 1 and slerps it onto each chunk from
+the poses carried around it, the same bits). The stream's
+:class:`~testbench.recording.ingest.Reference` is then ``in_chunks``: each chunk's ``quaternion`` is
+the reference (NaN outside a pose topic's time range, as the whole-file reader's Recording), and the
+scorer takes it, and where it is valid, from the chunks. Whether anything overlaps or is scored after
+the warm-up is decided from the clock's ends and longest interval, or, when those cannot tell (a
+reference shorter than the longest interval), from the stamps read once more. Everything else falls
+back to the whole-file path, its reason returned (``process`` notes it in the ingest report): a pose
+topic whose stamps do not increase strictly in the bag's order (the whole-file reader sorts them), a
+magnetometer topic (its checks are over the whole topic, :mod:`testbench.recording.ingest_mag`),
+``--rate``, ``--fix-time`` that actually sorts or drops samples. A bag the whole-file reader refuses
+on the whole recording (a covariance marking data absent, several ``frame_id``, fewer than 2
+messages, a negative or unsorted stamp without ``--fix-time``, ``--reference imu`` without
+orientations, a pose topic without messages, with a non-finite or non-unit quaternion, or outside
+the IMU's time, a ``--reference`` topic that is not there) falls back too, without a reason, so the
+whole-file reader raises its own message (reading the bag whole to refuse it).
 
 Outputs are bit for bit those of the whole-file path (tests/test_process_ros_stream.py).
 """
@@ -58,7 +64,7 @@ from __future__ import annotations
 
 import os
 import zlib
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -78,6 +84,7 @@ from testbench.recording.ingest import (
     absent,
     check_finite_rows,
     check_plausible_rows,
+    constant_reference_note,
     default_body,
     input_format,
     placeholder_note,
@@ -92,6 +99,7 @@ from testbench.recording.ingest_ros import (
     orientation_notes,
     stamp_ns,
 )
+from testbench.recording.ingest_ros_poses import PoseCarry, PoseScan, carried
 from testbench.recording.intervals import IntervalStats, timing_report
 from testbench.recording.ros2_cdr import Layout
 from testbench.recording.ros2_msgs import Registry, split_merged
@@ -239,11 +247,23 @@ class RosStream:
     #: The Imu orientation as the reference, :attr:`Reference.in_chunks` (each chunk's
     #: ``quaternion``, converted as the whole-file reader converts it); None without one.
     reference: Reference | None = None
+    #: The pose topic that is the reference (pass 1's statistics), slerped onto each chunk in pass 2.
+    pose: PoseScan | None = None
+    #: The clock's longest interval (ns).
+    max_interval: int = 0
 
     def scored_any(self, warmup_s: float) -> bool:
-        """Whether a sample is scored after ``warmup_s`` (the reference, if any, covers every
-        sample): ``np.any`` of :func:`~testbench.evaluation.recording_report.scored_mask`."""
-        return self.last_stamp - int(self.recording.time_ns[0]) >= int(round(warmup_s * 1e9))
+        """Whether a sample is scored after ``warmup_s``: ``np.any`` of
+        :func:`~testbench.evaluation.recording_report.scored_mask` (a pose topic's reference valid
+        inside its time range only)."""
+        t0 = int(self.recording.time_ns[0])
+        w = int(round(warmup_s * 1e9))
+        if self.pose is None:
+            return self.last_stamp - t0 >= w
+        assert self.pose.first_stamp is not None and self.pose.last_stamp is not None
+        a, b = max(self.pose.first_stamp, t0 + w), self.pose.last_stamp
+        stamps = _stamp_blocks(self.path, self.fmt, self.topic, self.time)
+        return _any_stamp_in(a, b, t0, self.last_stamp, self.max_interval, stamps)
 
     def __len__(self) -> int:
         return len(self.recording)
@@ -258,13 +278,15 @@ class RosStream:
             return np.concatenate([[self.report.dt_median_s], np.diff(t_ns) / 1e9])
         return np.diff(np.concatenate([[before], t_ns])) / 1e9
 
-    def _chunk(self, block: _Decoded) -> Recording:
+    def _chunk(self, block: _Decoded, q: NDArray[np.float64] | None) -> Recording:
+        """A chunk's Recording; ``q`` the pose topic's reference on it (else the Imu orientation's or
+        none)."""
         body = self.report.body_frame
         m = len(block.t)
-        ref = self.reference
-        q = absent(m, 4)
-        if ref is not None:
-            q = attitude_to_ours(block.rows[:, 6:10], body, self.report.reference_nav)
+        if q is None:
+            q = absent(m, 4)
+            if self.reference is not None:
+                q = attitude_to_ours(block.rows[:, 6:10], body, self.report.reference_nav)
         return Recording(
             time_ns=block.t,
             quaternion=q,
@@ -290,11 +312,25 @@ class RosStream:
         last: Recording | None = None
         scratch = IngestReport(path=str(self.path), format=self.fmt)
         with open_bag(self.path, self.fmt, self.topic, scratch, "none") as bag:
-            for block in imu_blocks(bag, self.time, size, others=False):
+            pose = self.pose
+            if pose is None:
+                blocks: Iterator[tuple[_Decoded, Any]] = (
+                    (b, None) for b in imu_blocks(bag, self.time, size, others=False)
+                )
+            else:
+                carry = PoseCarry(pose, self.report.body_frame, self.report.reference_nav)
+
+                def gather(name: str, msg: Any, log_ns: int) -> None:
+                    if name == pose.topic:
+                        carry.add(msg, log_ns)
+
+                imu = imu_blocks(bag, self.time, size, others=False, on_other=gather)
+                blocks = carried(imu, carry, lambda b: b.t)
+            for block, q in blocks:
                 if last is not None:
                     yield last, self.dt(last.time_ns, before)
                     before = int(last.time_ns[-1])
-                last = self._chunk(block)
+                last = self._chunk(block, q)
                 crc = _stamps_crc(block.t, crc)
                 done += len(block.t)
                 if done > n:
@@ -304,17 +340,26 @@ class RosStream:
         yield last, self.dt(last.time_ns, before)
 
 
-def imu_blocks(bag: Bag, time: str, size: int, others: bool) -> Iterator[_Decoded]:
+def imu_blocks(
+    bag: Bag,
+    time: str,
+    size: int,
+    others: bool,
+    on_other: Callable[[str, Any, int], None] | None = None,
+) -> Iterator[_Decoded]:
     """The IMU topic's messages of an open bag (:func:`~testbench.recording.ingest_ros.open_bag`),
     decoded in blocks of ``size`` (the last shorter); ``others``: the other topics' messages decoded
-    too (pass 1: a damaged one is refused as the whole-file reader refuses it)."""
+    too (pass 1: a damaged one is refused as the whole-file reader refuses it), and handed to
+    ``on_other(topic, message, log_ns)`` as they come."""
     decoder = _Decoder(bag, time)
     block = _Block()
     source: Iterator[tuple[str, Any, int]] = bag.messages if bag.raw is None else bag.raw.messages
     for name, item, log_ns in source:
         if name != bag.imu_topic:
-            if others and bag.raw is not None:
-                bag.raw.decode(name, item)
+            if (others or on_other is not None) and bag.raw is not None:
+                item = bag.raw.decode(name, item)
+            if on_other is not None:
+                on_other(name, item, log_ns)
             continue
         block.add(item, log_ns)
         if len(block) == size:
@@ -375,10 +420,19 @@ def open_ros_stream(
         if bag.mag is not None:
             return None, f"a magnetometer topic ({bag.mag.topic})"
         poses = list(bag.pose_topics)
-        if reference not in (None, "none", "imu"):
-            return None, f"a reference topic ({reference})"
-        scan = _Scan()
-        for block in imu_blocks(bag, time, BLOCK_MESSAGES, others=True):
+        if reference not in (None, "none", "imu", *poses):
+            return None, None  # refused by the whole-file reader: no such pose topic
+        named = (
+            reference if reference in poses else (poses[0] if reference is None and len(poses) == 1 else None)
+        )
+        pose = None if named is None else PoseScan(named, bag.pose_topics[named], time)
+
+        def gather(name: str, msg: Any, log_ns: int) -> None:
+            if pose is not None and name == pose.topic:
+                pose.add(msg, log_ns)
+
+        scan = _Scan(pose)
+        for block in imu_blocks(bag, time, BLOCK_MESSAGES, others=True, on_other=gather):
             scan.feed(block)
         decoder = bag.decoder
     report.details["decoder"] = decoder
@@ -388,7 +442,8 @@ def open_ros_stream(
 class _Scan:
     """Pass 1's statistics of the IMU messages (module docstring), fed block by block."""
 
-    def __init__(self) -> None:
+    def __init__(self, pose: PoseScan | None) -> None:
+        self.pose = pose  # the pose topic that may be the reference (its own statistics)
         self.n = 0
         self.absent = [0, 0]  # messages marking angular_velocity / linear_acceleration absent
         self.frames: dict[str, int] = {}
@@ -430,6 +485,13 @@ class _Scan:
         self.crc = _stamps_crc(t, self.crc)
         self.n += len(t)
 
+    def any_stamp(self, p: Path, fmt: str, topic: str | None, time: str, a: int, b: int) -> bool:
+        """Whether an IMU stamp lies in ``[a, b]`` (:func:`_any_stamp_in`)."""
+        clock = self.clock
+        assert clock.first is not None and clock.last is not None
+        stamps = _stamp_blocks(p, fmt, topic, time)
+        return _any_stamp_in(a, b, clock.first, clock.last, _max_interval(clock), stamps)
+
     def finish(
         self,
         p: Path,
@@ -467,7 +529,7 @@ class _Scan:
             return None, "--fix-time sorted or dropped samples" if fix_time else None
         uniform = timing_report(clock, report, _stamp_blocks(p, fmt, topic, time))
         has_orientation = self.all_valid
-        if reference != "none" and has_orientation and self.same:
+        if reference in (None, "imu") and has_orientation and self.same:
             report.notes.append(placeholder_note(report.topic, n, reference))
             if reference is None:
                 has_orientation = False
@@ -475,13 +537,29 @@ class _Scan:
             return None, None  # refused: --reference imu without orientations
         ref = None
         report.reference = "none"
-        if reference != "none" and has_orientation:  # the Imu orientation: in the chunks
+        pose = self.pose
+        use_pose = pose is not None and (
+            reference == pose.topic or (reference is None and not has_orientation)
+        )
+        if use_pose:  # a pose topic (named, or the only one): its checks, then in the chunks
+            assert pose is not None
+            pose.flush()
+            if pose.count == 0 or pose.first_bad is not None:
+                return None, None  # refused by the whole-file reader, with its message
+            if not pose.increasing:
+                return None, f"reference topic {pose.topic}: its {time} times are not strictly increasing"
+            if pose.count > 1 and pose.constant:
+                report.notes.append(constant_reference_note(pose.topic, pose.count))
+            assert pose.first_stamp is not None and pose.last_stamp is not None
+            if not self.any_stamp(p, fmt, topic, time, pose.first_stamp, pose.last_stamp):
+                return None, None  # refused: it does not overlap the IMU samples
+            report.reference = f"{pose.topic} ({pose.msgtype})"
+        elif reference != "none" and has_orientation:  # the Imu orientation: in the chunks
             report.reference = f"{report.topic} orientation"
-            ref = Reference(report.reference, absent(n, 4), np.broadcast_to(True, (n,)), in_chunks=True)
-        elif reference is None and len(poses) == 1:  # the pose topic is the reference: not streamed
-            return None, f"a reference topic ({poses[0]})"
         elif reference is None and poses:
             report.notes.append(several_poses_note(poses))
+        if report.reference != "none":
+            ref = Reference(report.reference, absent(n, 4), np.broadcast_to(True, (n,)), in_chunks=True)
         truth = TRUTH_NONE if ref is None else TRUTH_REFERENCE
         metadata = {
             "experiment": p.stem,
@@ -510,7 +588,28 @@ class _Scan:
         )
         assert clock.last is not None
         crc, last = self.crc, clock.last
-        return RosStream(p, fmt, topic, time, report, skeleton, uniform, signature, crc, last, ref), None
+        stream = RosStream(p, fmt, topic, time, report, skeleton, uniform, signature, crc, last, ref)
+        stream.pose, stream.max_interval = (pose if use_pose else None), _max_interval(clock)
+        return stream, None
+
+
+def _max_interval(clock: IntervalStats) -> int:
+    values, _ = clock.distinct()
+    return int(values[-1]) if len(values) else 0
+
+
+def _any_stamp_in(
+    a: int, b: int, first: int, last: int, longest: int, stamps: Iterator[NDArray[np.int64]]
+) -> bool:
+    """Whether a strictly increasing clock from ``first`` to ``last`` whose longest interval is
+    ``longest`` has a stamp in ``[a, b]``: decided from those when it can be (an end inside, or a
+    span no interval can jump), else from the ``stamps`` (a lazy pass over the bag)."""
+    a, b = max(a, first), min(b, last)
+    if a > b:
+        return False
+    if a == first or b == last or b - a >= longest:
+        return True
+    return any(bool(np.any((t >= a) & (t <= b))) for t in stamps)
 
 
 def _stamp_blocks(p: Path, fmt: str, topic: str | None, time: str) -> Iterator[NDArray[np.int64]]:
