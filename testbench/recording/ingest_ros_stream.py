@@ -112,8 +112,9 @@ STREAMED_FORMATS = ("mcap-ros2", "sqlite", "rosbag2-dir", "ros1")
 
 
 class _Block:
-    """A block of the IMU topic's messages in the reader's order: decoded (rosbags), or an MCAP's
-    CDR bytes (decoded together by :class:`_Decoder`), with their log times."""
+    """A block of the IMU topic's messages in the reader's order: decoded (a ROS 1 bag, an MCAP with
+    two channels on one topic), or a ROS 2 bag's CDR bytes (decoded together by :class:`_Decoder`),
+    with their log times."""
 
     def __init__(self) -> None:
         self.items: list[Any] = []
