@@ -254,8 +254,11 @@ class McapSink:
 
     stage: str | None = "mcap"
 
-    def __init__(self, path: str | Path, *, force: bool = False, frames: Any = None) -> None:
+    def __init__(
+        self, path: str | Path, *, force: bool = False, frames: Any = None, zstd_level: int | None = None
+    ) -> None:
         self.path = Path(path)
+        self.zstd_level = zstd_level  # None: McapRunWriter's; `testbench process`: PROCESS_ZSTD_LEVEL
         self.label = str(self.path)
         self.force = force
         self.frames = frames  # FileFrames of the messages (None: ours; `testbench process`: the input's)
@@ -268,8 +271,9 @@ class McapSink:
         from testbench.recording.channels import ESTIMATION_METADATA, RUN_METADATA
         from testbench.recording.writer import McapRunWriter
 
+        level = {} if self.zstd_level is None else {"zstd_level": self.zstd_level}
         writer = McapRunWriter(
-            self.path, force=self.force, imu_variance=imu_variance(header), frames=self.frames
+            self.path, force=self.force, imu_variance=imu_variance(header), frames=self.frames, **level
         ).open()
         self._writer = writer
         writer.add_metadata(RUN_METADATA, header.metadata)

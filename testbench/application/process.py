@@ -71,6 +71,7 @@ from testbench.evaluation.recording_report import (
 )
 from testbench.evaluation.recording_stream import RecordingScorer
 from testbench.recording.channels import IMU_FRAME, FileFrames
+from testbench.recording.chunk_pipeline import PROCESS_ZSTD_LEVEL
 from testbench.recording.ingest import CsvOptions, IngestReport, Reference, load_recording
 from testbench.recording.ingest_csv_stream import CsvStream, open_csv_stream
 from testbench.recording.ingest_ros_stream import RosStream, open_ros_stream
@@ -340,7 +341,8 @@ def process_file(
     header = _header(config, rec, source)
     scorer = RecordingScorer(rec, ref, warmup)
     memory = MemorySink() if keep_run else None
-    sinks: list[Sink] = [McapSink(mcap_path, force=force, frames=frames), scorer]
+    mcap = McapSink(mcap_path, force=force, frames=frames, zstd_level=PROCESS_ZSTD_LEVEL)
+    sinks: list[Sink] = [mcap, scorer]
     stream_recording(
         rec,
         ingest.dt,

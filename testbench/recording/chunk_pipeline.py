@@ -104,6 +104,12 @@ ZSTD_LEVEL = 3
 #: than level 3 for a 6 % larger file (docs/performance.md); the compression runs beside the
 #: encoding on a two-core machine, so its time is the run's.
 OUTPUT_ZSTD_LEVEL = 1
+#: The level of ``testbench process``'s files (a recording from elsewhere: per sample the input, and
+#: per estimator its attitude, state and ``Imu`` -- fixed records, mostly the same bytes). On 100
+#: chunks of the million-row output: level 1 1.43 ns/B, ratio 0.181; level -1 1.16 ns/B, 0.186;
+#: level -4 0.72 ns/B, 0.177 (smaller and twice as fast); level -8 0.72 ns/B, 0.224. On the paper
+#: runs' files level -4 compresses worse (0.26 against 0.23), so it is used for ``process`` only.
+PROCESS_ZSTD_LEVEL = -4
 
 
 def compress_chunk(compressor: Any, records: bytes, crc: bool) -> tuple[bytes, int]:
@@ -417,6 +423,7 @@ __all__ = [
     "WRITING_METHODS",
     "WRITE_BACK_BYTES",
     "OUTPUT_ZSTD_LEVEL",
+    "PROCESS_ZSTD_LEVEL",
     "ZSTD_LEVEL",
     "ChunkPipeline",
     "EndedChunk",

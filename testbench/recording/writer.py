@@ -58,16 +58,10 @@ from testbench.recording.ros2_cdr import Unencoded
 from testbench.recording.schemas import FOXGLOVE_SCHEMAS_VERSION
 
 _MEDIA_TYPES = {
-    ".xml": "application/xml",
-    ".toml": "application/toml",
-    ".json": "application/json",
-    ".md": "text/markdown",
-    ".txt": "text/plain",
-    ".csv": "text/csv",
-    ".png": "image/png",
-    ".stl": "model/stl",
-    ".obj": "model/obj",
-}
+    ".xml": "application/xml", ".toml": "application/toml", ".json": "application/json",
+    ".md": "text/markdown", ".txt": "text/plain", ".csv": "text/csv", ".png": "image/png",
+    ".stl": "model/stl", ".obj": "model/obj",
+}  # fmt: skip
 
 
 def guess_media_type(name: str) -> str:
@@ -97,8 +91,8 @@ class McapRunWriter:
         Overwrite an existing ``path``. Without it an existing file raises
         :class:`~testbench.core.outputs.OutputExistsError` (a ``FileExistsError`` and a
         ``TestbenchError``), at open and again before the rename.
-    chunk_size : int
-        Uncompressed chunk size in bytes (zstd-compressed chunks).
+    chunk_size, zstd_level : int
+        Uncompressed chunk size in bytes; the chunks' zstd level (``chunk_pipeline``).
     library : str, optional
         MCAP header ``library`` string; default ``testbench <version>; mcap-python <version>``.
     imu_variance : (gyro (3,), accel (3,)), optional
@@ -123,6 +117,7 @@ class McapRunWriter:
         *,
         force: bool = False,
         chunk_size: int = 1024 * 1024,
+        zstd_level: int = OUTPUT_ZSTD_LEVEL,
         library: str | None = None,
         imu_variance: ImuVariance | None = None,
         frames: ch.FileFrames | None = None,
@@ -132,7 +127,7 @@ class McapRunWriter:
         self.imu_variance = imu_variance
         self.mag_variance = mag_variance
         self.force = force
-        self.chunk_size = chunk_size
+        self.chunk_size, self.zstd_level = chunk_size, zstd_level
         self.library = library
         self._tmp: Path | None = None
         self._file: BinaryIO | None = None
@@ -169,7 +164,7 @@ class McapRunWriter:
             self._writer.start(profile=ros2_msgs.PROFILE, library=library)
             self._writer.add_metadata(ch.FRAMES_METADATA, self._out.frames.metadata())
             # add_message's bytes, cheaper; full chunks compressed on a worker thread (ChunkPipeline)
-            self._adder = MessageAdder(self._writer, level=OUTPUT_ZSTD_LEVEL)
+            self._adder = MessageAdder(self._writer, level=self.zstd_level)
         except BaseException:
             self.abort()
             raise
