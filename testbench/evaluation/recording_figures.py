@@ -26,12 +26,21 @@ MAX_POINTS = 20_000
 DPI = 110
 #: zlib level of the PNG files: 1 encodes several times faster than the default 6 (lossless either way).
 PNG_COMPRESS_LEVEL = 1
+#: Agg draws each line in pieces of this many vertices (``agg.path.chunksize``, set while saving only).
+#: A long log decimated to :data:`MAX_POINTS` zigzags across the whole panel at every point (4 M
+#: samples of a 200 Hz bag: one point a second), and Agg holds a coverage cell for every pixel a
+#: path crosses until the path is drawn: unchunked, the three figures took 4.9 s and 310 MB above
+#: the process (437 MiB peak); in pieces of 500, 2.9 s and 35 MB (the measurement in
+#: docs/performance.md). Matplotlib documents the cost: a piece's ends are not joined to the next
+#: piece's, a sub-pixel seam every 500 points.
+AGG_PATH_CHUNK = 500
 
 
 def _save(fig: plt.Figure, path: Path) -> str:
     buf = io.BytesIO()
     try:
-        fig.savefig(buf, format="png", dpi=DPI, pil_kwargs={"compress_level": PNG_COMPRESS_LEVEL})
+        with plt.rc_context({"agg.path.chunksize": AGG_PATH_CHUNK}):
+            fig.savefig(buf, format="png", dpi=DPI, pil_kwargs={"compress_level": PNG_COMPRESS_LEVEL})
     finally:
         plt.close(fig)
     atomic_write(path, buf.getvalue())
