@@ -73,8 +73,9 @@ from testbench.evaluation.recording_stream import RecordingScorer
 from testbench.recording.channels import IMU_FRAME, FileFrames
 from testbench.recording.chunk_pipeline import PROCESS_ZSTD_LEVEL
 from testbench.recording.ingest import CsvOptions, IngestReport, Reference, load_recording
-from testbench.recording.ingest_csv_stream import CsvStream, open_csv_stream
-from testbench.recording.ingest_ros_stream import RosStream, open_ros_stream
+from testbench.recording.ingest_csv_stream import open_csv_stream
+from testbench.recording.ingest_ros_stream import open_ros_stream
+from testbench.recording.stream_input import StreamedInput
 from testbench.simulation.seeds import rng_for
 
 #: Run metadata ``versions`` of a processed file.
@@ -193,8 +194,8 @@ def stream_recording(
 ) -> None:
     """Feed ``rec`` chunk by chunk through the chain into ``sinks`` (the pipeline's protocol).
 
-    ``chunks``: the samples and their ``dt`` as a producer reads them (a streamed CSV,
-    :meth:`~testbench.recording.ingest_csv_stream.CsvStream.chunks`; read under the timing stage
+    ``chunks``: the samples and their ``dt`` as a producer reads them (a streamed CSV or bag,
+    :meth:`~testbench.recording.stream_input.StreamedInput.chunks`; read under the timing stage
     ``simulation``); ``rec`` then only gives the length. Default: ``rec`` cut every ``chunk_samples``.
 
     On SIGINT / SIGTERM every sink is finished marked incomplete and :class:`Interrupted` raised; on
@@ -300,7 +301,7 @@ def process_file(
             fix_time=fix_time,
             mag=mag,
         )
-        streamed: CsvStream | RosStream | None
+        streamed: StreamedInput | None
         streamed, why = open_csv_stream(path, **options) if stream else (None, None)
         if stream and streamed is None and why is None:  # not a CSV streamed: a ROS bag?
             streamed, why = open_ros_stream(path, topic, **options)

@@ -45,18 +45,20 @@ from numpy.typing import NDArray
 
 from filters.conventions import BODY_FRAMES, NAV_FRAMES, attitude_to_ours, body_to_ours
 from testbench.core.errors import TestbenchError
-from testbench.core.samples import TRUTH_NONE, TRUTH_REFERENCE, Recording
+from testbench.core.samples import Recording
 from testbench.core.validate import ACCEL_LIMIT_M_S2, GYRO_LIMIT_RAD_S
-from testbench.recording import channels as ch
+from testbench.recording.foreign import (  # noqa: F401 (SOURCE_RECORDING, absent: re-exported)
+    SOURCE_RECORDING,
+    absent,
+    foreign_recording,
+    recording_metadata,
+)
 from testbench.recording.intervals import GAP_FACTOR, GAPS_LISTED, timing  # noqa: F401 (re-exported)
 
 FloatArray = NDArray[np.float64]
 
 #: ``time=``: header stamps or log (receive) times.
 TIME_SOURCES = ("header", "log")
-#: Run metadata value ``source`` of a recording that came from elsewhere.
-SOURCE_RECORDING = ch.SOURCE_RECORDING
-
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 SQLITE_MAGIC = b"SQLite format 3\x00"
 ROS1_MAGIC = b"#ROSBAG V2.0"
@@ -424,39 +426,9 @@ def build_recording(
     else:  # outside the reference's time range there is none: NaN, not held values
         q = np.full((m, 4), np.nan)
         q[ref.valid] = ref.quaternion[ref.valid]
-    unknown = absent(m, 3)
-    metadata = {
-        "experiment": path.stem,
-        "source": SOURCE_RECORDING,
-        "input": str(path),
-        "input_format": report.format,
-        "topic": report.topic or "",
-        "time_source": report.time_source,
-        "reference": report.reference,
-        "truth": TRUTH_REFERENCE if ref is not None else TRUTH_NONE,
-    }
-    rec = Recording(
-        time_ns=t_ns,
-        quaternion=q,
-        body_rate=unknown,
-        specific_force=unknown,
-        joint_angle=absent(m, 2),
-        joint_rate=absent(m, 2),
-        joint_reference=absent(m, 2),
-        gyro=gyro,
-        accel=accel,
-        metadata=metadata,
-        truth=TRUTH_REFERENCE if ref is not None else TRUTH_NONE,
-        magnetic_field=None if mag is None else unknown,
-        mag=mag,
-    )
+    metadata = recording_metadata(path, report, ref is not None)
+    rec = foreign_recording(t_ns, gyro, accel, metadata, q, mag)
     return rec, ref
-
-
-def absent(n: int, width: int) -> FloatArray:
-    """``(n, width)`` NaN (truth a recording does not have) as a read-only broadcast of one row:
-    no memory per sample (a day-long log would otherwise hold gigabytes of NaN)."""
-    return np.broadcast_to(np.full(width, np.nan), (n, width))
 
 
 def _placeholder(q: FloatArray | None) -> bool:

@@ -51,7 +51,6 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -61,13 +60,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from filters.conventions import STANDARD_GRAVITY, body_to_ours
-from testbench.core.samples import TRUTH_NONE, TRUTH_REFERENCE, Recording
+from testbench.core.samples import Recording
 from testbench.core.validate import ACCEL_LIMIT_M_S2, GYRO_LIMIT_RAD_S
 from testbench.recording.csv_fast import lines_of
 from testbench.recording.csv_rate import RateColumn, fixed_stamps
 from testbench.recording.csv_stream_extras import FieldScan, QuaternionScan, ReferenceBlocks
+from testbench.recording.foreign import foreign_recording, recording_metadata
 from testbench.recording.ingest import (
-    SOURCE_RECORDING,
     CsvOptions,
     IngestError,
     IngestReport,
@@ -95,87 +94,30 @@ from testbench.recording.ingest_csv import (
 from testbench.recording.ingest_csv_mag import MAG_ROLES, MAG_UNITS, MagColumns, mag_columns, note_mag
 from testbench.recording.intervals import IntervalStats, timing_report
 from testbench.recording.median_check import RangeCheck, exact_median
+from testbench.recording.stream_input import StreamedInput, stamps_crc
 
 GYRO_ROLES = ("gx", "gy", "gz")
 ACCEL_ROLES = ("ax", "ay", "az")
 QUAT_ROLES = ("qw", "qx", "qy", "qz")
 
 
-def _foreign(
-    t_ns: NDArray[np.int64],
-    gyro: NDArray[np.float64],
-    accel: NDArray[np.float64],
-    metadata: dict[str, str],
-    quaternion: NDArray[np.float64] | None = None,
-    mag: NDArray[np.float64] | None = None,
-) -> Recording:
-    """A recording from elsewhere, as :func:`~testbench.recording.ingest.build_recording` makes it:
-    its reference ``quaternion`` (the truth kind from ``metadata``) and magnetometer, every other
-    truth array an :func:`absent` NaN row."""
-    n = len(t_ns)
-    return Recording(
-        time_ns=t_ns,
-        quaternion=absent(n, 4) if quaternion is None else quaternion,
-        body_rate=absent(n, 3),
-        specific_force=absent(n, 3),
-        joint_angle=absent(n, 2),
-        joint_rate=absent(n, 2),
-        joint_reference=absent(n, 2),
-        gyro=gyro,
-        accel=accel,
-        metadata=metadata,
-        truth=metadata["truth"],
-        magnetic_field=None if mag is None else absent(n, 3),
-        mag=mag,
-    )
+@dataclass(kw_only=True)
+class CsvStream(StreamedInput):
+    """A checked CSV, read again chunk by chunk (module docstring; the protocol:
+    :class:`~testbench.recording.stream_input.StreamedInput`).
 
-
-@dataclass
-class CsvStream:
-    """A checked CSV, read again chunk by chunk (module docstring).
-
-    ``recording`` is its skeleton, with no memory per sample: its length, its first time stamp, the
-    metadata and broadcast rows -- what the sinks' headers and the scorer read. Its ``time_ns`` is
-    the first stamp broadcast (every row!), not the stamps: those are read again in pass 2 with the
-    samples and checked against pass 1's (``stamps_crc``, the CRC-32 of their int64 bytes), so a
-    stream holds nothing per sample. ``report`` is the ingest report, filled as the whole-file reader
-    fills it. ``reference``: a quaternion column set's, :attr:`Reference.in_chunks` (each chunk's
-    ``quaternion``); ``mag``: the magnetometer columns (each chunk's ``mag``); ``last_stamp``: the
-    last sample's stamp.
+    Its skeleton's ``time_ns`` is the first stamp broadcast (every row!), not the stamps: those are
+    read again in pass 2 with the samples and checked against pass 1's (``stamps_crc``), so a stream
+    holds nothing per sample. ``reference``: a quaternion column set's; ``mag``: the magnetometer
+    columns (each chunk's ``mag``); ``stamp``: the file's size and modification time in pass 1.
     """
 
-    path: Path
     opts: CsvOptions
-    report: IngestReport
-    recording: Recording
     mapping: dict[str, int]
     header: list[str]
     units: dict[str, str]
-    uniform_dt: float | None
     stamp: tuple[int, int]
-    stamps_crc: int
-    reference: Reference | None = None
     mag: MagColumns | None = None
-    last_stamp: int = 0
-
-    def __len__(self) -> int:
-        return len(self.recording)
-
-    def scored_any(self, warmup_s: float) -> bool:
-        """Whether a sample is scored after ``warmup_s``: ``np.any`` of
-        :func:`~testbench.evaluation.recording_report.scored_mask` on the whole recording (the
-        reference, if any, covers every sample)."""
-        return self.last_stamp - int(self.recording.time_ns[0]) >= int(round(warmup_s * 1e9))
-
-    def dt(self, t_ns: NDArray[np.int64], before: int | None) -> float | NDArray[np.float64]:
-        """The estimators' ``dt`` of the samples stamped ``t_ns``: the scalar of a uniform clock, else
-        each sample's interval from the one ``before`` it (the first sample of the file, ``before``
-        None: the median), as :func:`~testbench.recording.ingest.timing`."""
-        if self.uniform_dt is not None:
-            return self.uniform_dt
-        if before is None:
-            return np.concatenate([[self.report.dt_median_s], np.diff(t_ns) / 1e9])
-        return np.diff(np.concatenate([[before], t_ns])) / 1e9
 
     def _block(self, block: CsvBlock, row: int, refs: ReferenceBlocks | None) -> dict[str, NDArray[Any]]:
         """Row block ``block`` (its first row ``row``) converted: stamps, gyro, accelerometer, and the
@@ -223,7 +165,7 @@ class CsvStream:
             if done + held + len(block.lines) > n:
                 break
             parts = self._block(block, done + held, refs)
-            crc = _stamps_crc(parts["time_ns"], crc)
+            crc = stamps_crc(parts["time_ns"], crc)
             for key, value in parts.items():
                 held_parts.setdefault(key, []).append(value)
             held += len(block.lines)
@@ -233,7 +175,9 @@ class CsvStream:
                 m = min(size, held)
                 got = {key: _take_front(value, m) for key, value in held_parts.items()}
                 t_ns = got.pop("time_ns")
-                rec = _foreign(t_ns, got.pop("gyro"), got.pop("accel"), self.recording.metadata, **got)
+                rec = foreign_recording(
+                    t_ns, got.pop("gyro"), got.pop("accel"), self.recording.metadata, **got
+                )
                 yield rec, self.dt(t_ns, before)
                 before = int(t_ns[-1])
                 done, held = done + m, held - m
@@ -260,11 +204,6 @@ def _triad(
     array, times ``scale`` (to SI units) if given."""
     cols = [parse_column(p, block.columns[mapping[r]], block.lines, header[mapping[r]], r) for r in roles]
     return np.column_stack(cols) if scale is None else np.column_stack(cols) * scale
-
-
-def _stamps_crc(t_ns: NDArray[np.int64], crc: int) -> int:
-    """The running CRC-32 of the stamps' int64 (little-endian) bytes, block by block."""
-    return zlib.crc32(np.ascontiguousarray(t_ns, dtype="<i8").tobytes(), crc)
 
 
 def _take_front(parts: list[NDArray[Any]], m: int) -> NDArray[Any]:
@@ -414,7 +353,7 @@ def _scan(
         if n + m > cap:  # more rows than newlines: the file grew
             raise IngestError(f"{p}: the file changed while it was read; run again")
         clock.feed(t_block)
-        crc = _stamps_crc(t_block, crc)
+        crc = stamps_crc(t_block, crc)
         accel_range.feed(np.linalg.norm(a, axis=1))
         peaks.append(np.abs(g).max(axis=0))
         for key, test in checks.items():
@@ -490,19 +429,10 @@ def _scan(
             report.notes.append(constant_reference_note(topic, quats.rows))
         report.reference = f"{topic} (quaternion columns)"
         ref = Reference(report.reference, absent(n, 4), np.broadcast_to(True, (n,)), in_chunks=True)
-    metadata = {
-        "experiment": p.stem,
-        "source": SOURCE_RECORDING,
-        "input": str(p),
-        "input_format": report.format,
-        "topic": report.topic or "",
-        "time_source": report.time_source,
-        "reference": report.reference,
-        "truth": TRUTH_NONE if ref is None else TRUTH_REFERENCE,
-    }
+    metadata = recording_metadata(p, report, ref is not None)
     assert clock.first is not None and clock.last is not None
     first_stamp = np.broadcast_to(np.int64(clock.first), (n,))  # not the stamps (CsvStream): none held
-    skeleton = _foreign(
+    skeleton = foreign_recording(
         first_stamp,
         absent(n, 3),
         absent(n, 3),
@@ -512,6 +442,18 @@ def _scan(
     )
     mags = None if field is None else mag
     out = CsvStream(
-        p, opts, report, skeleton, mapping, header, units, uniform, stamp, crc, ref, mags, clock.last
+        path=p,
+        report=report,
+        recording=skeleton,
+        uniform_dt=uniform,
+        stamps_crc=crc,
+        last_stamp=clock.last,
+        reference=ref,
+        opts=opts,
+        mapping=mapping,
+        header=header,
+        units=units,
+        stamp=stamp,
+        mag=mags,
     )
     return out, None

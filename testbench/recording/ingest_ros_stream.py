@@ -63,7 +63,6 @@ Outputs are bit for bit those of the whole-file path (tests/test_process_ros_str
 from __future__ import annotations
 
 import os
-import zlib
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -73,10 +72,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from filters.conventions import attitude_to_ours, body_to_ours
-from testbench.core.samples import TRUTH_NONE, TRUTH_REFERENCE, Recording
+from testbench.core.samples import Recording
 from testbench.core.validate import ACCEL_LIMIT_M_S2, GYRO_LIMIT_RAD_S
+from testbench.recording.foreign import foreign_recording, recording_metadata
 from testbench.recording.ingest import (
-    SOURCE_RECORDING,
     CsvOptions,
     IngestError,
     IngestReport,
@@ -103,6 +102,7 @@ from testbench.recording.ingest_ros_poses import PoseCarry, PoseScan, carried
 from testbench.recording.intervals import IntervalStats, timing_report
 from testbench.recording.ros2_cdr import Layout
 from testbench.recording.ros2_msgs import Registry, split_merged
+from testbench.recording.stream_input import StreamedInput, stamps_crc
 
 #: IMU messages decoded into one block of arrays (pass 1 and the gaps' pass).
 BLOCK_MESSAGES = 1 << 13
@@ -221,34 +221,20 @@ def _in_bag_dir(p: Path) -> bool:
     return p.suffix == ".db3" and (p.parent / "metadata.yaml").is_file()
 
 
-def _stamps_crc(t_ns: NDArray[np.int64], crc: int) -> int:
-    """The running CRC-32 of the stamps' int64 (little-endian) bytes."""
-    return zlib.crc32(np.ascontiguousarray(t_ns, dtype="<i8").tobytes(), crc)
+@dataclass(kw_only=True)
+class RosStream(StreamedInput):
+    """A checked ROS bag, read again chunk by chunk (module docstring; the protocol:
+    :class:`~testbench.recording.stream_input.StreamedInput`).
 
-
-@dataclass
-class RosStream:
-    """A checked ROS bag, read again chunk by chunk (module docstring).
-
-    ``recording`` is its skeleton, with no memory per sample (its length, first stamp broadcast,
-    metadata and broadcast NaN rows: what the sinks' headers and the scorer read); ``report`` the
-    ingest report, filled as the whole-file reader fills it.
+    ``reference``: the Imu orientation, converted in each chunk as the whole-file reader converts
+    it; ``pose``: the pose topic that is the reference instead (pass 1's statistics), slerped onto
+    each chunk in pass 2; ``signature``: the size and modification time of the bag's files in pass 1.
     """
 
-    path: Path
     fmt: str
     topic: str | None
     time: str
-    report: IngestReport
-    recording: Recording
-    uniform_dt: float | None
     signature: tuple[tuple[str, int, int], ...]
-    stamps_crc: int
-    last_stamp: int
-    #: The Imu orientation as the reference, :attr:`Reference.in_chunks` (each chunk's
-    #: ``quaternion``, converted as the whole-file reader converts it); None without one.
-    reference: Reference | None = None
-    #: The pose topic that is the reference (pass 1's statistics), slerped onto each chunk in pass 2.
     pose: PoseScan | None = None
     #: The clock's longest interval (ns).
     max_interval: int = 0
@@ -257,27 +243,14 @@ class RosStream:
         """Whether a sample is scored after ``warmup_s``: ``np.any`` of
         :func:`~testbench.evaluation.recording_report.scored_mask` (a pose topic's reference valid
         inside its time range only)."""
+        if self.pose is None:
+            return super().scored_any(warmup_s)
         t0 = int(self.recording.time_ns[0])
         w = int(round(warmup_s * 1e9))
-        if self.pose is None:
-            return self.last_stamp - t0 >= w
         assert self.pose.first_stamp is not None and self.pose.last_stamp is not None
         a, b = max(self.pose.first_stamp, t0 + w), self.pose.last_stamp
         stamps = _stamp_blocks(self.path, self.fmt, self.topic, self.time)
         return _any_stamp_in(a, b, t0, self.last_stamp, self.max_interval, stamps)
-
-    def __len__(self) -> int:
-        return len(self.recording)
-
-    def dt(self, t_ns: NDArray[np.int64], before: int | None) -> float | NDArray[np.float64]:
-        """The estimators' ``dt`` of the samples stamped ``t_ns``: the scalar of a uniform clock, else
-        each sample's interval from the one ``before`` it (the first sample: the median), as
-        :func:`~testbench.recording.intervals.timing`."""
-        if self.uniform_dt is not None:
-            return self.uniform_dt
-        if before is None:
-            return np.concatenate([[self.report.dt_median_s], np.diff(t_ns) / 1e9])
-        return np.diff(np.concatenate([[before], t_ns])) / 1e9
 
     def _chunk(self, block: _Decoded, q: NDArray[np.float64] | None) -> Recording:
         """A chunk's Recording; ``q`` the pose topic's reference on it (else the Imu orientation's or
@@ -288,19 +261,8 @@ class RosStream:
             q = absent(m, 4)
             if self.reference is not None:
                 q = attitude_to_ours(block.rows[:, 6:10], body, self.report.reference_nav)
-        return Recording(
-            time_ns=block.t,
-            quaternion=q,
-            body_rate=absent(m, 3),
-            specific_force=absent(m, 3),
-            joint_angle=absent(m, 2),
-            joint_rate=absent(m, 2),
-            joint_reference=absent(m, 2),
-            gyro=body_to_ours(block.rows[:, 0:3], body),
-            accel=body_to_ours(block.rows[:, 3:6], body),
-            metadata=self.recording.metadata,
-            truth=self.recording.truth,
-        )
+        gyro, accel = body_to_ours(block.rows[:, 0:3], body), body_to_ours(block.rows[:, 3:6], body)
+        return foreign_recording(block.t, gyro, accel, self.recording.metadata, q)
 
     def chunks(self, size: int) -> Iterator[tuple[Recording, float | NDArray[np.float64]]]:
         """Pass 2: the samples as chunks of ``size`` (the last shorter) with their ``dt``; the last
@@ -332,7 +294,7 @@ class RosStream:
                     yield last, self.dt(last.time_ns, before)
                     before = int(last.time_ns[-1])
                 last = self._chunk(block, q)
-                crc = _stamps_crc(block.t, crc)
+                crc = stamps_crc(block.t, crc)
                 done += len(block.t)
                 if done > n:
                     raise changed
@@ -483,7 +445,7 @@ class _Scan:
             if bad and key not in self.first:
                 self.first[key] = (self.n, values.copy())
         self.clock.feed(t)
-        self.crc = _stamps_crc(t, self.crc)
+        self.crc = stamps_crc(t, self.crc)
         self.n += len(t)
 
     def any_stamp(self, p: Path, fmt: str, topic: str | None, time: str, a: int, b: int) -> bool:
@@ -561,36 +523,25 @@ class _Scan:
             report.notes.append(several_poses_note(poses))
         if report.reference != "none":
             ref = Reference(report.reference, absent(n, 4), np.broadcast_to(True, (n,)), in_chunks=True)
-        truth = TRUTH_NONE if ref is None else TRUTH_REFERENCE
-        metadata = {
-            "experiment": p.stem,
-            "source": SOURCE_RECORDING,
-            "input": str(p),
-            "input_format": report.format,
-            "topic": report.topic or "",
-            "time_source": report.time_source,
-            "reference": report.reference,
-            "truth": truth,
-        }
-        assert clock.first is not None
+        metadata = recording_metadata(p, report, ref is not None)
+        assert clock.first is not None and clock.last is not None
         first_stamp = np.broadcast_to(np.int64(clock.first), (n,))
-        skeleton = Recording(
-            time_ns=first_stamp,
-            quaternion=absent(n, 4),
-            body_rate=absent(n, 3),
-            specific_force=absent(n, 3),
-            joint_angle=absent(n, 2),
-            joint_rate=absent(n, 2),
-            joint_reference=absent(n, 2),
-            gyro=absent(n, 3),
-            accel=absent(n, 3),
-            metadata=metadata,
-            truth=truth,
+        skeleton = foreign_recording(first_stamp, absent(n, 3), absent(n, 3), metadata)
+        stream = RosStream(
+            path=p,
+            report=report,
+            recording=skeleton,
+            uniform_dt=uniform,
+            stamps_crc=self.crc,
+            last_stamp=clock.last,
+            reference=ref,
+            fmt=fmt,
+            topic=topic,
+            time=time,
+            signature=signature,
+            pose=pose if use_pose else None,
+            max_interval=_max_interval(clock),
         )
-        assert clock.last is not None
-        crc, last = self.crc, clock.last
-        stream = RosStream(p, fmt, topic, time, report, skeleton, uniform, signature, crc, last, ref)
-        stream.pose, stream.max_interval = (pose if use_pose else None), _max_interval(clock)
         return stream, None
 
 
