@@ -549,3 +549,42 @@ def test_a_pose_topic_streams_as_the_reference(tmp_path, case, monkeypatch) -> N
         assert scored == 1
     else:
         assert (scored < n - 250) if case == "inside" else (scored > n - 250)
+
+
+def test_poses_closer_than_float64_epoch_resolution_are_slerped_exactly() -> None:
+    # Epoch nanoseconds are 256 ns apart in float64: poses 100 ns apart were one time to scipy's
+    # Slerp (a ValueError, exit 1). Relative to the first pose they are exact; two poses about z
+    # (0 and 40 deg) put 25 ns after the first a rotation of exactly 10 deg about z.
+    from scipy.spatial.transform import Rotation
+
+    from testbench.recording.ingest import interpolate_reference
+
+    t0 = 1_700_000_000_123_456_789
+    pose_t = np.array([t0, t0 + 100, t0 + 200], dtype=np.int64)
+    pose_q = Rotation.from_euler("z", [[0.0], [40.0], [80.0]], degrees=True).as_quat(scalar_first=True)
+    t = np.array([t0 - 5, t0, t0 + 25, t0 + 150, t0 + 200, t0 + 300], dtype=np.int64)
+    q, valid = interpolate_reference(t, pose_t, pose_q)
+    got = Rotation.from_quat(q, scalar_first=True).as_euler("zyx", degrees=True)[:, 0]
+    np.testing.assert_allclose(got, [0.0, 0.0, 10.0, 60.0, 80.0, 80.0], atol=1e-9)
+    np.testing.assert_array_equal(valid, [False, True, True, True, True, False])
+    # a window of the keys (as the streams slerp) gives the whole topic's bits
+    tail, _ = interpolate_reference(t[3:5], pose_t[1:], pose_q[1:])
+    np.testing.assert_array_equal(tail, q[3:5])
+
+
+def test_a_pose_topic_at_100_ns_steps_streams_as_read_whole(tmp_path) -> None:
+    from scipy.spatial.transform import Rotation
+
+    n = 3000
+    t_ns = _clock(n, 200.0, False, 4)
+    w, f = _imu(n, 4)
+    q = Rotation.from_rotvec(np.cumsum(w, axis=0) / 200.0).as_quat(scalar_first=True)
+    # one pose every 10 samples, each with a second 100 ns later (a driver's burst)
+    k = np.arange(0, n, 10)
+    pose_t = np.sort(np.concatenate([t_ns[k], t_ns[k] + 100]))
+    pose_q = np.repeat(q[k], 2, axis=0)
+    bag = write_ros2_mcap(tmp_path / "burst.mcap", t_ns, w, f, pose=(pose_t, pose_q))
+    a, b, fa, fb = _both(tmp_path, bag, warmup_s=1.0)
+    assert a.ingest.reference == "/pose (geometry_msgs/msg/PoseStamped)"
+    assert fa == fb and a.metrics == b.metrics
+    assert a.metrics["scored_samples"] > n - 250  # the whole topic's range, after the warm-up

@@ -357,15 +357,24 @@ def fixed_rate(path: Path, raw: RawImu, rate_hz: float, time: str, report: Inges
 def interpolate_reference(
     t_ns: NDArray[np.int64], pose_t: NDArray[np.int64], pose_q: FloatArray
 ) -> tuple[FloatArray, NDArray[np.bool_]]:
-    """Slerp reference attitudes onto ``t_ns``; outside the pose range hold the end value (invalid)."""
+    """Slerp reference attitudes onto ``t_ns``; outside the pose range hold the end value (invalid).
+
+    scipy's ``Slerp`` takes float64 times: they are the stamps less the first pose's, subtracted in
+    int64 first, so exact below 2**53 ns (104 days). Epoch nanoseconds themselves are 256 ns apart
+    in float64 (two poses closer than that were one time to ``Slerp``, which refused them), and each
+    sample's fraction between its two poses is then a ratio of exact differences: the same bits
+    whatever the first key, so a stream that slerps a window of poses at a time gets the whole
+    topic's values.
+    """
     from scipy.spatial.transform import Slerp
 
     from filters.conventions import from_rotation, to_rotation
 
     if len(pose_t) == 1:
         return np.tile(pose_q[0], (len(t_ns), 1)), t_ns == pose_t[0]
-    slerp = Slerp(pose_t.astype(np.float64), to_rotation(pose_q))
-    tc = np.clip(t_ns, pose_t[0], pose_t[-1]).astype(np.float64)
+    origin = pose_t[0]
+    slerp = Slerp((pose_t - origin).astype(np.float64), to_rotation(pose_q))
+    tc = (np.clip(t_ns, pose_t[0], pose_t[-1]) - origin).astype(np.float64)
     valid = (t_ns >= pose_t[0]) & (t_ns <= pose_t[-1])
     return from_rotation(slerp(tc)), valid
 
