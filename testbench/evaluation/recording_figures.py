@@ -9,6 +9,7 @@ from __future__ import annotations
 import io
 import math
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -26,25 +27,41 @@ MAX_POINTS = 20_000
 DPI = 110
 #: zlib level of the PNG files: 1 encodes several times faster than the default 6 (lossless either way).
 PNG_COMPRESS_LEVEL = 1
-#: Agg draws each line in pieces of this many vertices (``agg.path.chunksize``, set while saving only).
-#: A long log decimated to :data:`MAX_POINTS` zigzags across the whole panel at every point (4 M
-#: samples of a 200 Hz bag: one point a second), and Agg holds a coverage cell for every pixel a
-#: path crosses until the path is drawn: unchunked, the three figures took 4.9 s and 310 MB above
-#: the process (437 MiB peak); in pieces of 500, 2.9 s and 35 MB (the measurement in
-#: docs/performance.md). Matplotlib documents the cost: a piece's ends are not joined to the next
-#: piece's, a sub-pixel seam every 500 points.
-AGG_PATH_CHUNK = 500
+#: Each series is drawn as lines of at most this many points, each starting on the last point of
+#: the one before (:func:`plot_pieces`). A long log decimated to :data:`MAX_POINTS` zigzags across
+#: the whole panel at every point (4 M samples of a 200 Hz bag: one point a second), and Agg holds
+#: a coverage cell for every pixel a path crosses until that path is drawn: as one line a series,
+#: the three figures of such a log took 4.7 s and 212 MiB of peak RSS above the process, in pieces
+#: of 2,000 points 2.5 s and 37 MiB (docs/performance.md, fourth round; a million-row CSV's two
+#: figures 0.7 s either way). matplotlib's own ``agg.path.chunksize`` splits paths too, but drops
+#: the vertex at each split and the two segments beside it (``RendererAgg.draw_path``): a
+#: one-sample spike there would vanish. Here every point and segment is drawn; two pieces share
+#: the point where they meet (their line caps overlap there instead of a line join).
+PLOT_PIECE = 2000
 
 
 def _save(fig: plt.Figure, path: Path) -> str:
     buf = io.BytesIO()
     try:
-        with plt.rc_context({"agg.path.chunksize": AGG_PATH_CHUNK}):
-            fig.savefig(buf, format="png", dpi=DPI, pil_kwargs={"compress_level": PNG_COMPRESS_LEVEL})
+        fig.savefig(buf, format="png", dpi=DPI, pil_kwargs={"compress_level": PNG_COMPRESS_LEVEL})
     finally:
         plt.close(fig)
     atomic_write(path, buf.getvalue())
     return path.name
+
+
+def plot_pieces(ax: Any, t: np.ndarray, y: np.ndarray, fmt: str = "", **kw: Any) -> list[Any]:
+    """``ax.plot(t, y, fmt, **kw)`` as lines of at most :data:`PLOT_PIECE` points, each from the
+    last point of the one before (every point and segment drawn), in the first one's colour; only
+    the first is labelled (one legend entry). Returns the lines."""
+    n = len(t)
+    lines = ax.plot(t[:PLOT_PIECE], y[:PLOT_PIECE], fmt, **kw)
+    rest = {**kw, "label": "_nolegend_"}
+    if not fmt:
+        rest["color"] = lines[0].get_color()
+    for k in range(PLOT_PIECE - 1, n - 1, PLOT_PIECE - 1):
+        lines += ax.plot(t[k : k + PLOT_PIECE], y[k : k + PLOT_PIECE], fmt, **rest)
+    return lines
 
 
 def write_recording_figures(
@@ -58,8 +75,8 @@ def write_recording_figures(
     names = []
     fig, axes = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
     for k, ax_name in enumerate("xyz"):
-        axes[0].plot(t[::s], rec.gyro[::s, k], lw=0.7, label=ax_name)
-        axes[1].plot(t[::s], rec.accel[::s, k], lw=0.7, label=ax_name)
+        plot_pieces(axes[0], t[::s], rec.gyro[::s, k], lw=0.7, label=ax_name)
+        plot_pieces(axes[1], t[::s], rec.accel[::s, k], lw=0.7, label=ax_name)
     axes[0].set_ylabel("gyro (rad/s)")
     axes[1].set_ylabel("accelerometer (m/s$^2$)")
     axes[1].set_xlabel("time (s)")
@@ -75,12 +92,12 @@ def write_recording_figures(
     for name, track in run.estimates.items():
         e = np.degrees(track.euler)
         for k in range(3):
-            axes[k].plot(t[::s], e[::s, k], lw=0.8, label=name)
+            plot_pieces(axes[k], t[::s], e[::s, k], lw=0.8, label=name)
     if ref is not None:
         first_est = next(iter(run.estimates.values()))
         r = np.degrees(quat_to_euler(aligned_reference(ref, first_est.quaternion, first)))
         for k in range(3):
-            axes[k].plot(t[ref.valid][::s], r[ref.valid][::s, k], "k--", lw=0.8, label="reference")
+            plot_pieces(axes[k], t[ref.valid][::s], r[ref.valid][::s, k], "k--", lw=0.8, label="reference")
     for k, name in enumerate(EULER_NAMES):
         axes[k].set_ylabel(f"{name} (deg)")
         axes[k].grid(alpha=0.3)
@@ -104,7 +121,7 @@ def write_recording_figures(
             err = np.degrees(euler_error(track.euler, quat_to_euler(q_ref)))
             err[~mask] = np.nan
             for k in range(3):
-                axes[k].plot(t[::s], err[::s, k], lw=0.8, label=name)
+                plot_pieces(axes[k], t[::s], err[::s, k], lw=0.8, label=name)
         for k, name in enumerate(EULER_NAMES):
             axes[k].set_ylabel(f"{name} error (deg)")
             axes[k].grid(alpha=0.3)
