@@ -567,9 +567,14 @@ def test_poses_closer_than_float64_epoch_resolution_are_slerped_exactly() -> Non
     got = Rotation.from_quat(q, scalar_first=True).as_euler("zyx", degrees=True)[:, 0]
     np.testing.assert_allclose(got, [0.0, 0.0, 10.0, 60.0, 80.0, 80.0], atol=1e-9)
     np.testing.assert_array_equal(valid, [False, True, True, True, True, False])
-    # a window of the keys (as the streams slerp) gives the whole topic's bits
-    tail, _ = interpolate_reference(t[3:5], pose_t[1:], pose_q[1:])
-    np.testing.assert_array_equal(tail, q[3:5])
+    # a window of the keys starting before its first sample (as the streams slerp) gives the whole
+    # topic's bits, a sample exactly on a key included
+    keys_t = np.array([t0 + 300 * k for k in range(6)], dtype=np.int64)
+    keys_q = Rotation.from_rotvec(np.outer(np.arange(6), [0.3, -0.2, 0.7])).as_quat(scalar_first=True)
+    on_keys = keys_t[2:5]
+    whole, _ = interpolate_reference(on_keys, keys_t, keys_q)
+    window, _ = interpolate_reference(on_keys, keys_t[1:], keys_q[1:])
+    np.testing.assert_array_equal(window, whole)
 
 
 def test_a_pose_topic_at_100_ns_steps_streams_as_read_whole(tmp_path) -> None:
@@ -584,7 +589,9 @@ def test_a_pose_topic_at_100_ns_steps_streams_as_read_whole(tmp_path) -> None:
     pose_t = np.sort(np.concatenate([t_ns[k], t_ns[k] + 100]))
     pose_q = np.repeat(q[k], 2, axis=0)
     bag = write_ros2_mcap(tmp_path / "burst.mcap", t_ns, w, f, pose=(pose_t, pose_q))
-    a, b, fa, fb = _both(tmp_path, bag, warmup_s=1.0)
+    # chunks of 1000 samples start exactly on a pose (samples 1000 and 2000): the window must start
+    # at the pose before it, as Slerp puts a sample on a pose at the end of the interval before
+    a, b, fa, fb = _both(tmp_path, bag, warmup_s=1.0, chunk_samples=1000)
     assert a.ingest.reference == "/pose (geometry_msgs/msg/PoseStamped)"
     assert fa == fb and a.metrics == b.metrics
     assert a.metrics["scored_samples"] > n - 250  # the whole topic's range, after the warm-up

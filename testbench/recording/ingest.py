@@ -47,12 +47,7 @@ from filters.conventions import BODY_FRAMES, NAV_FRAMES, attitude_to_ours, body_
 from testbench.core.errors import TestbenchError
 from testbench.core.samples import Recording
 from testbench.core.validate import ACCEL_LIMIT_M_S2, GYRO_LIMIT_RAD_S
-from testbench.recording.foreign import (  # noqa: F401 (SOURCE_RECORDING, absent: re-exported)
-    SOURCE_RECORDING,
-    absent,
-    foreign_recording,
-    recording_metadata,
-)
+from testbench.recording.foreign import absent, foreign_recording, recording_metadata
 from testbench.recording.intervals import GAP_FACTOR, GAPS_LISTED, timing  # noqa: F401 (re-exported)
 
 FloatArray = NDArray[np.float64]
@@ -362,9 +357,12 @@ def interpolate_reference(
     scipy's ``Slerp`` takes float64 times: they are the stamps less the first pose's, subtracted in
     int64 first, so exact below 2**53 ns (104 days). Epoch nanoseconds themselves are 256 ns apart
     in float64 (two poses closer than that were one time to ``Slerp``, which refused them), and each
-    sample's fraction between its two poses is then a ratio of exact differences: the same bits
-    whatever the first key, so a stream that slerps a window of poses at a time gets the whole
-    topic's values.
+    sample's fraction between its two poses is then a ratio of exact differences, whatever the
+    first key. So a stream that slerps a window of poses at a time gets the whole topic's bits,
+    provided the window starts at a pose strictly before its first sample (or at the topic's first
+    pose): ``Slerp`` puts a sample exactly on pose ``k > 0`` on the interval ``k-1 .. k`` at
+    fraction 1, and a window starting at pose ``k`` would give it pose ``k`` itself, which can differ
+    in the last bit.
     """
     from scipy.spatial.transform import Slerp
 

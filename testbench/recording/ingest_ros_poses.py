@@ -13,8 +13,9 @@ overlap the IMU samples. Streamed:
   is read whole, the reason noted).
 - **Pass 2** (:class:`PoseCarry`): the pose messages are gathered as they come, interleaved with
   the IMU's, and each IMU chunk is slerped onto once the carry holds a pose stamped after the
-  chunk's last sample (or every pose is read): the window from the last pose at or before the
-  chunk's first sample to the first pose after its last, at least two poses. Slerp is computed per
+  chunk's last sample (or every pose is read): the window from the last pose strictly before the
+  chunk's first sample (the topic's first pose if none is) to the first pose after its last, at
+  least two poses. Slerp is computed per
   sample from the two poses around it (scipy's ``Slerp``: the interval's relative rotation and the
   fraction of its time), so the window gives the same bits as the whole topic; outside the topic's
   time range the ends are held and the samples invalid, as there. The carry holds the poses between
@@ -106,7 +107,9 @@ class PoseCarry:
         (as the whole-file reader's Recording); the poses before the next window are let go."""
         stamps = np.asarray(self.t, dtype=np.int64)
         n = len(stamps)
-        j0 = max(int(np.searchsorted(stamps, t_ns[0], side="right")) - 1, 0)  # at or before the first
+        # the last pose strictly before the first sample (scipy's Slerp puts a sample on pose k on
+        # the interval k-1..k at fraction 1: a window starting at pose k would give it pose k's bits)
+        j0 = max(int(np.searchsorted(stamps, t_ns[0], side="left")) - 1, 0)
         after = int(np.searchsorted(stamps, t_ns[-1], side="right"))  # the poses at or before the last
         j1 = min(after + 1, n)
         if n >= 2:  # two poses at least, as the whole topic has (one pose: held, as there)
