@@ -122,7 +122,7 @@ from testbench.evaluation.allan_timing import (  # re-exported: the timing half 
     even_series,
     timing_note,
 )
-from testbench.recording.ingest import SOURCE_RECORDING
+from testbench.recording.channels import SOURCE_RECORDING
 from testbench.simulation.imu_model import BIAS_INSTABILITY_FLOOR, ImuModel, SensorModel, gauss_markov_terms
 
 FloatArray = NDArray[np.float64]

@@ -21,9 +21,6 @@ from testbench.recording import channels as ch
 if TYPE_CHECKING:
     from testbench.recording.ingest import IngestReport
 
-#: The metadata ``source`` of a processed recording (the simulation's is ``simulation``).
-SOURCE_RECORDING = ch.SOURCE_RECORDING
-
 
 def absent(n: int, width: int) -> NDArray[np.float64]:
     """``(n, width)`` NaN (truth a recording does not have) as a read-only broadcast of one row:
@@ -35,7 +32,7 @@ def recording_metadata(path: Path, report: IngestReport, has_reference: bool) ->
     """The metadata of a recording read from ``path`` (``report``: what its reader found)."""
     return {
         "experiment": path.stem,
-        "source": SOURCE_RECORDING,
+        "source": ch.SOURCE_RECORDING,
         "input": str(path),
         "input_format": report.format,
         "topic": report.topic or "",

@@ -65,13 +65,12 @@ from testbench.core.validate import ACCEL_LIMIT_M_S2, GYRO_LIMIT_RAD_S
 from testbench.recording.csv_fast import lines_of
 from testbench.recording.csv_rate import RateColumn, fixed_stamps
 from testbench.recording.csv_stream_extras import FieldScan, QuaternionScan, ReferenceBlocks
-from testbench.recording.foreign import foreign_recording, recording_metadata
+from testbench.recording.foreign import absent, foreign_recording, recording_metadata
 from testbench.recording.ingest import (
     CsvOptions,
     IngestError,
     IngestReport,
     Reference,
-    absent,
     check_finite_rows,
     check_plausible_rows,
     constant_reference_note,
@@ -107,7 +106,7 @@ class CsvStream(StreamedInput):
     :class:`~testbench.recording.stream_input.StreamedInput`).
 
     Its skeleton's ``time_ns`` is the first stamp broadcast (every row!), not the stamps: those are
-    read again in pass 2 with the samples and checked against pass 1's (``stamps_crc``), so a stream
+    read again in pass 2 with the samples and checked against pass 1's (``pass1_crc``), so a stream
     holds nothing per sample. ``reference``: a quaternion column set's; ``mag``: the magnetometer
     columns (each chunk's ``mag``); ``stamp``: the file's size and modification time in pass 1.
     """
@@ -169,7 +168,7 @@ class CsvStream(StreamedInput):
             for key, value in parts.items():
                 held_parts.setdefault(key, []).append(value)
             held += len(block.lines)
-            if done + held == n and crc != self.stamps_crc:
+            if done + held == n and crc != self.pass1_crc:
                 break  # the stamps are not pass 1's: refused below, before the last chunk
             while held >= size or (held and done + held == n):
                 m = min(size, held)
@@ -181,7 +180,7 @@ class CsvStream(StreamedInput):
                 yield rec, self.dt(t_ns, before)
                 before = int(t_ns[-1])
                 done, held = done + m, held - m
-        if done != n or held or crc != self.stamps_crc:
+        if done != n or held or crc != self.pass1_crc:
             raise IngestError(f"{self.path}: the file changed while it was read; run again")
 
 
@@ -437,8 +436,8 @@ def _scan(
         absent(n, 3),
         absent(n, 3),
         metadata,
-        None if ref is None else absent(n, 4),
-        None if field is None else absent(n, 3),
+        quaternion=None if ref is None else absent(n, 4),
+        mag=None if field is None else absent(n, 3),
     )
     mags = None if field is None else mag
     out = CsvStream(
@@ -446,7 +445,7 @@ def _scan(
         report=report,
         recording=skeleton,
         uniform_dt=uniform,
-        stamps_crc=crc,
+        pass1_crc=crc,
         last_stamp=clock.last,
         reference=ref,
         opts=opts,

@@ -74,13 +74,12 @@ from numpy.typing import NDArray
 from filters.conventions import attitude_to_ours, body_to_ours
 from testbench.core.samples import Recording
 from testbench.core.validate import ACCEL_LIMIT_M_S2, GYRO_LIMIT_RAD_S
-from testbench.recording.foreign import foreign_recording, recording_metadata
+from testbench.recording.foreign import absent, foreign_recording, recording_metadata
 from testbench.recording.ingest import (
     CsvOptions,
     IngestError,
     IngestReport,
     Reference,
-    absent,
     check_finite_rows,
     check_plausible_rows,
     constant_reference_note,
@@ -226,9 +225,10 @@ class RosStream(StreamedInput):
     """A checked ROS bag, read again chunk by chunk (module docstring; the protocol:
     :class:`~testbench.recording.stream_input.StreamedInput`).
 
-    ``reference``: the Imu orientation, converted in each chunk as the whole-file reader converts
-    it; ``pose``: the pose topic that is the reference instead (pass 1's statistics), slerped onto
-    each chunk in pass 2; ``signature``: the size and modification time of the bag's files in pass 1.
+    ``reference``: the reference (:attr:`Reference.in_chunks`): each chunk's values are the Imu
+    orientation's, converted as the whole-file reader converts it, unless ``pose`` is set: the pose
+    topic that is the reference instead (pass 1's statistics), slerped onto each chunk in pass 2;
+    ``signature``: the size and modification time of the bag's files in pass 1.
     """
 
     fmt: str
@@ -298,7 +298,7 @@ class RosStream(StreamedInput):
                 done += len(block.t)
                 if done > n:
                     raise changed
-        if done != n or crc != self.stamps_crc or last is None:
+        if done != n or crc != self.pass1_crc or last is None:
             raise changed
         yield last, self.dt(last.time_ns, before)
 
@@ -532,7 +532,7 @@ class _Scan:
             report=report,
             recording=skeleton,
             uniform_dt=uniform,
-            stamps_crc=self.crc,
+            pass1_crc=self.crc,
             last_stamp=clock.last,
             reference=ref,
             fmt=fmt,

@@ -14,7 +14,8 @@ import numpy as np
 
 from testbench.core.errors import McapFormatError
 from testbench.core.samples import TRUTH_REFERENCE, Recording
-from testbench.recording.ingest import SOURCE_RECORDING, IngestError, IngestReport, Reference, timing
+from testbench.recording.channels import SOURCE_RECORDING
+from testbench.recording.ingest import IngestError, IngestReport, Reference, timing
 
 
 def load_testbench(

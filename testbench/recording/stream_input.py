@@ -44,20 +44,21 @@ class StreamedInput:
         The skeleton (the module docstring).
     uniform_dt : float or None
         The clock's one interval (s) when it is uniform, else None (each sample's own).
-    stamps_crc : int
+    pass1_crc : int
         :func:`stamps_crc` of every stamp, as pass 1 read them.
     last_stamp : int
         The last sample's stamp (ns).
     reference : Reference or None
-        The input's own reference, :attr:`Reference.in_chunks` (each chunk's ``quaternion``); None
-        without one.
+        The input's own reference (the Imu orientation, a pose topic, quaternion columns) as
+        :attr:`Reference.in_chunks`: its values are each chunk's ``quaternion``, the Reference
+        itself holds none; None without one.
     """
 
     path: Path
     report: IngestReport
     recording: Recording
     uniform_dt: float | None
-    stamps_crc: int
+    pass1_crc: int
     last_stamp: int
     reference: Reference | None = None
 
