@@ -38,10 +38,13 @@ def test_a_series_is_drawn_whole_in_pieces(n: int) -> None:
 
 #: The child: a long log as the stream hands it to the figures (MAX_POINTS rows, every row a full-scale
 #: jump from the last, as a 4 M-sample bag decimated to one point a second). A short run first warms
-#: up fonts and the compiled kernels; the long run's peak RSS increase is printed in MiB.
+#: up fonts and the compiled kernels; then the peak RSS is reset (``/proc/self/clear_refs``) and the
+#: long run's peak above the RSS before it is printed in MiB ("no-reset" where the kernel refuses).
+#: Not ``ru_maxrss``: it survives ``execve``, so a child of a large pytest process starts at its
+#: parent's peak and sees no increase at all (the first CI run of this test: "0 MiB").
 _CHILD = textwrap.dedent(
     """
-    import gc, resource, sys
+    import gc, sys
     from pathlib import Path
     import numpy as np
     from scipy.spatial.transform import Rotation
@@ -74,14 +77,24 @@ _CHILD = textwrap.dedent(
         run = RunResult(recording=rec, estimates={"cf": track(), "acf": track()})
         return run, Reference("test", quats(), np.ones(n, bool), False), np.ones(n, bool)
 
+    def status_kib(key):
+        with open("/proc/self/status") as fh:
+            return next(int(line.split()[1]) for line in fh if line.startswith(key))
+
     out = Path(sys.argv[1])
     rf.write_recording_figures(out / "warm", *run_of(50), "warm")
     long = run_of(rf.MAX_POINTS)
     gc.collect()
-    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    try:
+        with open("/proc/self/clear_refs", "w") as fh:
+            fh.write("5")  # VmHWM := VmRSS
+    except OSError:
+        print("no-reset")
+        sys.exit(0)
+    before = status_kib("VmRSS:")
     names = rf.write_recording_figures(out / "long", *long, "long")
     assert names == ["imu.png", "attitude.png", "attitude_error.png"], names
-    print((resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before) / 1024)
+    print((status_kib("VmHWM:") - before) / 1024)
     """
 )
 
@@ -91,11 +104,13 @@ def _figure_peak_mib(tmp_path, piece: int) -> float:
         [sys.executable, "-c", _CHILD, str(tmp_path), str(piece)], capture_output=True, text=True, timeout=300
     )
     assert done.returncode == 0, done.stderr
+    if done.stdout.split()[-1] == "no-reset":
+        pytest.skip("this kernel does not reset the peak RSS (/proc/self/clear_refs)")
     return float(done.stdout.split()[-1])
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(sys.platform != "linux", reason="ru_maxrss in KiB is Linux's")
+@pytest.mark.skipif(sys.platform != "linux", reason="the peak RSS read and reset through /proc")
 def test_a_long_logs_figures_stay_small(tmp_path) -> None:
     # As one line a series, Agg holds a coverage cell for every pixel each zigzag crosses: these
     # three figures raise the peak by about 200 MiB (the control, so the bound can fail); in pieces
