@@ -450,6 +450,30 @@ def test_sample_records_are_the_rows_of_add_rows(chunk_size: int) -> None:
     assert files[0] == files[1] == files[2]
 
 
+def test_sample_records_put_scalars_in_the_rows() -> None:
+    """A value given as a scalar (a covariance, a flag) is the same in every row: SampleRecords
+    writes it once into its template, and the rows are still those of each layout's own encoding
+    (Layout.encode_rows, which broadcasts it), mixed with array leaves and NumPy scalars of other
+    dtypes (cast as NumPy's assignment casts)."""
+    rng = np.random.default_rng(7)
+    n = 40
+    blocks = []
+    for k, b in enumerate(_unencoded(rng, n)):
+        values = dict(b.values)
+        for j, name in enumerate(b.layout.dtype.names):
+            if (j + k) % 3 == 0:
+                values[name] = values[name][5] if j % 2 else float(values[name][5])
+        blocks.append(b.layout.defer(n, values))
+    times = np.arange(n, dtype=np.int64) * 1000
+    records = message_adder.SampleRecords([3, 1, 4], [b.layout for b in blocks])
+    rows = records.encode(times, blocks)
+    end = 0
+    for b, record in zip(blocks, records.record.tolist(), strict=True):
+        end += record  # an MCAP Message record: its 31-byte header, then the message
+        assert rows[:, end - b.layout.size : end].tobytes() == b.rows().tobytes()
+    assert end == records.size
+
+
 def test_sample_records_refuse_bad_input() -> None:
     rng = np.random.default_rng(6)
     blocks = _unencoded(rng, 4)

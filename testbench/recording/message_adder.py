@@ -472,15 +472,22 @@ class SampleRecords:
             A value that is not a numeric leaf of its layout.
         """
         n = len(times_ns)
-        rows = np.empty((n, self.size), dtype=np.uint8)
-        rows[:] = self._template
-        block = rows.view(self.dtype).reshape(n)
+        template = self._template.copy()
+        head = template.view(self.dtype)
+        arrays = []
         for s, col in enumerate(columns):
             if col.layout is not self.layouts[s] or col.n != n:
                 raise ValueError(f"SampleRecords.encode: column {s} is not {n} messages of its layout")
+            scalars = {p: v for p, v in col.values.items() if np.ndim(v) == 0}
+            col.layout.fill(head, scalars, f"{s}|")  # a value the same in every row: once, in the template
+            arrays.append({p: v for p, v in col.values.items() if p not in scalars})
+        rows = np.empty((n, self.size), dtype=np.uint8)
+        rows[:] = template
+        block = rows.view(self.dtype).reshape(n)
+        for s, (col, values) in enumerate(zip(columns, arrays, strict=True)):
             block[f"{s}|@log"] = times_ns
             block[f"{s}|@pub"] = times_ns
-            col.layout.fill(block, col.values, f"{s}|")
+            col.layout.fill(block, values, f"{s}|")
         return rows
 
 
