@@ -276,8 +276,8 @@ class RecordingScorer:
                 self.tracks[name] = _Track(name, track.filter, track.gyro_source, rows)
             out[name] = {
                 key: np.concatenate([getattr(p.estimates[name], key)[a:b] for p, a, b in taken])
-                for key in ("quaternion", "bias", "kp", "alpha", "motion_class", "flags")
-            }
+                for key in ("quaternion", "bias", "kp", "alpha", "motion_class", "flags", "euler")
+            }  # euler: each chunk's cached angles (the MCAP sink computed them), not computed again
         return rec, out
 
     def _block(self, m: int) -> None:
@@ -302,7 +302,7 @@ class RecordingScorer:
         for name, d in data.items():
             tr = self.tracks[name]
             q = d["quaternion"]
-            euler = quat_to_euler(q)
+            euler = d.pop("euler")  # quat_to_euler(q), row by row: the same bits joined or not
             e_deg = np.degrees(euler)
             tr.euler.add(e_deg[mask])
             tr.euler_all.add(e_deg)
@@ -514,6 +514,9 @@ def _tail(part: RunResult, start: int) -> RunResult:
         )
         for name, t in part.estimates.items()
     }
+    for name, t in part.estimates.items():
+        if "euler" in t.__dict__:  # the chunk's cached Euler angles (a cached_property) carried over
+            estimates[name].__dict__["euler"] = t.euler[start:]
     return RunResult(recording=rec, estimates=estimates)
 
 

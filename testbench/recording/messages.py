@@ -321,7 +321,9 @@ def run_slots(
         accel_in = out.vec(np.asarray(rec.accel[sl], dtype=np.float64))
     for name, track in run.estimates.items():
         q = out.quat(np.asarray(track.quaternion[sl], dtype=np.float64), estimate=True)
-        euler = out.euler(q) if not out.ours else ch.euler_angles(q)
+        # ours: the track's own Euler angles (computed once a chunk, shared with the scorer), the
+        # same bits as ch.euler_angles(q) of the slice (quat_to_euler is row by row)
+        euler = out.euler(q) if not out.ours else track.euler[sl]
         err = np.full((n, 3), np.nan) if truth_euler is None else ch.euler_error_deg(euler, truth_euler)
         est_tf.append((ch.WORLD_FRAME, ch.estimate_frame_id(name), imu_pos, q))
         if foreign:
