@@ -366,3 +366,21 @@ def test_testbench_files_are_compressed_at_the_output_level(tmp_path: Path) -> N
     assert differs > 0
     summary = make_reader(io.BytesIO(path.read_bytes()), validate_crcs=True).get_summary()
     assert summary is not None and summary.statistics is not None
+
+
+def test_the_chunks_crc32_is_zlibs() -> None:
+    """The pipeline's CRC-32 (ISA-L's when installed) gives zlib.crc32's values: whole, continued
+    from a running value (the data section's), on bytes and memoryviews, at lengths around the
+    kernels' block sizes; the installed one is ISA-L's (the dependency is in place)."""
+    import zlib
+
+    rng = np.random.default_rng(11)
+    assert chunk_pipeline.crc32.__module__.startswith("isal")
+    running_ours = running_zlib = 0
+    for n in (0, 1, 15, 16, 17, 63, 64, 65, 255, 4096, 4097, 65_536 + 3, 1 << 20):
+        data = rng.integers(0, 256, n, dtype=np.uint8).tobytes()
+        assert chunk_pipeline.crc32(data) == zlib.crc32(data)
+        assert chunk_pipeline.crc32(memoryview(data)) == zlib.crc32(data)
+        running_ours = chunk_pipeline.crc32(data, running_ours)
+        running_zlib = zlib.crc32(data, running_zlib)
+        assert running_ours == running_zlib

@@ -5,13 +5,14 @@ records by default) compresses the records with ``zstandard.compress`` at its de
 computes their CRC-32, and writes the Chunk record, one MessageIndex record per channel and the
 bookkeeping (``ChunkIndex``, the chunk count), all on the calling thread. For ``testbench process``
 on a long log that is about half of the MCAP stage (a million 1 kHz samples: 1,690 chunks, 3.6 s of
-zstd and 0.6 s of CRC out of 9.7 s). zstd, ``zlib.crc32`` and file writes release the GIL, and the
-VM has two cores, so :meth:`ChunkPipeline.finalize` does what the library does in two halves:
+zstd and 0.6 s of CRC out of 9.7 s). zstd, the CRC-32 (``crc32``: ISA-L's, else ``zlib.crc32``)
+and file writes release the GIL, and the VM has two cores, so :meth:`ChunkPipeline.finalize` does
+what the library does in two halves:
 
 1. at once, on the caller's thread: end the chunk builder as the library does (``ChunkBuilder.end``,
    the chunk count, then the builder's ``reset`` state with a fresh message-index dict) and hand the
    records to ONE worker thread (:class:`concurrent.futures.ThreadPoolExecutor`);
-2. on the worker, strictly in chunk order: ``(zstandard.compress(records), zlib.crc32(records))`` --
+2. on the worker, strictly in chunk order: ``(zstandard.compress(records), crc32(records))`` --
    the library's own calls, through the ``zstandard`` module the library imported (the one
    compressor of :func:`compress_chunk` kept for every chunk: the same bytes, and 40 % less CPU than
    a new one per chunk on a thread) -- then the Chunk record, the MessageIndex records and the
@@ -52,7 +53,6 @@ from __future__ import annotations
 import os
 import stat
 import struct
-import zlib
 from collections import deque
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
@@ -66,6 +66,11 @@ from mcap.opcode import Opcode
 from mcap.records import MessageIndex
 from mcap.writer import CompressionType, IndexType, Writer
 from numpy.typing import NDArray
+
+try:  # CRC-32 by ISA-L: zlib.crc32's values, about 4x faster (pyproject.toml); both release the GIL
+    from isal.isal_zlib import crc32
+except ImportError:  # pragma: no cover (isal is a dependency; a platform without its wheel)
+    from zlib import crc32
 
 #: Chunks compressed or waiting to be written at most (each about ``chunk_size`` bytes of records
 #: plus its compressed copy): the worker may run this far ahead of the file.
@@ -125,7 +130,7 @@ def compress_chunk(compressor: Any, records: bytes, crc: bool) -> tuple[bytes, i
     zstd's context, several MB, is allocated and freed in it for every chunk) and 160 MB of peak
     RSS; one kept compressor on the worker costs 0.50 s.
     """
-    return compressor.compress(records), zlib.crc32(records) if crc else 0
+    return compressor.compress(records), crc32(records) if crc else 0
 
 
 @dataclass(frozen=True)
@@ -352,7 +357,7 @@ class ChunkPipeline:
         """The writer's ``__flush`` of ``data``: the data-section CRC, then the stream."""
         if self._data_crc:
             w: Any = self.writer
-            w._Writer__data_section_crc = zlib.crc32(data, w._Writer__data_section_crc)
+            w._Writer__data_section_crc = crc32(data, w._Writer__data_section_crc)
         self._stream.write(data)
 
 
