@@ -369,16 +369,35 @@ def _rosbags_paths(path: Path, fmt: str) -> list[Path]:
     return [path]
 
 
+def any_reader(paths: list[Path]) -> Any:
+    """rosbags' ``AnyReader`` of ``paths``, a ROS 1 bag's reader holding no message index where the
+    bag is in time order (:class:`~testbench.recording.ros1_index.TimeOrderedReader1`: the same
+    messages in the same order)."""
+    from rosbags.highlevel import AnyReader, AnyReaderError
+
+    reader = AnyReader(paths)
+    if not reader.is2:
+        from rosbags.rosbag1 import ReaderError
+
+        from testbench.recording.ros1_index import TimeOrderedReader1
+
+        try:
+            reader.readers = [TimeOrderedReader1(p) for p in paths]
+        except ReaderError as err:  # as AnyReader's own constructor
+            raise AnyReaderError(*err.args) from None
+    return reader
+
+
 @contextmanager
 def _open_rosbags(
     path: Path, fmt: str, topic: str | None, report: IngestReport, mag: str | None = None
 ) -> Iterator[Bag]:
     try:
-        from rosbags.highlevel import AnyReader, AnyReaderError
+        from rosbags.highlevel import AnyReaderError
     except ImportError:
         _need("rosbags")
     try:
-        with AnyReader(_rosbags_paths(path, fmt)) as reader:
+        with any_reader(_rosbags_paths(path, fmt)) as reader:
             types = {c.topic: _normalise(c.msgtype) for c in reader.connections}
             chosen = _select(path, types, topic, report)
             pose_topics = {t: ty for t, ty in types.items() if ty in POSE_TYPES}
