@@ -31,10 +31,11 @@ the clock's distinct intervals (16 bytes each, and the stamps before the first t
 there are at most 4,096 of them: a quantised clock has tens; random stamps hold one value per
 sample), the ``frame_id`` counts (one entry per distinct ``frame_id``), a block of messages and the
 chain's fixed buffers. The ``mcap`` reader holds the bag's chunk index (its summary, about 670 B a
-chunk: 0.25 B a message at 1 MiB chunks); rosbags' sqlite3 reader nothing per message; rosbags'
-ROS 1 reader the bag's message index (about 100 B a message, measured: a tenth of the whole-file
-path, not flat). docs/performance.md has the measurements, tests/test_process_ros_stream.py the
-tests.
+chunk: 0.25 B a message at 1 MiB chunks); rosbags' sqlite3 reader nothing per message; a ROS 1 bag
+is read by :class:`~testbench.recording.ros1_index.TimeOrderedReader1`, rosbags' reader without its
+message index in memory when the bag is in time order (a bag out of order holds rosbags' index,
+about 240 B a message). docs/performance.md has the measurements, tests/test_process_ros_stream.py
+the tests.
 
 What is streamed: ROS 2 MCAP, ROS 2 sqlite3 (a ``.db3`` or its bag directory) and ROS 1 bags with
 no reference (no orientation in the Imu messages, ``--reference none``, a placeholder orientation not
