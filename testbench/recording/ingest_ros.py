@@ -273,6 +273,8 @@ def _open_mcap(path: Path, topic: str | None, report: IngestReport, mag: str | N
     from mcap.exceptions import McapError
     from mcap.reader import make_reader
 
+    from testbench.recording.mcap_order import file_order_messages, in_log_time_order
+
     try:
         from mcap_ros2.decoder import DecoderFactory
     except ImportError:
@@ -314,6 +316,9 @@ def _open_mcap(path: Path, topic: str | None, report: IngestReport, mag: str | N
         wanted = [chosen, *pose_topics, *([mags.topic] if mags is not None else [])]
 
         damaged = (McapError, EOFError, ValueError, KeyError, IndexError, struct.error)
+        # the file's order where it is the log-time order (mcap_order: the same sequence, no heap)
+        ids = [k for k, c in summary.channels.items() if c.topic in wanted]
+        file_order = in_log_time_order(fh, summary, ids)
 
         def messages() -> Iterator[tuple[str, Any, int]]:
             try:
@@ -326,7 +331,12 @@ def _open_mcap(path: Path, topic: str | None, report: IngestReport, mag: str | N
 
         def raw() -> Iterator[tuple[str, bytes, int]]:
             try:
-                for _schema, channel, message in reader.iter_messages(topics=wanted):
+                undecoded = (
+                    file_order_messages(fh, summary, ids)
+                    if file_order
+                    else ((c, m) for _s, c, m in reader.iter_messages(topics=wanted))
+                )
+                for channel, message in undecoded:
                     yield channel.topic, message.data, message.log_time
             except damaged as exc:
                 raise IngestError(
