@@ -462,7 +462,12 @@ def test_sample_records_put_scalars_in_the_rows() -> None:
         values = dict(b.values)
         for j, name in enumerate(b.layout.dtype.names):
             if (j + k) % 3 == 0:
-                values[name] = values[name][5] if j % 2 else float(values[name][5])
+                v = values[name][5]
+                kind = b.layout.dtype.fields[name][0].kind
+                # the array's own scalar; a Python number; a scalar of another dtype (float32 into
+                # a float64 leaf, int64 into a narrower integer one)
+                other = np.float32(v) if kind == "f" else np.int64(v) if v <= np.iinfo(np.int64).max else v
+                values[name] = (v, float(v) if kind == "f" else int(v), other)[j % 3]
         blocks.append(b.layout.defer(n, values))
     times = np.arange(n, dtype=np.int64) * 1000
     records = message_adder.SampleRecords([3, 1, 4], [b.layout for b in blocks])

@@ -58,10 +58,12 @@ def small_blocks(monkeypatch):
     monkeypatch.setattr(recording_stream, "SCORE_BLOCK", 256)
 
 
-def test_streamed_scores_equal_the_whole_run_scores(tmp_path, small_blocks) -> None:
+# rfu: our frames, where the scorer joins the Euler angles the MCAP writer cached on each chunk
+@pytest.mark.parametrize("body", ["flu", "rfu"])
+def test_streamed_scores_equal_the_whole_run_scores(tmp_path, small_blocks, body) -> None:
     csv = _csv(tmp_path / "log.csv")
     res = process_file(
-        csv, tmp_path / "out", body_frame="flu", estimators=["cf", "acf"], warmup_s=1.5, keep_run=True,
+        csv, tmp_path / "out", body_frame=body, estimators=["cf", "acf"], warmup_s=1.5, keep_run=True,
         chunk_samples=300,
     )  # fmt: skip
     run, ref = res.run, res.reference

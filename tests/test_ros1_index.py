@@ -102,3 +102,53 @@ def test_the_ingest_readers_anyreader_uses_it(tmp_path) -> None:
         with AnyReader([bag]) as plain:
             want = [(c.topic, t, bytes(d)) for c, t, d in plain.messages(connections=list(plain.connections))]
         assert got == want and len(got) == sum(len(v) for v in times.values())
+
+
+def test_a_connection_going_back_only_at_a_chunk_boundary_is_sorted(tmp_path) -> None:
+    """Each IndexData record in order, the second chunk's first entry before the first chunk's last:
+    not time-ordered (the check across records), read as rosbags sorts it."""
+    base = 1_610_000_000 * 10**9
+    t = [base + k * 1000 for k in range(800)]
+    plain = _bag(tmp_path / "plain.bag", {"/a": t})
+    with Reader1(plain) as r:
+        first = r.chunk_infos[0].connection_counts[0]
+        assert 1 < first < 800
+    t[first] = t[first - 1] - 3  # back across the boundary only; each record stays in order
+    bag = _bag(tmp_path / "boundary.bag", {"/a": t})
+    with Reader1(bag) as r:
+        assert r.chunk_infos[0].connection_counts[0] == first  # the same chunks
+    with TimeOrderedReader1(bag) as r:
+        assert not r.time_ordered
+    assert _messages(TimeOrderedReader1, bag) == _messages(Reader1, bag)
+
+
+def test_an_index_that_disagrees_with_the_chunks_is_refused_not_read_empty(tmp_path, monkeypatch) -> None:
+    """A rosbags whose open no longer reads the index through read_index_data (simulated) would
+    leave every connection empty: refused instead, as a one-line reader error; and a damaged
+    IndexData record (a size that is not its count's) is a one-line IngestError of process."""
+    from rosbags.rosbag1 import ReaderError
+
+    from testbench.recording.ingest import IngestError, IngestReport
+    from testbench.recording.ingest_ros import read_ros
+
+    base = 1_620_000_000 * 10**9
+    bag = _bag(tmp_path / "a.bag", {"/a": [base + k * 1000 for k in range(300)]})
+    with monkeypatch.context() as m:
+        m.setattr(Reader1, "read_index_data", lambda self, pos, indexes: None)
+        m.setattr(
+            TimeOrderedReader1,
+            "read_index_data",
+            lambda self, pos, indexes: Reader1.read_index_data(self, pos, indexes),
+        )
+        with pytest.raises(ReaderError, match="index entries"):
+            TimeOrderedReader1(bag).open()
+    data = bytearray(bag.read_bytes())
+    record = data.index(b"op=\x04")  # the first IndexData record's header: op, ver, conn, count
+    k = data.index(b"count=", record)
+    count = int.from_bytes(data[k + 6 : k + 10], "little")
+    data[k + 6 : k + 10] = (count + 1).to_bytes(4, "little")  # one entry more than its data holds
+    bad = tmp_path / "bad.bag"
+    bad.write_bytes(bytes(data))
+    report = IngestReport(path=str(bad), format="ros1")
+    with pytest.raises(IngestError, match=f"bad.bag: cannot read the bag .*IDXDATA of {count + 1} entries"):
+        read_ros(bad, "ros1", None, report)

@@ -116,6 +116,9 @@ class RunResult:
                     for f in ("quaternion", "bias", "kp", "alpha", "motion_class", "flags")
                 },
             )
+            if all("euler" in t.__dict__ for t in tracks):  # every chunk's cached angles (the MCAP
+                # writer's): joined, not computed again (quat_to_euler is row by row: the same bits)
+                estimates[name].__dict__["euler"] = np.concatenate([t.euler for t in tracks])
         return cls(recording=rec, denoised=denoised, estimates=estimates, settings=dict(first.settings))
 
     def gyro(self, source: str) -> FloatArray:

@@ -383,18 +383,13 @@ def any_reader(paths: list[Path]) -> Any:
     """rosbags' ``AnyReader`` of ``paths``, a ROS 1 bag's reader holding no message index where the
     bag is in time order (:class:`~testbench.recording.ros1_index.TimeOrderedReader1`: the same
     messages in the same order)."""
-    from rosbags.highlevel import AnyReader, AnyReaderError
+    from rosbags.highlevel import AnyReader
 
     reader = AnyReader(paths)
-    if not reader.is2:
-        from rosbags.rosbag1 import ReaderError
-
+    if not reader.is2:  # its constructor made (and checked) rosbags' readers; these open instead
         from testbench.recording.ros1_index import TimeOrderedReader1
 
-        try:
-            reader.readers = [TimeOrderedReader1(p) for p in paths]
-        except ReaderError as err:  # as AnyReader's own constructor
-            raise AnyReaderError(*err.args) from None
+        reader.readers = [TimeOrderedReader1(p) for p in paths]
     return reader
 
 

@@ -1,7 +1,8 @@
 """rosbags' ROS 1 reader without its message index in memory (issue 24, item 4: bounded memory).
 
 ``rosbags.rosbag1.Reader.open`` reads every IndexData record of the bag into Python tuples (time,
-chunk position, offset: about 100-140 B a message, measured on a streamed ``process``), sorts each
+chunk position, offset: about 240 B a message of peak RSS, measured on a streamed ``process`` of a
+million messages), sorts each
 connection's list by time (a stable sort) and ``Reader.messages`` merges the lists of the wanted
 connections (``heapq.merge``). :class:`TimeOrderedReader1` gives the same messages in the same order
 without holding them: it reads each IndexData record's times as one numpy array while the bag opens,
@@ -14,8 +15,10 @@ back within a connection (written out of order) is indexed as rosbags does it, i
 
 It relies on ``Reader.open`` calling ``read_index_data(chunk_pos, indexes)`` once per IndexData
 record and on ``Reader.messages`` reading ``self.indexes[connection id]`` with ``heapq.merge``
-(rosbags 0.10-0.11); tests/test_ros1_index.py checks the messages against rosbags' own reader, in
-order and bytes, on ordered and unordered bags.
+(rosbags 0.10-0.11, the range pyproject.toml allows); tests/test_ros1_index.py checks the messages
+against rosbags' own reader, in order and bytes, on ordered and unordered bags. Its IndexData
+records are read whole, each checked (rosbags reads the first one's header and assumes the rest):
+a damaged one is refused where rosbags might read on -- a one-line "cannot read the bag" either way.
 """
 
 from __future__ import annotations
@@ -82,6 +85,19 @@ class TimeOrderedReader1(Reader1):
     """
 
     def open(self) -> None:
+        """Open the bag (rosbags' ``Reader.open``), its message index noted, not held, where each
+        connection is in time order (:attr:`time_ordered`); else held as rosbags holds it.
+
+        Raises
+        ------
+        ReaderError
+            rosbags' errors; also an IndexData record that rosbags would read but is damaged (a
+            version other than 1, a size that is not its count's), and entry counts that disagree
+            with the chunks' own (a damaged bag, or a rosbags whose ``open`` no longer reads the
+            index through :meth:`read_index_data`: refused, never read as empty).
+        """
+        if self.bio is not None:
+            super().open()  # rosbags' "already open" error, this reader's state untouched
         self._records: dict[int, list[tuple[int, int]]] = defaultdict(list)
         self._counts: dict[int, int] = defaultdict(int)
         self._last: dict[int, int] = {}
@@ -89,10 +105,19 @@ class TimeOrderedReader1(Reader1):
         super().open()
         if not self.chunk_infos:
             return
-        lazy = {c.id: _LazyIndex(self, self._records[c.id], self._counts[c.id]) for c in self.connections}
-        # as rosbags: a stable sort by time of each connection's entries -- the file's order when
-        # it is time-ordered, so then nothing is held
-        self.indexes = lazy if self.time_ordered else {k: sorted(v) for k, v in lazy.items()}  # type: ignore[assignment]
+        try:
+            for c in self.connections:
+                expected = sum(info.connection_counts.get(c.id, 0) for info in self.chunk_infos)
+                if self._counts[c.id] != expected:
+                    got = self._counts[c.id]
+                    raise ReaderError(f"connection {c.id}: {got} index entries, the chunk infos {expected}.")
+            lazy = {c.id: _LazyIndex(self, self._records[c.id], self._counts[c.id]) for c in self.connections}
+            # as rosbags: a stable sort by time of each connection's entries -- the file's order when
+            # it is time-ordered, so then nothing is held
+            self.indexes = lazy if self.time_ordered else {k: sorted(v) for k, v in lazy.items()}  # type: ignore[assignment]
+        except BaseException:
+            self.close()
+            raise
         self.connections = [type(c)(*c[0:5], len(self.indexes[c.id]), *c[6:]) for c in self.connections]
 
     def read_index_data(self, pos: int, indexes: dict[int, list[IndexData]]) -> None:
