@@ -66,7 +66,7 @@ def test_a_file_in_time_order_reads_as_the_heap_reads_it() -> None:
 
 
 @pytest.mark.parametrize(
-    "case", ["back in one channel", "back across channels", "no message index", "unchunked"]
+    "case", ["back in one channel", "back across channels", "no message index", "no index", "unchunked"]
 )
 def test_a_file_out_of_order_or_without_an_index_keeps_the_heap(case) -> None:
     t = [10**15 + k * 100 for k in range(600)]
@@ -75,7 +75,9 @@ def test_a_file_out_of_order_or_without_an_index_keeps_the_heap(case) -> None:
         events = [("/a", x) for x in t[:300] + t[200:100:-1] + t[300:]]
     elif case == "back across channels":  # each topic in order, /b lagging /a in the file
         events = [e for x in t for e in (("/a", x), ("/b", x - 5000))]
-    elif case == "no message index":
+    elif case == "no message index":  # chunk indexes only
+        events, kw = _in_time_order({"/a": t, "/b": t}), {"index_types": IndexType.CHUNK}
+    elif case == "no index":
         events, kw = _in_time_order({"/a": t, "/b": t}), {"index_types": IndexType.NONE}
     else:
         events, kw = _in_time_order({"/a": t, "/b": t}), {"use_chunking": False}
@@ -120,3 +122,24 @@ def test_a_message_index_that_lies_is_a_damaged_file(tmp_path: Path) -> None:
     bag.write_bytes(bytes(data))
     with pytest.raises(IngestError, match="damaged MCAP file .*message index disagrees"):
         open_ros_stream(bag)  # pass 1 of process: the file's order, checked
+
+
+@pytest.mark.parametrize("index", [IndexType.ALL, IndexType.CHUNK])  # CHUNK: no message index
+def test_unchecked_it_is_the_insert_order_readers_sequence(index) -> None:
+    """check_order=False (the testbench file reader): mcap's log_time_order=False sequence, time
+    order or not, with or without message indexes, a chunk at a time."""
+    t = [10**15 + k * 100 for k in range(700)]
+    events = [e for x in t for e in (("/a", x), ("/b", x - 5000), ("/c", x + 1))]
+    fh = io.BytesIO(_file(events, index_types=index))
+    reader = make_reader(fh, validate_crcs=True)
+    summary = reader.get_summary()
+    for topics in (["/a", "/b"], ["/c"]):
+        ids = [k for k, c in summary.channels.items() if c.topic in topics]
+        want = [
+            (c.topic, m.log_time, m.data)
+            for _s, c, m in reader.iter_messages(topics=topics, log_time_order=False)
+        ]
+        got = [
+            (c.topic, m.log_time, m.data) for c, m in file_order_messages(fh, summary, ids, check_order=False)
+        ]
+        assert got == want and len(got) == 700 * len(topics)

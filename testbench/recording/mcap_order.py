@@ -90,26 +90,33 @@ def in_log_time_order(fh: BinaryIO, summary: Any, channel_ids: Iterable[int]) ->
 
 
 def file_order_messages(
-    fh: BinaryIO, summary: Any, channel_ids: Iterable[int], validate_crcs: bool = True
+    fh: BinaryIO,
+    summary: Any,
+    channel_ids: Iterable[int],
+    validate_crcs: bool = True,
+    check_order: bool = True,
 ) -> Iterator[tuple[Any, Message]]:
     """``(channel, message)`` of ``channel_ids`` in the file's order: each chunk of the summary that
-    indexes one of them, read and broken up as ``SeekingReader.iter_messages`` reads it (CRCs
-    checked), one chunk in memory at a time (``mcap``'s own ``log_time_order=False`` expands every
-    chunk before it yields the first message: the whole file in memory). Only for a file
-    :func:`in_log_time_order` accepts; a message earlier than the one before raises ``McapError``
+    may hold one of them (it indexes one, or has no message index), read and broken up as
+    ``SeekingReader.iter_messages`` reads it (CRCs checked), one chunk in memory at a time --
+    ``iter_messages(log_time_order=False)``'s sequence, without its first expanding every chunk
+    (the whole file's messages in memory before the first is yielded). ``check_order``: for a file
+    :func:`in_log_time_order` accepts, a message earlier than the one before raises ``McapError``
     (its message index disagrees with its chunk)."""
     wanted = set(channel_ids)
     last = -1
     for chunk_index in summary.chunk_indexes:
-        if not wanted.intersection(chunk_index.message_index_offsets):
+        indexed = chunk_index.message_index_offsets
+        if indexed and not wanted.intersection(indexed):
             continue
         fh.seek(chunk_index.chunk_start_offset + 1 + 8)  # past the record's opcode and length
         chunk = Chunk.read(ReadDataStream(fh))
         for record in breakup_chunk(chunk, validate_crc=validate_crcs):
             if isinstance(record, Message) and record.channel_id in wanted:
-                if record.log_time < last:
-                    raise McapError("a message index disagrees with its chunk's messages")
-                last = record.log_time
+                if check_order:
+                    if record.log_time < last:
+                        raise McapError("a message index disagrees with its chunk's messages")
+                    last = record.log_time
                 yield summary.channels[record.channel_id], record
 
 

@@ -36,6 +36,7 @@ from testbench.core.samples import JOINTS, Recording
 from testbench.recording import channel_values, integrity, ros2_cdr
 from testbench.recording import channels as ch
 from testbench.recording.integrity import fail
+from testbench.recording.mcap_order import file_order_messages
 
 #: Messages decoded at a time per channel (bounds the memory of the CDR bytes held).
 BATCH = 4096
@@ -245,7 +246,9 @@ def _read_indexed(out: _File, fh: BinaryIO, plan: Plan, keep: bool) -> bool:
     out.attachments = list(reader.iter_attachments())
     if out.decoded:
         by_id = {cid: out.decoded.get(c.topic) for cid, c in out.channels.items()}
-        for _schema, channel, message in reader.iter_messages(topics=list(out.decoded), log_time_order=False):
+        # the file's order, a chunk at a time (mcap's log_time_order=False holds every message first)
+        ids = [cid for cid, dec in by_id.items() if dec is not None]
+        for channel, message in file_order_messages(fh, summary, ids, check_order=False):
             dec = by_id[channel.id]
             assert dec is not None
             dec.add(message.log_time, message.data)
