@@ -143,3 +143,24 @@ def test_unchecked_it_is_the_insert_order_readers_sequence(index) -> None:
             (c.topic, m.log_time, m.data) for c, m in file_order_messages(fh, summary, ids, check_order=False)
         ]
         assert got == want and len(got) == 700 * len(topics)
+
+
+def test_a_message_on_an_unknown_channel_raises_as_mcaps_reader_does() -> None:
+    """A chunk holding a message whose channel the summary does not know (a damaged file): KeyError,
+    read in the file's order or by mcap's reader alike (the bag readers turn it into an IngestError)."""
+    out = io.BytesIO()
+    w = Writer(out, chunk_size=1 << 20, compression=CompressionType.ZSTD)
+    w.start()
+    cid = w.register_channel("/a", "raw", w.register_schema("x", "raw", b""))
+    for k in range(10):
+        w.add_message(cid if k != 5 else 99, log_time=k, data=b"m", publish_time=k)
+    w.finish()
+    fh = io.BytesIO(out.getvalue())
+    reader = make_reader(fh, validate_crcs=True)
+    summary = reader.get_summary()
+    assert 99 not in summary.channels
+    with pytest.raises(KeyError):
+        list(reader.iter_messages(topics=["/a"], log_time_order=False))
+    for check in (True, False):
+        with pytest.raises(KeyError):
+            list(file_order_messages(fh, summary, [cid], check_order=check))

@@ -112,12 +112,15 @@ def file_order_messages(
         fh.seek(chunk_index.chunk_start_offset + 1 + 8)  # past the record's opcode and length
         chunk = Chunk.read(ReadDataStream(fh))
         for record in breakup_chunk(chunk, validate_crc=validate_crcs):
-            if isinstance(record, Message) and record.channel_id in wanted:
+            if not isinstance(record, Message):
+                continue
+            channel = summary.channels[record.channel_id]  # an unknown channel: KeyError, as mcap's
+            if record.channel_id in wanted:
                 if check_order:
                     if record.log_time < last:
                         raise McapError("a message index disagrees with its chunk's messages")
                     last = record.log_time
-                yield summary.channels[record.channel_id], record
+                yield channel, record
 
 
 __all__ = ["file_order_messages", "in_log_time_order"]
