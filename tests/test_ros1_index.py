@@ -134,12 +134,7 @@ def test_an_index_that_disagrees_with_the_chunks_is_refused_not_read_empty(tmp_p
     base = 1_620_000_000 * 10**9
     bag = _bag(tmp_path / "a.bag", {"/a": [base + k * 1000 for k in range(300)]})
     with monkeypatch.context() as m:
-        m.setattr(Reader1, "read_index_data", lambda self, pos, indexes: None)
-        m.setattr(
-            TimeOrderedReader1,
-            "read_index_data",
-            lambda self, pos, indexes: Reader1.read_index_data(self, pos, indexes),
-        )
+        m.setattr(TimeOrderedReader1, "read_index_data", lambda self, pos, indexes: None)  # not called
         with pytest.raises(ReaderError, match="index entries"):
             TimeOrderedReader1(bag).open()
     data = bytearray(bag.read_bytes())

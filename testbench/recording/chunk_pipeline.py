@@ -94,7 +94,7 @@ _CHUNK_HEAD = struct.Struct("<BQQQQII4sQ")
 _ZSTD = b"zstd"
 _CHUNK_FIXED = _CHUNK_HEAD.size - 9  # the record's length less the data's
 #: A MessageIndex record's head: opcode, record length, channel id, the pairs' byte length.
-_INDEX_HEAD = struct.Struct("<BQHI")
+MESSAGE_INDEX_HEAD = struct.Struct("<BQHI")
 
 #: The wrapped methods that end the chunk being built (the library's ``__finalize_chunk`` first).
 ENDING_METHODS = ("finish", "flush")
@@ -331,7 +331,9 @@ class ChunkPipeline:
             for cid, index in ended.message_indices.items():
                 offsets.append((cid, message_index_start_offset + length))
                 pairs = message_index_pairs(index)
-                parts.append(_INDEX_HEAD.pack(Opcode.MESSAGE_INDEX, 6 + pairs.nbytes, cid, pairs.nbytes))
+                parts.append(
+                    MESSAGE_INDEX_HEAD.pack(Opcode.MESSAGE_INDEX, 6 + pairs.nbytes, cid, pairs.nbytes)
+                )
                 parts.append(pairs.tobytes())
                 length += 15 + pairs.nbytes
             self._put(b"".join(parts))
@@ -424,6 +426,7 @@ class PackedRecord:
 
 __all__ = [
     "DEPTH",
+    "MESSAGE_INDEX_HEAD",
     "ENDING_METHODS",
     "WRITING_METHODS",
     "WRITE_BACK_BYTES",

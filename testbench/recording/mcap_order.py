@@ -23,19 +23,18 @@ with its chunk is refused as a damaged file, not read in another order.
 
 from __future__ import annotations
 
-import struct
 from collections.abc import Iterable, Iterator
 from typing import Any, BinaryIO
 
 import numpy as np
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
+from mcap.opcode import Opcode
 from mcap.records import Chunk, Message
 from mcap.stream_reader import breakup_chunk
 
-#: A MessageIndex record's head: opcode, record length, channel id, the pairs' byte length.
-_INDEX_HEAD = struct.Struct("<BQHI")
-_MESSAGE_INDEX_OPCODE = 0x07
+from testbench.recording.chunk_pipeline import MESSAGE_INDEX_HEAD
+
 #: One MessageIndex entry: log time, offset of the Message record in the uncompressed chunk.
 _PAIR = np.dtype([("log", "<u8"), ("offset", "<u8")])
 
@@ -43,11 +42,11 @@ _PAIR = np.dtype([("log", "<u8"), ("offset", "<u8")])
 def _pairs(fh: BinaryIO, position: int) -> np.ndarray | None:
     """The (log time, offset) pairs of the MessageIndex record at ``position``; None if it is not one."""
     fh.seek(position)
-    head = fh.read(_INDEX_HEAD.size)
-    if len(head) != _INDEX_HEAD.size:
+    head = fh.read(MESSAGE_INDEX_HEAD.size)
+    if len(head) != MESSAGE_INDEX_HEAD.size:
         return None
-    opcode, _, _, size = _INDEX_HEAD.unpack(head)
-    if opcode != _MESSAGE_INDEX_OPCODE or size % _PAIR.itemsize:
+    opcode, _, _, size = MESSAGE_INDEX_HEAD.unpack(head)
+    if opcode != Opcode.MESSAGE_INDEX or size % _PAIR.itemsize:
         return None
     data = fh.read(size)
     if len(data) != size:

@@ -2,16 +2,16 @@
 
 ``rosbags.rosbag1.Reader.open`` reads every IndexData record of the bag into Python tuples (time,
 chunk position, offset: about 240 B a message of peak RSS, measured on a streamed ``process`` of a
-million messages), sorts each
-connection's list by time (a stable sort) and ``Reader.messages`` merges the lists of the wanted
-connections (``heapq.merge``). :class:`TimeOrderedReader1` gives the same messages in the same order
-without holding them: it reads each IndexData record's times as one numpy array while the bag opens,
-keeps only where each record is (a few numbers a chunk and connection), and checks that each
-connection's times never decrease in the file's order (chunk by chunk, record by record). Where
-they do not, the stable sort would leave every list as it is, so each connection's index is
-re-read lazily from the file, a record at a time, as ``heapq.merge`` asks for it
-(:class:`_LazyIndex`); the rest of ``Reader.messages`` is rosbags' own. A bag whose times do go
-back within a connection (written out of order) is indexed as rosbags does it, in memory.
+million messages), sorts each connection's list by time (a stable sort) and ``Reader.messages``
+merges the lists of the wanted connections (``heapq.merge``). :class:`TimeOrderedReader1` gives the
+same messages in the same order without holding them: it reads each IndexData record's times as
+one numpy array while the bag opens, keeps only where each record is (a few numbers a chunk and
+connection), and checks that each connection's times never decrease in the file's order (chunk by
+chunk, record by record). Where they never do, the stable sort leaves every list as the file has
+it, so each connection's index is re-read lazily from the file, a record at a time, as
+``heapq.merge`` asks for it (:class:`_LazyIndex`); the rest of ``Reader.messages`` is rosbags' own.
+A bag whose times do go back within a connection (written out of order) is indexed as rosbags
+does it, in memory.
 
 It relies on ``Reader.open`` calling ``read_index_data(chunk_pos, indexes)`` once per IndexData
 record and on ``Reader.messages`` reading ``self.indexes[connection id]`` with ``heapq.merge``
