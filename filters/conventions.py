@@ -42,10 +42,13 @@ permutations, no rounding), so data taken out into a foreign frame and back are 
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.spatial.transform import Rotation
+
+if TYPE_CHECKING:  # imported where used: scipy.spatial costs ~0.3 s of every command's start
+    from scipy.spatial.transform import Rotation
 
 #: Default local gravity magnitude (m/s^2); configs may override it.
 STANDARD_GRAVITY = 9.80665
@@ -67,10 +70,19 @@ def _real(a: ArrayLike, name: str) -> FloatArray:
     return arr.astype(np.float64, copy=False)
 
 
+def rotation_class() -> type[Rotation]:
+    """scipy's ``Rotation``, imported on first use: ``scipy.spatial`` (with ``scipy.sparse``,
+    ``scipy.special`` and ``scipy.linalg``) takes about 0.3 s to import, which a command that never
+    builds a ``Rotation`` (``testbench process`` in our frames, for one) need not pay."""
+    from scipy.spatial.transform import Rotation
+
+    return Rotation
+
+
 def to_rotation(q: ArrayLike) -> Rotation:
     """scipy ``Rotation`` from scalar-first quaternion(s) ``q_b^n`` of shape (4,) or (N, 4)."""
     q = _real(q, "q")
-    return Rotation.from_quat(q[..., [1, 2, 3, 0]])
+    return rotation_class().from_quat(q[..., [1, 2, 3, 0]])
 
 
 def from_rotation(r: Rotation) -> FloatArray:
@@ -126,7 +138,7 @@ def _dcm_entries(q: FloatArray, which: list[tuple[int, int]]) -> list[FloatArray
 
 def dcm_to_quat(c: ArrayLike) -> FloatArray:
     """Scalar-first quaternion(s) ``q_b^n`` from ``C_b^n`` of shape (3, 3) or (N, 3, 3)."""
-    return from_rotation(Rotation.from_matrix(_real(c, "c")))
+    return from_rotation(rotation_class().from_matrix(_real(c, "c")))
 
 
 def rotation_dcm_to_quat(c: ArrayLike) -> FloatArray:
@@ -248,7 +260,7 @@ def euler_to_dcm(euler: ArrayLike) -> FloatArray:
 def euler_to_rotation(euler: ArrayLike) -> Rotation:
     """scipy ``Rotation`` for ``[roll, pitch, heading]`` (rad), shape (3,) or (N, 3)."""
     e = _real(euler, "euler")
-    return Rotation.from_euler(EULER_SEQUENCE, e[..., [2, 1, 0]])
+    return rotation_class().from_euler(EULER_SEQUENCE, e[..., [2, 1, 0]])
 
 
 def euler_to_quat(euler: ArrayLike) -> FloatArray:

@@ -12,9 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial.transform import Rotation
 
-from filters.conventions import from_rotation, quat_multiply
+from filters.conventions import from_rotation, quat_multiply, rotation_class
 
 
 @dataclass(frozen=True)
@@ -47,5 +46,5 @@ class FrameSpec:
         angle = np.atleast_1d(np.asarray(angle, dtype=np.float64))
         if self.joint is None:
             return np.tile(np.asarray(self.rotation, dtype=np.float64), (angle.size, 1))
-        hinge = from_rotation(Rotation.from_rotvec(angle[:, None] * np.asarray(self.axis)[None, :]))
+        hinge = from_rotation(rotation_class().from_rotvec(angle[:, None] * np.asarray(self.axis)[None, :]))
         return quat_multiply(np.asarray(self.rotation, dtype=np.float64), hinge)

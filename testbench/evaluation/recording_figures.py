@@ -78,7 +78,7 @@ def write_recording_figures(
         plot_pieces(axes[0], t[::s], rec.gyro[::s, k], lw=0.7, label=ax_name)
         plot_pieces(axes[1], t[::s], rec.accel[::s, k], lw=0.7, label=ax_name)
     axes[0].set_ylabel("gyro (rad/s)")
-    axes[1].set_ylabel("accelerometer (m/s$^2$)")
+    axes[1].set_ylabel("accelerometer (m/s²)")
     axes[1].set_xlabel("time (s)")
     for a in axes:
         a.grid(alpha=0.3)
