@@ -384,3 +384,29 @@ def test_the_chunks_crc32_is_zlibs() -> None:
         running_ours = chunk_pipeline.crc32(data, running_ours)
         running_zlib = zlib.crc32(data, running_zlib)
         assert running_ours == running_zlib
+
+
+def test_the_depth_reaches_the_pipeline(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """``McapRunWriter(pipeline_depth=k)`` is the depth of the file's ChunkPipeline (default
+    :data:`~chunk_pipeline.DEPTH`), and ``testbench process``'s file is written at
+    ``PROCESS_PIPELINE_DEPTH`` (through ``McapSink``)."""
+    from testbench.application import process
+    from testbench.application.bench_process import write_bench_csv
+
+    depths: list[int] = []
+    real = chunk_pipeline.ChunkPipeline.__init__
+
+    def spy(
+        self: Any, w: Any, depth: int = chunk_pipeline.DEPTH, level: int = chunk_pipeline.ZSTD_LEVEL
+    ) -> None:
+        depths.append(depth)
+        real(self, w, depth, level)
+
+    monkeypatch.setattr(chunk_pipeline.ChunkPipeline, "__init__", spy)
+    for kw in ({}, {"pipeline_depth": 7}):
+        with writer.McapRunWriter(tmp_path / f"w{len(depths)}.mcap", **kw) as w:
+            w.write_recording(make_recording(50), make_frames())
+    assert depths == [chunk_pipeline.DEPTH, 7]
+    csv = write_bench_csv(tmp_path / "x.csv", 300)
+    process.process_file(csv, tmp_path / "out", estimators=["cf"], body_frame="rfu", figures=False)
+    assert depths[-1] == process.PROCESS_PIPELINE_DEPTH > chunk_pipeline.DEPTH

@@ -255,10 +255,17 @@ class McapSink:
     stage: str | None = "mcap"
 
     def __init__(
-        self, path: str | Path, *, force: bool = False, frames: Any = None, zstd_level: int | None = None
+        self,
+        path: str | Path,
+        *,
+        force: bool = False,
+        frames: Any = None,
+        zstd_level: int | None = None,
+        pipeline_depth: int | None = None,
     ) -> None:
         self.path = Path(path)
         self.zstd_level = zstd_level  # None: McapRunWriter's; `testbench process`: PROCESS_ZSTD_LEVEL
+        self.pipeline_depth = pipeline_depth  # None: McapRunWriter's; `testbench process`: more
         self.label = str(self.path)
         self.force = force
         self.frames = frames  # FileFrames of the messages (None: ours; `testbench process`: the input's)
@@ -271,9 +278,13 @@ class McapSink:
         from testbench.recording.channels import ESTIMATION_METADATA, RUN_METADATA
         from testbench.recording.writer import McapRunWriter
 
-        level = {} if self.zstd_level is None else {"zstd_level": self.zstd_level}
+        options: dict[str, int] = {}
+        if self.zstd_level is not None:
+            options["zstd_level"] = self.zstd_level
+        if self.pipeline_depth is not None:
+            options["pipeline_depth"] = self.pipeline_depth
         writer = McapRunWriter(
-            self.path, force=self.force, imu_variance=imu_variance(header), frames=self.frames, **level
+            self.path, force=self.force, imu_variance=imu_variance(header), frames=self.frames, **options
         ).open()
         self._writer = writer
         writer.add_metadata(RUN_METADATA, header.metadata)

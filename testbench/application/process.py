@@ -78,6 +78,19 @@ from testbench.recording.ingest_ros_stream import open_ros_stream
 from testbench.recording.stream_input import StreamedInput
 from testbench.simulation.seeds import rng_for
 
+#: Samples per chunk of ``process``'s stream (the simulation's stream: ``CHUNK_SAMPLES``, 2,048).
+#: Each chunk pays a fixed cost per estimator, per sink and per MCAP channel (a few hundred numpy
+#: calls). Measured on a million-row 1 kHz CSV against 2,048 (docs/performance.md, sixth round):
+#: the CF/ACF chain 8.11 -> 7.50 s (median of 6 alternated pairs), the default chains 20.2 -> 18.9 s,
+#: the same peak RSS within 5 MB; 16,384 saved no more and held 20-50 MB more.
+PROCESS_CHUNK_SAMPLES = 8192
+#: MCAP chunks (1 MiB of records each) compressed or waiting at most (the simulation's: 3): about
+#: the records of most of a stream chunk of the CF/ACF chain (~1.8 kB a sample), so the encoder can
+#: go on with the next stream chunk while the worker compresses this one's. With 3, a large stream
+#: chunk's MCAP chunks wait for the compression one by one and the two hardly overlap (16,384
+#: samples: the MCAP stage 2.2 -> 5.0 s a million rows).
+PROCESS_PIPELINE_DEPTH = 12
+
 #: Run metadata ``versions`` of a processed file.
 PROCESS_DISTRIBUTIONS = ("numpy", "scipy", "mcap", "mcap-ros2-support", "rosbags")
 
@@ -271,7 +284,7 @@ def process_file(
     force: bool = False,
     figures: bool = True,
     keep_run: bool = False,
-    chunk_samples: int = CHUNK_SAMPLES,
+    chunk_samples: int = PROCESS_CHUNK_SAMPLES,
     mag: str | None = None,
     stream: bool = True,
 ) -> ProcessOutput:
@@ -342,7 +355,13 @@ def process_file(
     header = _header(config, rec, source)
     scorer = RecordingScorer(rec, ref, warmup)
     memory = MemorySink() if keep_run else None
-    mcap = McapSink(mcap_path, force=force, frames=frames, zstd_level=PROCESS_ZSTD_LEVEL)
+    mcap = McapSink(
+        mcap_path,
+        force=force,
+        frames=frames,
+        zstd_level=PROCESS_ZSTD_LEVEL,
+        pipeline_depth=PROCESS_PIPELINE_DEPTH,
+    )
     sinks: list[Sink] = [mcap, scorer]
     stream_recording(
         rec,

@@ -40,7 +40,7 @@ from mcap.records import MessageIndex
 from mcap.writer import Writer
 from numpy.typing import ArrayLike, NDArray
 
-from testbench.recording.chunk_pipeline import ZSTD_LEVEL, ChunkPipeline, message_index_pairs
+from testbench.recording.chunk_pipeline import DEPTH, ZSTD_LEVEL, ChunkPipeline, message_index_pairs
 from testbench.recording.ros2_cdr import split_bytes
 
 #: Opcode, record length, channel id, sequence, log time, publish time (MCAP Message record).
@@ -132,9 +132,13 @@ class MessageAdder:
     level : int
         The pipeline's zstd level (the library's by default: its bytes); without a pipeline the
         library compresses at its own.
+    depth : int
+        The pipeline's chunks in flight at most (:data:`~testbench.recording.chunk_pipeline.DEPTH`).
     """
 
-    def __init__(self, writer: Writer, *, pipeline: bool = True, level: int = ZSTD_LEVEL) -> None:
+    def __init__(
+        self, writer: Writer, *, pipeline: bool = True, level: int = ZSTD_LEVEL, depth: int = DEPTH
+    ) -> None:
         self.writer = writer
         self.pipeline: ChunkPipeline | None = None
         try:
@@ -146,7 +150,7 @@ class MessageAdder:
         except AttributeError:
             self.fast = False
         if self.fast and pipeline:
-            self.pipeline = ChunkPipeline(writer, level=level)
+            self.pipeline = ChunkPipeline(writer, depth=depth, level=level)
             self._finalize = self.pipeline.finalize
 
     def close(self) -> None:

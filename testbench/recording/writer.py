@@ -44,7 +44,7 @@ from testbench.core.samples import TRUTH_REFERENCE, Recording
 from testbench.recording import channels as ch
 from testbench.recording import ros2_msgs
 from testbench.recording.channels import ESTIMATION_METADATA, RUN_METADATA, SCENE_PERIOD_S, STATUS_METADATA
-from testbench.recording.chunk_pipeline import OUTPUT_ZSTD_LEVEL
+from testbench.recording.chunk_pipeline import DEPTH, OUTPUT_ZSTD_LEVEL
 from testbench.recording.message_adder import MessageAdder, SampleRecords
 from testbench.recording.messages import (
     ImuVariance,
@@ -93,6 +93,10 @@ class McapRunWriter:
         ``TestbenchError``), at open and again before the rename.
     chunk_size, zstd_level : int
         Uncompressed chunk size in bytes; the chunks' zstd level (``chunk_pipeline``).
+    pipeline_depth : int
+        Chunks compressed on the worker or waiting to be written at most
+        (:data:`~testbench.recording.chunk_pipeline.DEPTH`; ``testbench process`` holds more, so its
+        encoder can run a whole stream chunk ahead of the compression).
     library : str, optional
         MCAP header ``library`` string; default ``testbench <version>; mcap-python <version>``.
     imu_variance : (gyro (3,), accel (3,)), optional
@@ -118,6 +122,7 @@ class McapRunWriter:
         force: bool = False,
         chunk_size: int = 1024 * 1024,
         zstd_level: int = OUTPUT_ZSTD_LEVEL,
+        pipeline_depth: int = DEPTH,
         library: str | None = None,
         imu_variance: ImuVariance | None = None,
         frames: ch.FileFrames | None = None,
@@ -127,7 +132,7 @@ class McapRunWriter:
         self.imu_variance = imu_variance
         self.mag_variance = mag_variance
         self.force = force
-        self.chunk_size, self.zstd_level = chunk_size, zstd_level
+        self.chunk_size, self.zstd_level, self.pipeline_depth = chunk_size, zstd_level, pipeline_depth
         self.library = library
         self._tmp: Path | None = None
         self._file: BinaryIO | None = None
@@ -164,7 +169,7 @@ class McapRunWriter:
             self._writer.start(profile=ros2_msgs.PROFILE, library=library)
             self._writer.add_metadata(ch.FRAMES_METADATA, self._out.frames.metadata())
             # add_message's bytes, cheaper; full chunks compressed on a worker thread (ChunkPipeline)
-            self._adder = MessageAdder(self._writer, level=self.zstd_level)
+            self._adder = MessageAdder(self._writer, level=self.zstd_level, depth=self.pipeline_depth)
         except BaseException:
             self.abort()
             raise
