@@ -327,12 +327,22 @@ class ByteLines:
         self._qend = 0
         self._first = 0  # file offset of the first line (3 after a BOM)
         self.fast = True
+        self._readers: list[Any] = []  # generators reading these lines (closed before the file)
 
     def __enter__(self) -> ByteLines:
         return self
 
     def __exit__(self, *exc: type[BaseException] | BaseException | TracebackType | None) -> None:
-        self._fh.close()
+        try:
+            for reader in self._readers:
+                reader.close()  # a prefetching reader joins its thread: it never reads a closed file
+        finally:
+            self._fh.close()
+
+    def read_by(self, reader: Any) -> Any:
+        """``reader`` (a generator over these lines), closed when this file is, before it closes."""
+        self._readers.append(reader)
+        return reader
 
     @property
     def eof(self) -> bool:

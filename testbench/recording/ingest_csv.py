@@ -51,6 +51,7 @@ from testbench.recording.csv_rate import check_rate_against_column, fixed_stamps
 from testbench.recording.ingest import CsvOptions, IngestError, IngestReport, RawImu, RawPose
 from testbench.recording.ingest_csv_mag import mag_columns, mag_values
 from testbench.recording.intervals import IntervalStats
+from testbench.recording.prefetch import prefetched
 
 #: What a CSV header name or cell may look like to be quoted in an error message (a column name or a
 #: number); anything else -- e.g. the first line of a file that is not a CSV at all -- is described,
@@ -349,6 +350,8 @@ def csv_blocks(
                 return
             yield CsvBlock(block, split_columns(path, block, delim, width, not more and not buffered))
 
+    if isinstance(source, ByteLines) and PREFETCH:  # a file read as bytes: the next block made ahead
+        return head, source.read_by(prefetched(blocks(), name="csv-blocks"))
     return head, blocks()
 
 
@@ -397,6 +400,9 @@ _is_number = is_number_text  # the strict syntax (:func:`~testbench.core.validat
 #: Rows parsed and converted at a time: :func:`read_csv` keeps the numbers of the used columns, never
 #: the file's text (issue 24, item 4).
 CSV_BLOCK_ROWS = 1 << 14
+#: Make a file's next row block on a worker thread while the caller works on this one
+#: (:mod:`testbench.recording.prefetch`; False: in the caller's thread, as tests compare).
+PREFETCH = True
 
 
 def open_text(path: Path) -> io.TextIOWrapper:
