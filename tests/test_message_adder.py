@@ -479,6 +479,33 @@ def test_sample_records_put_scalars_in_the_rows() -> None:
     assert end == records.size
 
 
+def test_sample_records_copy_runs_of_leaves_as_their_fields() -> None:
+    """Adjacent leaves of one dtype given as arrays of that dtype are copied together (a run); a
+    leaf given as an array of another dtype (float32 into a float64 leaf, int64 into a narrower
+    integer one) goes alone and is cast as NumPy's assignment casts. Either way the rows are those
+    of each layout's own encoding (Layout.encode_rows, field by field)."""
+    rng = np.random.default_rng(8)
+    n = 33
+    for recast in (0, 1, 2):
+        blocks = []
+        for k, b in enumerate(_unencoded(rng, n)):
+            values = dict(b.values)
+            for j, name in enumerate(b.layout.dtype.names):
+                v = values[name]
+                if recast and (j + k) % (2 + recast) == 0:
+                    values[name] = v.astype(np.float32) if v.dtype.kind == "f" else v.astype(np.int64)
+            blocks.append(b.layout.defer(n, values))
+        records = message_adder.SampleRecords([3, 1, 4], [b.layout for b in blocks])
+        runs = [records._runs(s, tuple(b.values)) for s, b in enumerate(blocks)]
+        if not recast:
+            assert any(len(paths) > 1 for r in runs for _, _, paths in r)  # the run path is taken
+        rows = records.encode(np.arange(n, dtype=np.int64), blocks)
+        end = 0
+        for b, record in zip(blocks, records.record.tolist(), strict=True):
+            end += record
+            assert rows[:, end - b.layout.size : end].tobytes() == b.rows().tobytes(), recast
+
+
 def test_sample_records_refuse_bad_input() -> None:
     rng = np.random.default_rng(6)
     blocks = _unencoded(rng, 4)

@@ -462,6 +462,9 @@ class SampleRecords:
         self.size = len(template)
         self.dtype = np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": self.size})
         self._template = np.frombuffer(bytes(template), dtype=np.uint8)
+        self._run_cache: dict[
+            tuple[int, tuple[str, ...]], list[tuple[int, np.dtype[Any], tuple[str, ...]]]
+        ] = {}
 
     def encode(self, times_ns: NDArray[np.int64], columns: Sequence[Any]) -> NDArray[np.uint8]:
         """The records of ``n`` samples as the rows of one ``(n, size)`` uint8 array: column ``s``'s
@@ -491,8 +494,47 @@ class SampleRecords:
         for s, (col, values) in enumerate(zip(columns, arrays, strict=True)):
             block[f"{s}|@log"] = times_ns
             block[f"{s}|@pub"] = times_ns
-            col.layout.fill(block, values, f"{s}|")
+            single = {p: v for p, v in values.items() if not self._run_of(s, p, v, n)}
+            for offset, dt, paths in self._runs(s, tuple(p for p in values if p not in single)):
+                if len(paths) == 1:
+                    block[f"{s}|{paths[0]}"] = values[paths[0]]
+                    continue
+                # adjacent leaves of one dtype: stacked (a small buffer), then one copy per row
+                width = len(paths) * dt.itemsize
+                rows[:, offset : offset + width].view(dt)[...] = np.stack([values[p] for p in paths], axis=1)
+            col.layout.fill(block, single, f"{s}|")
         return rows
+
+    def _run_of(self, s: int, path: str, value: Any, n: int) -> bool:
+        """Whether leaf ``path`` of column ``s`` can be copied with its neighbours: a known leaf given
+        as a length-``n`` array of its own dtype (others -- and unknown paths, which ``fill`` refuses
+        -- go one by one, cast as NumPy's assignment casts)."""
+        field = self.dtype.fields.get(f"{s}|{path}")
+        return (
+            field is not None
+            and isinstance(value, np.ndarray)
+            and value.shape == (n,)
+            and value.dtype == field[0]
+        )
+
+    def _runs(self, s: int, paths: tuple[str, ...]) -> list[tuple[int, np.dtype[Any], tuple[str, ...]]]:
+        """Leaves ``paths`` of column ``s`` as runs of adjacent fields of one dtype: (byte offset in
+        the row, dtype, paths in order); cached per column and set of paths."""
+        key = (s, paths)
+        runs = self._run_cache.get(key)
+        if runs is None:
+            fields = sorted(
+                (self.dtype.fields[f"{s}|{p}"][1], self.dtype.fields[f"{s}|{p}"][0], p) for p in paths
+            )
+            runs = []
+            for offset, dt, p in fields:
+                last = runs[-1] if runs else None
+                if last is not None and last[1] == dt and last[0] + len(last[2]) * dt.itemsize == offset:
+                    runs[-1] = (last[0], dt, (*last[2], p))
+                else:
+                    runs.append((offset, dt, (p,)))
+            self._run_cache[key] = runs
+        return runs
 
 
 __all__ = ["MessageAdder", "SampleRecords"]
