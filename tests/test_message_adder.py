@@ -494,6 +494,8 @@ def test_sample_records_copy_runs_of_leaves_as_their_fields() -> None:
                 v = values[name]
                 if recast and (j + k) % (2 + recast) == 0:
                     values[name] = v.astype(np.float32) if v.dtype.kind == "f" else v.astype(np.int64)
+                elif recast == 2 and (j + k) % 7 == 1:
+                    values[name] = v[:1]  # one value for every row: broadcast, as a scalar
             blocks.append(b.layout.defer(n, values))
         records = message_adder.SampleRecords([3, 1, 4], [b.layout for b in blocks])
         runs = [records._runs(s, tuple(b.values)) for s, b in enumerate(blocks)]
@@ -520,6 +522,10 @@ def test_sample_records_refuse_bad_input() -> None:
     bad = blocks[1].layout.defer(4, {"no_such_field": np.zeros(4)})
     with pytest.raises(KeyError, match="no_such_field"):
         records.encode(np.arange(4), [blocks[0], bad, blocks[2]])
+    for head in ("@log", "@pub"):  # the record's own times are not a leaf of the message
+        bad = blocks[1].layout.defer(4, {**blocks[1].values, head: np.arange(4, dtype=np.uint64)})
+        with pytest.raises(KeyError, match=head):
+            records.encode(np.arange(4), [blocks[0], bad, blocks[2]])
     w, _ = _writer(1000)
     adder = message_adder.MessageAdder(w)
     rows = records.encode(np.arange(4), blocks)

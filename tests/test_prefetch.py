@@ -57,8 +57,14 @@ def test_it_runs_at_most_depth_ahead_and_only_once_asked() -> None:
     time.sleep(0.1)
     assert made == []  # nothing made before the first next
     assert next(it) == 0
-    time.sleep(0.2)
-    assert len(made) <= 1 + 3 + 1  # the item taken, the queue full, one waiting for room
+    deadline = time.monotonic() + 5.0
+    while len(made) < 1 + 3 and time.monotonic() < deadline:
+        time.sleep(0.01)
+    time.sleep(0.1)
+    assert len(made) == 1 + 3  # the item taken and three more, no further
+    assert next(it) == 1
+    time.sleep(0.1)
+    assert len(made) == 2 + 3
     it.close()
     assert _workers() == []
 

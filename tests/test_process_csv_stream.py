@@ -419,9 +419,19 @@ def test_scorer_takes_the_values_from_the_chunks(tmp_path) -> None:
     np.testing.assert_array_equal(mask_a, mask_b)
 
 
-def _ingest_peak(path: Path, streamed: bool, **kw) -> int:
+def _ingest_peak(path: Path, streamed: bool, prefetch: bool = False, **kw) -> int:
     """Python-allocated peak (tracemalloc) of reading ``path`` (``load_recording``'s options ``kw``) and
-    walking its samples in chunks."""
+    walking its samples in chunks.
+
+    Without the CSV's read-ahead thread by default (``ingest_csv.PREFETCH``): the next block it holds
+    (at most one, ``prefetch.DEPTH``, and the read buffer it may be refilling) is a constant, but
+    whether its peak meets the caller's depends on the threads' timing, by about a MiB -- the
+    size of the growth these tests look for between two lengths. That the read-ahead adds no more
+    than a constant is :func:`test_the_read_ahead_adds_a_constant`."""
+    import testbench.recording.ingest_csv as ingest_csv
+
+    saved = ingest_csv.PREFETCH
+    ingest_csv.PREFETCH = prefetch
     tracemalloc.start()
     try:
         if streamed:
@@ -436,6 +446,24 @@ def _ingest_peak(path: Path, streamed: bool, **kw) -> int:
         return tracemalloc.get_traced_memory()[1]
     finally:
         tracemalloc.stop()
+        ingest_csv.PREFETCH = saved
+
+
+def test_the_read_ahead_adds_a_constant(tmp_path, monkeypatch) -> None:
+    """With the CSV's next block made on a worker thread, the streamed read's peak is the one without
+    it plus at most a block and the read buffer being refilled (< 4 MiB here, whatever the timing),
+    at 100 k and at 400 k rows alike: the read-ahead holds a block, not the file."""
+    import testbench.recording.ingest_csv as ingest_csv
+    import testbench.recording.ingest_csv_stream as stream_mod
+
+    monkeypatch.setattr(ingest_csv, "CSV_BLOCK_ROWS", 2048)
+    monkeypatch.setattr(stream_mod, "CSV_BLOCK_ROWS", 2048)
+    for rows in (100_000, 400_000):
+        csv = _logger_csv(tmp_path / f"r{rows}.csv", rows, "")
+        _ingest_peak(csv, True, prefetch=True)  # numba loads the CSV kernels on their first call
+        without = _ingest_peak(csv, True)
+        with_it = max(_ingest_peak(csv, True, prefetch=True) for _ in range(3))
+        assert with_it - without < 4 << 20, (rows, with_it - without)
 
 
 def test_streamed_memory_grows_by_the_time_stamps_only(tmp_path, monkeypatch) -> None:

@@ -447,7 +447,9 @@ class ByteLines:
             p -= self._fill()
         if r == 0:
             return None
-        text = BlockText(memoryview(self._buf)[self._pos : p], start, r, delim, width)  # (no copy)
+        # its own bytes (a copy, ~70 B a row): a view would keep the whole read buffer alive with
+        # every block held (the prefetched one too), a MiB each
+        text = BlockText(self._buf[self._pos : p], start, r, delim, width)
         self._pos = self._qend = p
         return FastBlock(text, vals[:, :r], mant[:, :r], expo[:, :r], inexact)
 
@@ -456,7 +458,7 @@ class BlockText:
     """The text of a clean block of ``n`` rows from line ``start``, made when asked for (an error
     message, a column not converted here). No reference back to the block: no cycle to collect."""
 
-    def __init__(self, data: memoryview, start: int, n: int, delim: str, width: int) -> None:
+    def __init__(self, data: bytes, start: int, n: int, delim: str, width: int) -> None:
         self.data, self.start, self.n, self.delim, self.width = data, start, n, delim, width
         self._cells: list[list[str]] | None = None
 

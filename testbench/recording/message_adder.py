@@ -494,7 +494,7 @@ class SampleRecords:
         for s, (col, values) in enumerate(zip(columns, arrays, strict=True)):
             block[f"{s}|@log"] = times_ns
             block[f"{s}|@pub"] = times_ns
-            single = {p: v for p, v in values.items() if not self._run_of(s, p, v, n)}
+            single = {p: v for p, v in values.items() if not self._run_of(col.layout, p, v, n)}
             for offset, dt, paths in self._runs(s, tuple(p for p in values if p not in single)):
                 if len(paths) == 1:
                     block[f"{s}|{paths[0]}"] = values[paths[0]]
@@ -505,11 +505,13 @@ class SampleRecords:
             col.layout.fill(block, single, f"{s}|")
         return rows
 
-    def _run_of(self, s: int, path: str, value: Any, n: int) -> bool:
-        """Whether leaf ``path`` of column ``s`` can be copied with its neighbours: a known leaf given
-        as a length-``n`` array of its own dtype (others -- and unknown paths, which ``fill`` refuses
-        -- go one by one, cast as NumPy's assignment casts)."""
-        field = self.dtype.fields.get(f"{s}|{path}")
+    @staticmethod
+    def _run_of(layout: Any, path: str, value: Any, n: int) -> bool:
+        """Whether leaf ``path`` (of ``layout``) can be copied with its neighbours: a leaf of the
+        layout given as a length-``n`` array of its own dtype. Others -- an array to broadcast or of
+        another dtype, cast as NumPy's assignment casts, and a path that is not a leaf of the layout
+        (the record's own ``@log``/``@pub`` included), which ``fill`` refuses -- go one by one."""
+        field = layout.dtype.fields.get(path)
         return (
             field is not None
             and isinstance(value, np.ndarray)

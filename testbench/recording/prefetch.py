@@ -12,7 +12,9 @@ in pass 2 -- instead of after it. The decisions:
   raised in the caller at the place of the item it stopped at -- after every item before it,
   never earlier -- with its own traceback. So what the caller sees, outputs and refusals alike,
   does not depend on the thread (tests compare the two).
-- **At most** :data:`DEPTH` **items ahead**: the memory held is that many blocks, not the file.
+- **At most** :data:`DEPTH` **items ahead**: the worker makes the next item only when fewer than
+  ``depth`` are made and not yet taken, so the items alive are the caller's and at most ``depth``
+  more (a block holds its own rows' bytes and numbers, not the file's read buffer).
 - **Nothing runs before it is asked for**: the worker starts at the caller's first ``next``.
 - **Stops with its caller.** When the wrapper is closed -- exhausted, an error, the caller dropping
   it, or the file it reads closing (:meth:`~testbench.recording.csv_fast.ByteLines.read_by`) -- the
@@ -21,7 +23,10 @@ in pass 2 -- instead of after it. The decisions:
   read. The worker never blocks for good: it waits for room in steps of :data:`POLL_S` and gives
   up when told to stop.
 - Signals are the main thread's (the worker is a daemon thread that only converts); the caller
-  waits for an item in steps of :data:`POLL_S`, so a signal handler runs within that.
+  waits for an item in steps of :data:`POLL_S`, so a signal handler runs within that. A signal
+  that interrupts the join itself leaves the worker to end on its own: it is told to stop and ends
+  after the item it is making (if the file closes under it, its read fails and nobody hears it).
+  Collected on the worker thread (a reference cycle), the wrapper does not join its own thread.
 """
 
 from __future__ import annotations
@@ -33,8 +38,8 @@ from typing import TypeVar
 
 T = TypeVar("T")
 
-#: Items made ahead at most.
-DEPTH = 2
+#: Items made ahead of the caller's at most.
+DEPTH = 1
 #: Seconds between two looks at the stop flag while the worker waits for room, and between two of
 #: the caller's wakeups while it waits for an item.
 POLL_S = 0.05
@@ -55,27 +60,27 @@ def prefetched(items: Iterable[T], depth: int = DEPTH, name: str = "prefetch") -
     if depth < 1:
         raise ValueError(f"prefetched: depth must be at least 1, not {depth}")
     source = iter(items)
-    out: queue.Queue[object] = queue.Queue(maxsize=depth)
+    out: queue.Queue[object] = queue.Queue()  # bounded by ``room``: never more than depth + 1
+    room = threading.Semaphore(depth)  # items the worker may make before the caller takes one
     stop = threading.Event()
 
-    def put(item: object) -> bool:
+    def wait_for_room() -> bool:
         while not stop.is_set():
-            try:
-                out.put(item, timeout=POLL_S)
-                return True
-            except queue.Full:
-                continue
+            if room.acquire(timeout=POLL_S):
+                return not stop.is_set()
         return False
 
     def work() -> None:
         try:
-            for item in source:
-                if not put(item):
+            while wait_for_room():
+                try:
+                    item = next(source)
+                except StopIteration:
+                    out.put(_END)
                     return
+                out.put(item)
         except BaseException as exc:  # noqa: BLE001 -- carried to the caller and raised there
-            put(_Failed(exc))
-            return
-        put(_END)
+            out.put(_Failed(exc))
 
     worker = threading.Thread(target=work, name=name, daemon=True)
     worker.start()
@@ -89,10 +94,12 @@ def prefetched(items: Iterable[T], depth: int = DEPTH, name: str = "prefetch") -
                 return
             if isinstance(got, _Failed):
                 raise got.exc
+            room.release()  # taken: the worker may make the next one
             yield got  # type: ignore[misc]
     finally:
         stop.set()
-        worker.join()
+        if threading.current_thread() is not worker:  # (collected on the worker: it is ending)
+            worker.join()
         close = getattr(source, "close", None)
         if close is not None and not worker.is_alive():
             close()  # (the worker has stopped: the generator is not running)
