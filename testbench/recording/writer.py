@@ -95,8 +95,9 @@ class McapRunWriter:
         Uncompressed chunk size in bytes; the chunks' zstd level (``chunk_pipeline``).
     pipeline_depth : int
         Chunks compressed on the worker or waiting to be written at most
-        (:data:`~testbench.recording.chunk_pipeline.DEPTH`; ``testbench process`` holds more, so its
-        encoder can run a whole stream chunk ahead of the compression).
+        (:data:`~testbench.recording.chunk_pipeline.DEPTH`; ``testbench process`` holds more,
+        ``PROCESS_PIPELINE_DEPTH``, so its encoder can go on with the next stream chunk while the
+        worker compresses this one's records).
     library : str, optional
         MCAP header ``library`` string; default ``testbench <version>; mcap-python <version>``.
     imu_variance : (gyro (3,), accel (3,)), optional
